@@ -1,0 +1,4 @@
+"""Analysis of perceptual-study responses: exclusions, preference distributions, statistics, figures.
+
+Never imports torch or pyrender.
+"""
