@@ -1,0 +1,83 @@
+"""Single-file checkpoints: weights, config, normalization stats and a format version.
+
+Layout (a ``torch.save`` of plain containers, loadable with ``weights_only=True``)::
+
+    {"format": 1, "kind": "b2f" | "flame_to_arkit" | ..., "model": state_dict,
+     "model_config": dict, "optimizer": state_dict | None, "step": int,
+     "extra": dict (normalization stats, training info, ...), "toolkit_version": str}
+
+Never a pickled module. Writing is atomic (temporary file + rename), so an interrupted save never
+leaves a truncated checkpoint behind.
+"""
+
+from __future__ import annotations
+
+import os
+import tempfile
+from pathlib import Path
+from typing import Any
+
+import torch
+
+FORMAT_VERSION = 1
+
+
+def save_checkpoint(
+    path: str | Path,
+    *,
+    kind: str,
+    model: dict[str, torch.Tensor],
+    model_config: dict[str, Any],
+    optimizer: dict[str, Any] | None = None,
+    step: int = 0,
+    extra: dict[str, Any] | None = None,
+) -> Path:
+    """Write a checkpoint atomically and return its path."""
+    from b2f import __version__
+
+    path = Path(path)
+    path.parent.mkdir(parents=True, exist_ok=True)
+    payload = {
+        "format": FORMAT_VERSION,
+        "kind": kind,
+        "model": {k: v.detach().cpu() for k, v in model.items()},
+        "model_config": dict(model_config),
+        "optimizer": optimizer,
+        "step": int(step),
+        "extra": dict(extra or {}),
+        "toolkit_version": __version__,
+    }
+    fd, tmp = tempfile.mkstemp(prefix=path.name + ".", suffix=".tmp", dir=path.parent)
+    os.close(fd)
+    try:
+        torch.save(payload, tmp)
+        os.replace(tmp, path)
+    except BaseException:
+        Path(tmp).unlink(missing_ok=True)
+        raise
+    return path
+
+
+def load_checkpoint(path: str | Path, kind: str | None = None) -> dict[str, Any]:
+    """Read a checkpoint written by :func:`save_checkpoint`.
+
+    Raises
+    ------
+    FileNotFoundError : the file does not exist.
+    ValueError : the file is truncated, not a checkpoint, of another ``kind``, or of a newer
+        format; the message names the file.
+    """
+    path = Path(path)
+    if not path.is_file():
+        raise FileNotFoundError(f"{path}: checkpoint not found")
+    try:
+        payload = torch.load(path, map_location="cpu", weights_only=True)
+    except Exception as exc:  # noqa: BLE001 - torch raises many types for a bad file
+        raise ValueError(f"{path}: not a readable checkpoint (truncated or wrong format: {exc.__class__.__name__})") from None
+    if not isinstance(payload, dict) or "format" not in payload or "model" not in payload:
+        raise ValueError(f"{path}: not a b2f-study checkpoint (no 'format'/'model' entries)")
+    if payload["format"] > FORMAT_VERSION:
+        raise ValueError(f"{path}: checkpoint format {payload['format']} is newer than this toolkit's ({FORMAT_VERSION})")
+    if kind is not None and payload.get("kind") != kind:
+        raise ValueError(f"{path}: checkpoint holds a {payload.get('kind')!r} model, expected {kind!r}")
+    return payload

@@ -1,0 +1,163 @@
+"""Training data: 180-frame segments of Motion-X clips, cropped per batch to T in [60, 90].
+
+Clips are read through the data layer (``b2f.motionx.load_directory``,
+``b2f.features.clip_features``) and cut with ``b2f.segments.segment_starts`` (hop 60). Every
+batch draws one length T ~ U{t_min..t_max} and per sample a start inside its segment; body,
+face content and style reference are the same slice, so S = F and U = T (the paper's and the
+authors' choice). Batches A and B come from two independent permutations of the segments.
+Everything stays in CPU tensors; a rank of a distributed run takes its own share of each batch.
+"""
+
+from __future__ import annotations
+
+import logging
+from dataclasses import dataclass, field
+from pathlib import Path
+
+import numpy as np
+import torch
+
+from b2f.features import clip_features
+from b2f.motionx import MotionXClip, load_directory
+from b2f.segments import HOP, SEGMENT_LEN, segment_starts
+
+log = logging.getLogger(__name__)
+
+
+def body_input(clip: MotionXClip, kind: str = "features") -> tuple[np.ndarray, np.ndarray]:
+    """``(body (T, 144) or (T, 66), face (T, 53))`` of a clip.
+
+    ``kind="smpl_pose"`` (the Table 1 ablation) gives the raw SMPL-X root + body axis-angles.
+    """
+    body, face = clip_features(clip)
+    if kind == "smpl_pose":
+        body = np.concatenate([clip.root_orient, clip.pose_body], axis=1).astype(np.float32)
+    return body, face
+
+
+@dataclass
+class ClipSet:
+    """Whole clips as feature arrays (evaluation, splits)."""
+
+    names: list[str]
+    bodies: list[np.ndarray]
+    faces: list[np.ndarray]
+    paths: list[Path | None] = field(default_factory=list)
+
+    def __len__(self) -> int:
+        return len(self.names)
+
+    def subset(self, keep: list[int]) -> ClipSet:
+        return ClipSet([self.names[i] for i in keep], [self.bodies[i] for i in keep],
+                       [self.faces[i] for i in keep], [self.paths[i] for i in keep])
+
+
+def load_clip_set(data_dir: str | Path, body_kind: str = "features", min_frames: int = 1) -> ClipSet:
+    """Features of every readable clip below ``data_dir/motion_data`` (or ``data_dir``)."""
+    root = Path(data_dir)
+    if not root.is_dir():
+        raise NotADirectoryError(f"{root}: data directory not found")
+    motion = root / "motion_data" if (root / "motion_data").is_dir() else root
+    loaded = load_directory(motion, min_frames=min_frames)
+    if not loaded.clips:
+        raise ValueError(f"{root}: no readable Motion-X clips ({len(loaded.errors)} bad files)")
+    names, bodies, faces, paths = [], [], [], []
+    for clip in loaded.clips:
+        b, f = body_input(clip, body_kind)
+        names.append(clip.name)
+        bodies.append(b)
+        faces.append(f)
+        paths.append(clip.path)
+    return ClipSet(names, bodies, faces, paths)
+
+
+def split_clips(n: int, holdout: float, seed: int) -> tuple[list[int], list[int]]:
+    """Deterministic clip-level split -> ``(train indices, held-out indices)``."""
+    if not 0.0 <= holdout < 1.0:
+        raise ValueError(f"holdout fraction must be in [0, 1), got {holdout}")
+    order = np.random.default_rng(seed).permutation(n)
+    k = int(round(holdout * n))
+    return sorted(order[k:].tolist()), sorted(order[:k].tolist())
+
+
+@dataclass
+class Segments:
+    """All training segments: ``body (N, 180, Db)``, ``face (N, 180, 53)`` float32 CPU tensors."""
+
+    body: torch.Tensor
+    face: torch.Tensor
+    clip_index: torch.Tensor
+
+    def __len__(self) -> int:
+        return int(self.body.shape[0])
+
+
+def make_segments(clips: ClipSet, length: int = SEGMENT_LEN, hop: int = HOP) -> Segments:
+    """Cut clips into ``length``-frame windows every ``hop`` frames."""
+    bodies, faces, idx = [], [], []
+    for i, (b, f) in enumerate(zip(clips.bodies, clips.faces, strict=True)):
+        for s in segment_starts(len(b), length, hop):
+            bodies.append(b[s:s + length])
+            faces.append(f[s:s + length])
+            idx.append(i)
+    if not bodies:
+        raise ValueError(f"no clip has {length} frames or more: nothing to train on")
+    return Segments(torch.from_numpy(np.stack(bodies)), torch.from_numpy(np.stack(faces)),
+                    torch.tensor(idx))
+
+
+@dataclass
+class Batch:
+    """``body (B, T, Db)``, ``face (B, T, 53)`` = content target, ``style (B, T, 53)`` (= face)."""
+
+    body: torch.Tensor
+    face: torch.Tensor
+    style: torch.Tensor
+
+    def to(self, device: torch.device | str) -> Batch:
+        return Batch(self.body.to(device), self.face.to(device), self.style.to(device))
+
+
+def collate(seg: Segments, indices: np.ndarray, rng: np.random.Generator, t_min: int = 60,
+            t_max: int = 90) -> Batch:
+    """One T ~ U{t_min..t_max} for the batch, one start per sample; S, F, B the same slice."""
+    seg_len = seg.body.shape[1]
+    t = int(rng.integers(t_min, t_max + 1))
+    starts = rng.integers(0, seg_len - t + 1, size=len(indices))
+    rows = torch.as_tensor(indices)[:, None]
+    cols = torch.as_tensor(starts)[:, None] + torch.arange(t)[None]
+    body = seg.body[rows, cols]
+    face = seg.face[rows, cols]
+    return Batch(body, face, face.clone())
+
+
+class PairSampler:
+    """Batches A and B from two independent permutations per epoch (paper §4.1).
+
+    Deterministic in ``(seed, step)``, so a resumed run continues the same stream. With
+    ``world > 1`` rank r takes rows ``[r*B, (r+1)*B)`` of each global batch of ``world*B``.
+    """
+
+    def __init__(self, seg: Segments, batch_size: int, seed: int, rank: int = 0, world: int = 1,
+                 t_min: int = 60, t_max: int = 90) -> None:
+        n = len(seg)
+        self.global_batch = batch_size * world
+        if n < self.global_batch:
+            raise ValueError(f"{n} segments are fewer than one batch of {self.global_batch}")
+        self.seg, self.batch_size, self.seed = seg, batch_size, seed
+        self.rank, self.world, self.t_min, self.t_max = rank, world, t_min, t_max
+        self.steps_per_epoch = n // self.global_batch
+
+    def _indices(self, epoch: int, which: int, i: int) -> np.ndarray:
+        perm = np.random.default_rng([self.seed, epoch, which]).permutation(len(self.seg))
+        lo = i * self.global_batch + self.rank * self.batch_size
+        return perm[lo:lo + self.batch_size]
+
+    def pair(self, step: int) -> tuple[Batch, Batch]:
+        """Batches A and B of optimiser step ``step`` (0-based)."""
+        epoch, i = divmod(step, self.steps_per_epoch)
+        out = []
+        for which in (0, 1):
+            rng = np.random.default_rng([self.seed, step, which, self.rank, 7])
+            out.append(collate(self.seg, self._indices(epoch, which, i), rng, self.t_min, self.t_max))
+        return out[0], out[1]

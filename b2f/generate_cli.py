@@ -1,0 +1,88 @@
+"""``b2f generate``: facial motion for a body clip with a style reference, written as ``.npz``.
+
+Output keys (docs/architecture.md): ``expression (T, 50)``, ``jaw (T, 3)`` float32, ``fps`` (30)
+and ``meta_json`` (checkpoint sha256, style source, variant, seed, toolkit version, windowing).
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import os
+import tempfile
+from pathlib import Path
+
+import numpy as np
+import torch
+
+from b2f.dataset import body_input
+from b2f.face import split_face
+from b2f.features import face_features
+from b2f.inference import DEFAULT_OVERLAP, DEFAULT_WINDOW, FaceGenerator
+from b2f.motionx import load_clip
+from b2f.style_tools import is_embedding_file, load_embedding
+
+FPS = 30
+
+
+def write_face_npz(path: str | Path, face: np.ndarray, meta: dict, fps: int = FPS) -> Path:
+    """Write ``(T, 53)`` internal-order faces as the generated-face ``.npz``, atomically."""
+    path = Path(path)
+    path.parent.mkdir(parents=True, exist_ok=True)
+    expr, jaw = split_face(np.asarray(face, np.float32))
+    fd, tmp = tempfile.mkstemp(prefix=path.name + ".", suffix=".tmp", dir=path.parent)
+    try:
+        with os.fdopen(fd, "wb") as fh:
+            np.savez(fh, expression=expr, jaw=jaw, fps=np.int64(fps), meta_json=json.dumps(meta))
+        os.replace(tmp, path)
+    except BaseException:
+        Path(tmp).unlink(missing_ok=True)
+        raise
+    return path
+
+
+def load_style(gen: FaceGenerator, source: str | Path) -> tuple[np.ndarray, str]:
+    """A style code from an embedding ``.npz`` or a Motion-X clip -> ``(code, kind)``."""
+    source = Path(source)
+    if is_embedding_file(source):
+        emb, _ = load_embedding(source)
+        if emb.shape != (gen.config.style_dim,):
+            raise ValueError(f"{source}: embedding has {emb.shape[0]} values, the model expects {gen.config.style_dim}")
+        return emb, "embedding"
+    return gen.style_embedding(face_features(load_clip(source))), "clip"
+
+
+def generate_file(ckpt: str | Path | None, body: str | Path, style: str | Path, out: str | Path,
+                  seed: int = 0, window: int = DEFAULT_WINDOW, overlap: int = DEFAULT_OVERLAP) -> Path:
+    """Generate faces for the clip ``body`` in the style of ``style`` and write ``out``."""
+    from b2f import __version__
+
+    torch.manual_seed(seed)
+    gen = FaceGenerator.from_checkpoint(ckpt)
+    gen.window, gen.overlap = window, overlap
+    body_kind = gen.payload.get("extra", {}).get("body_kind", "features")
+    b, _ = body_input(load_clip(body), body_kind)
+    code, style_kind = load_style(gen, style)
+    face = gen.generate(b, code)
+    meta = {"checkpoint": str(ckpt) if ckpt else "default", "checkpoint_sha256": gen.sha256,
+            "body_source": str(body), "style_source": str(style), "style_kind": style_kind,
+            "variant": gen.variant, "preset": gen.config.preset, "seed": seed,
+            "window": window, "overlap": overlap, "toolkit_version": __version__}
+    return write_face_npz(out, face, meta)
+
+
+def main(argv: list[str] | None = None) -> int:
+    p = argparse.ArgumentParser(prog="b2f generate", description=__doc__.split("\n")[0])
+    p.add_argument("--ckpt", type=Path, help="b2f checkpoint (default: the embedded default model)")
+    p.add_argument("--body", type=Path, required=True, help="Motion-X clip (.npy/.npz) giving the body")
+    p.add_argument("--style", type=Path, required=True, help="Motion-X clip or style-embedding .npz")
+    p.add_argument("--out", type=Path, required=True, help="output FACE.npz")
+    p.add_argument("--seed", type=int, default=0)
+    p.add_argument("--window", type=int, default=DEFAULT_WINDOW, help="window frames (0 = whole sequence)")
+    p.add_argument("--overlap", type=int, default=DEFAULT_OVERLAP)
+    a = p.parse_args(argv)
+    for f in (a.body, a.style):
+        if not f.is_file():
+            raise FileNotFoundError(f"{f}: file not found")
+    print(generate_file(a.ckpt, a.body, a.style, a.out, a.seed, a.window, a.overlap))
+    return 0

@@ -1,0 +1,36 @@
+"""The paper's two measures (Table 1) and the jaw angle error, as the authors' helpers define
+them (OFFICIAL_B2F.md §10). Inputs are numpy arrays ``(T, D)``; results are floats."""
+
+from __future__ import annotations
+
+import numpy as np
+from scipy.spatial.transform import Rotation
+
+
+def l2_error(pred: np.ndarray, gt: np.ndarray) -> float:
+    """Frame-wise ℓ2 error: mean over frames of ``sqrt(mean_d (pred - gt)^2)`` (an RMS per
+    frame, the authors' ``get_mean_l2norm``), ``(T, D)`` each."""
+    pred, gt = _pair(pred, gt)
+    return float(np.sqrt(((pred - gt) ** 2).mean(axis=1)).mean())
+
+
+def std_difference(pred: np.ndarray, gt: np.ndarray) -> float:
+    """Mean over dimensions of ``|std_t(pred) - std_t(gt)|`` (population std), ``(T, D)`` each."""
+    pred, gt = _pair(pred, gt)
+    return float(np.abs(pred.std(axis=0) - gt.std(axis=0)).mean())
+
+
+def jaw_angle_error_percent(pred_jaw: np.ndarray, gt_jaw: np.ndarray) -> float:
+    """Mean over frames of ``angle(R_pred R_gt^-1) / (angle(R_gt) + 1e-5) * 100``, axis-angles
+    ``(T, 3)`` each."""
+    pred_jaw, gt_jaw = _pair(pred_jaw, gt_jaw)
+    r_p, r_g = Rotation.from_rotvec(pred_jaw), Rotation.from_rotvec(gt_jaw)
+    rel = (r_p * r_g.inv()).magnitude()
+    return float((rel / (r_g.magnitude() + 1e-5) * 100.0).mean())
+
+
+def _pair(pred: np.ndarray, gt: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    pred, gt = np.asarray(pred, dtype=np.float64), np.asarray(gt, dtype=np.float64)
+    if pred.shape != gt.shape or pred.ndim != 2:
+        raise ValueError(f"metrics need two (T, D) arrays of one shape, got {pred.shape} and {gt.shape}")
+    return pred, gt

@@ -1,0 +1,58 @@
+"""Layers shared by the B2F modules: the one sinusoidal positional table and the attention masks."""
+
+from __future__ import annotations
+
+import math
+
+import torch
+from torch import nn
+
+
+class SinusoidalPositions(nn.Module):
+    """Sinusoidal position table ``pe[p, 2i] = sin(p w_i)``, ``pe[p, 2i+1] = cos(p w_i)``,
+    ``w_i = exp(-ln(10000) 2i / width)`` (the formula of the authors' code and FastSpeech).
+
+    The table is a non-persistent buffer: it is recomputed on construction, never stored in a
+    checkpoint.
+    """
+
+    def __init__(self, width: int, max_len: int) -> None:
+        super().__init__()
+        position = torch.arange(max_len, dtype=torch.float32)[:, None]
+        freq = torch.exp(torch.arange(0, width, 2, dtype=torch.float32) * (-math.log(10000.0) / width))
+        pe = torch.zeros(max_len, width)
+        pe[:, 0::2] = torch.sin(position * freq)
+        pe[:, 1::2] = torch.cos(position * freq)[:, : width // 2]
+        self.register_buffer("pe", pe, persistent=False)  # (max_len, width)
+
+    def table(self, n: int) -> torch.Tensor:
+        """Positions ``0..n-1``, ``(n, width)``."""
+        if n > self.pe.shape[0]:
+            raise ValueError(f"sequence of {n} positions exceeds the positional table ({self.pe.shape[0]})")
+        return self.pe[:n]
+
+
+def alibi_slopes(n_heads: int) -> torch.Tensor:
+    """FaceFormer/ALiBi head slopes ``2^(-8 h / n)`` for ``h = 1..n`` (n a power of two), ``(n,)``."""
+    start = 2.0 ** (-8.0 / n_heads)
+    return torch.tensor([start ** (h + 1) for h in range(n_heads)], dtype=torch.float32)
+
+
+def biased_causal_mask(n_heads: int, length: int, period: int) -> torch.Tensor:
+    """FaceFormer biased causal mask ``(n_heads, length, length)``: ``-inf`` above the diagonal,
+    ``-slope_h * floor((i - j) / period)`` on and below it."""
+    i = torch.arange(length)[:, None]
+    j = torch.arange(length)[None, :]
+    steps = torch.div(i - j, period, rounding_mode="floor").clamp(min=0).float()
+    mask = -alibi_slopes(n_heads)[:, None, None] * steps  # (H, L, L)
+    return mask.masked_fill((j > i)[None], float("-inf"))
+
+
+def diagonal_block_mask(length: int) -> torch.Tensor:
+    """Boolean ``(length, length)``, True (blocked) everywhere except the diagonal."""
+    return ~torch.eye(length, dtype=torch.bool)
+
+
+def causal_block_mask(length: int) -> torch.Tensor:
+    """Boolean ``(length, length)``, True (blocked) above the diagonal."""
+    return torch.ones(length, length, dtype=torch.bool).triu(1)

@@ -1,0 +1,126 @@
+"""The B2F network: style encoder, body and face content encoders, generator."""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import torch
+from torch import nn
+
+from b2f.config import B2FConfig
+from b2f.model.content import ContentEncoder
+from b2f.model.generator import Generator, GeneratorOutput
+from b2f.model.style import StyleEncoder, StyleOutput
+
+
+@dataclass
+class B2FOutput:
+    """Result of :meth:`B2F.forward`.
+
+    face : (B, T, 53) generated face, internal order ``[expr 50, jaw 3]``.
+    style : the reference's :class:`StyleOutput` (``None`` when an embedding was given).
+    style_embedding : (B, D*K) the code actually used.
+    body_content : (B, T, C) unit-norm body content embeddings.
+    generator : decoder intermediates.
+    face_content : (B, T, C) E_f of the face content input (training forward only).
+    output_face_content : (B, T, C) E_f of the generated face (training forward only).
+    output_style : E_s of the generated face (training forward only).
+    """
+
+    face: torch.Tensor
+    style: StyleOutput | None
+    style_embedding: torch.Tensor
+    body_content: torch.Tensor
+    generator: GeneratorOutput
+    face_content: torch.Tensor | None = None
+    output_face_content: torch.Tensor | None = None
+    output_style: StyleOutput | None = None
+
+
+class B2F(nn.Module):
+    """Body-to-face motion generation with a style reference (one code path for all variants).
+
+    Faces are in the toolkit's internal order everywhere; the importer of the authors' weights
+    permutes their ``[jaw, expr]`` rows/columns once (``b2f.official``).
+    """
+
+    def __init__(self, cfg: B2FConfig) -> None:
+        super().__init__()
+        self.cfg = cfg
+        self.style_encoder = StyleEncoder(cfg)
+        self.body_encoder = ContentEncoder(cfg, cfg.body_dim, cfg.body_content_width)
+        self.face_encoder = ContentEncoder(cfg, cfg.face_dim, cfg.face_content_width)
+        self.generator = Generator(cfg)
+        if cfg.normalize_body:
+            self.register_buffer("body_mean", torch.zeros(cfg.body_dim))
+            self.register_buffer("body_std", torch.ones(cfg.body_dim))
+
+    def set_body_stats(self, mean: torch.Tensor, std: torch.Tensor) -> None:
+        """Store the body-feature normalisation (``(body_dim,)`` each; std floored at 1e-3)."""
+        if not self.cfg.normalize_body:
+            raise ValueError("this configuration does not normalise body features")
+        self.body_mean.copy_(mean)
+        self.body_std.copy_(std.clamp(min=1e-3))
+
+    def _norm_body(self, body: torch.Tensor) -> torch.Tensor:
+        if self.cfg.normalize_body:
+            return (body - self.body_mean) / self.body_std
+        return body
+
+    def encode_body(self, body: torch.Tensor) -> torch.Tensor:
+        """E_b: ``(B, T, body_dim)`` -> ``(B, T, C)``."""
+        return self.body_encoder(self._norm_body(body))
+
+    def encode_body_last(self, body: torch.Tensor) -> torch.Tensor:
+        """E_b of the last frame only, ``(B, 1, C)`` (streaming)."""
+        return self.body_encoder.forward_last(self._norm_body(body))
+
+    def encode_face(self, face: torch.Tensor) -> torch.Tensor:
+        """E_f: ``(B, T, 53)`` -> ``(B, T, C)``."""
+        return self.face_encoder(face)
+
+    def encode_style(self, style: torch.Tensor, **kwargs) -> StyleOutput:
+        """E_s: ``(B, U, 53)`` -> :class:`StyleOutput`; keyword arguments as
+        :meth:`StyleEncoder.forward` (``mode``, ``tau``, ``noise``, ``hard``)."""
+        return self.style_encoder(style, **kwargs)
+
+    def forward(self, body: torch.Tensor, style: torch.Tensor | None = None, *,
+                face: torch.Tensor | None = None, style_embedding: torch.Tensor | None = None,
+                noise: tuple[torch.Tensor | None, torch.Tensor | None] | None = None,
+                style_mode: str | None = None) -> B2FOutput:
+        """Generate faces.
+
+        Parameters
+        ----------
+        body : (B, T, body_dim) body content features.
+        style : (B, U, 53) style reference (or pass ``style_embedding``).
+        face : (B, T, 53) face content; when given, the training-only embeddings are computed.
+        style_embedding : (B, D*K) a precomputed style code.
+        noise : Gumbel noise ``(for the reference, for the generated face)``, each (B, D, K) or
+            None (drawn).
+        style_mode : passed to the style encoder ("sample" / "argmax" / None).
+        """
+        g_ref, g_out = noise if noise is not None else (None, None)
+        s_out = None
+        if style_embedding is None:
+            if style is None:
+                raise ValueError("give a style reference or a style embedding")
+            s_out = self.encode_style(style, mode=style_mode, noise=g_ref)
+            style_embedding = s_out.embedding
+        content = self.encode_body(body)
+        gen = self.generator(content, style_embedding)
+        out = B2FOutput(gen.face, s_out, style_embedding, content, gen)
+        if face is not None:
+            out.face_content = self.encode_face(face)
+            out.output_face_content = self.encode_face(gen.face)
+            out.output_style = self.encode_style(gen.face, mode=style_mode, noise=g_out)
+        return out
+
+    def generate_last(self, body: torch.Tensor, style_embedding: torch.Tensor) -> torch.Tensor:
+        """Face of the window's last frame, ``(B, 1, 53)``; equals ``forward(body,
+        style_embedding=e).face[:, -1:]`` (used by streaming)."""
+        if self.cfg.decoder_axis == "batch":
+            content = self.encode_body_last(body)
+        else:
+            content = self.encode_body(body)
+        return self.generator.forward_last(content, style_embedding)

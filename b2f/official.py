@@ -1,0 +1,255 @@
+"""Import the authors' B2F weights (github.com/jbok6825/B2F) into the ``faithful`` variant.
+
+Python API::
+
+    from b2f.official import load_official_state_dict, official_to_model, import_official
+    sd = load_official_state_dict("model_ours.pth")     # plain state dict or whole-module pickle
+    model = official_to_model(sd)                        # B2F(faithful, paper), eval mode
+    import_official("model_ours.pth", "ours.pt")         # -> a b2f-study checkpoint
+
+Key mapping (OFFICIAL_B2F.md §12.1) is the explicit table :data:`KEY_MAP`; faces are permuted
+once from the authors' ``[jaw 3, expr 50]`` to the internal ``[expr 50, jaw 3]`` order in the
+four tensors that touch a face vector (the style encoder's first conv, the face-content input
+projection, the output head's weight and bias), so the imported network works in internal order
+and gives the authors' outputs up to that permutation. The ``pe`` buffers are checked against
+our recomputed tables and dropped.
+
+A whole-module pickle (``torch.save(model)``) is read without executing code: the pickle's
+classes are replaced by inert records (:class:`_Record`), only tensor-rebuild functions and
+plain containers are resolved, and the state dict is collected from the records' ``_parameters``
+/ ``_buffers`` / ``_modules``.
+"""
+
+from __future__ import annotations
+
+import argparse
+import collections
+import logging
+import pickle
+import re
+import types
+from pathlib import Path
+
+import torch
+
+from b2f.checkpoint import save_checkpoint
+from b2f.config import make_config
+from b2f.model import B2F
+
+log = logging.getLogger(__name__)
+
+#: (official key regex, our key template) — applied in order, first match wins
+KEY_MAP: list[tuple[str, str]] = [
+    (r"emotionEncoder\.encoder\.convs\.0\.conv\.(weight|bias)", r"style_encoder.block1.conv.\1"),
+    (r"emotionEncoder\.encoder\.convs\.2\.(weight|bias)", r"style_encoder.block1.norm.\1"),
+    (r"emotionEncoder\.encoder\.convs\.4\.conv\.(weight|bias)", r"style_encoder.block2.conv.\1"),
+    (r"emotionEncoder\.encoder\.convs\.6\.(weight|bias)", r"style_encoder.block2.norm.\1"),
+    (r"emotionEncoder\.encoder\.blocks\.0\.attention\.multi_head_attention\.(.+)", r"style_encoder.fft.attn.\1"),
+    (r"emotionEncoder\.encoder\.blocks\.0\.attention\.layer_norm\.(weight|bias)", r"style_encoder.fft.attn_norm.\1"),
+    (r"emotionEncoder\.encoder\.blocks\.0\.feed_forward\.convs\.0\.conv\.(weight|bias)", r"style_encoder.fft.ff1.\1"),
+    (r"emotionEncoder\.encoder\.blocks\.0\.feed_forward\.convs\.2\.conv\.(weight|bias)", r"style_encoder.fft.ff2.\1"),
+    (r"emotionEncoder\.encoder\.blocks\.0\.feed_forward\.layer_norm\.(weight|bias)", r"style_encoder.fft.ff_norm.\1"),
+    (r"faceContentEncoder\.seqEncoder\.layers\.(\d+)\.(.+)", r"face_encoder.encoder.layers.\1.\2"),
+    (r"faceContentEncoder\.output_projection\.(weight|bias)", r"face_encoder.out_proj.\1"),
+    (r"bodyContentEncoder\.seqEncoder\.layers\.(\d+)\.(.+)", r"body_encoder.encoder.layers.\1.\2"),
+    (r"bodyContentEncoder\.output_projection\.(weight|bias)", r"body_encoder.out_proj.\1"),
+    (r"memory_projection_content\.(weight|bias)", r"generator.memory_proj.\1"),
+    (r"decoder\.transformer_decoder\.layers\.(\d+)\.(.+)", r"generator.decoder.layers.\1.\2"),
+    (r"bs_map_r\.(weight|bias)", r"generator.head.\1"),
+    (r"bs_map_content_input\.(weight|bias)", r"face_encoder.in_proj.\1"),
+]
+#: official buffers that we recompute (checked, then dropped)
+PE_KEYS = {"faceContentEncoder.pos_encoder.pe": "face_encoder",
+           "bodyContentEncoder.pos_encoder.pe": "body_encoder"}
+
+#: internal face index i <- official index INTERNAL_FROM_OFFICIAL[i]  ([expr 50, jaw 3] <- [jaw 3, expr 50])
+INTERNAL_FROM_OFFICIAL = list(range(3, 53)) + [0, 1, 2]
+#: our keys whose face axis must be permuted: key -> axis
+_FACE_AXES = {"style_encoder.block1.conv.weight": 1, "face_encoder.in_proj.weight": 1,
+              "generator.head.weight": 0, "generator.head.bias": 0}
+
+
+def official_config():
+    """The configuration of the authors' released network (paper sizes, faithful variant)."""
+    return make_config("paper", "faithful")
+
+
+def map_official_key(key: str) -> str | None:
+    """Our key for an official state-dict key (None for the recomputed ``pe`` buffers).
+
+    Raises ``ValueError`` for a key not in the authors' layout.
+    """
+    if key in PE_KEYS:
+        return None
+    for pattern, template in KEY_MAP:
+        if re.fullmatch(pattern, key):
+            return re.sub(pattern, template, key)
+    raise ValueError(f"unexpected key {key!r} (not in the authors' B2F layout)")
+
+
+def convert_official_state_dict(sd: dict[str, torch.Tensor]) -> dict[str, torch.Tensor]:
+    """Authors' 242-key state dict -> our faithful-variant state dict (internal face order)."""
+    perm = torch.tensor(INTERNAL_FROM_OFFICIAL)
+    out: dict[str, torch.Tensor] = {}
+    for key, value in sd.items():
+        ours = map_official_key(key)
+        if ours is None:
+            continue
+        value = value.detach().to(torch.float32)
+        if ours in _FACE_AXES:
+            value = value.index_select(_FACE_AXES[ours], perm)
+        out[ours] = value.contiguous()
+    return out
+
+
+def official_to_model(sd: dict[str, torch.Tensor]) -> B2F:
+    """Build the faithful network from an official state dict; eval mode, float32.
+
+    Raises ``ValueError`` if keys are missing or unexpected, shapes differ, or a stored ``pe``
+    table differs from ours.
+    """
+    model = B2F(official_config())
+    for key, module in PE_KEYS.items():
+        if key in sd:
+            ours = getattr(model, module).positions.pe
+            theirs = sd[key].reshape(-1, ours.shape[1])[: ours.shape[0]]
+            if not torch.allclose(ours[: theirs.shape[0]], theirs.float(), atol=1e-5):
+                raise ValueError(f"{key}: positional table differs from the recomputed one")
+    converted = convert_official_state_dict(sd)
+    expected = model.state_dict()
+    missing = sorted(set(expected) - set(converted))
+    unexpected = sorted(set(converted) - set(expected))
+    if missing or unexpected:
+        raise ValueError(f"official state dict does not fit: missing {missing[:5]}, unexpected {unexpected[:5]}")
+    for key, value in converted.items():
+        if value.shape != expected[key].shape:
+            raise ValueError(f"{key}: shape {tuple(value.shape)} != expected {tuple(expected[key].shape)}")
+    model.load_state_dict(converted)
+    return model.eval()
+
+
+# ---------------------------------------------------------------- safe whole-module pickle reading
+class _Record:
+    """Inert stand-in for any class named in a pickle; keeps the state it was given."""
+
+    def __init__(self, *args, **kwargs) -> None:
+        self.__dict__["_args"] = args
+
+    def __setstate__(self, state) -> None:
+        if isinstance(state, tuple) and len(state) == 2:  # (dict, slots)
+            state = {**(state[0] or {}), **(state[1] or {})}
+        if isinstance(state, dict):
+            self.__dict__.update(state)
+
+    def __call__(self, *args, **kwargs):  # a record used as a function yields another record
+        return _Record(*args)
+
+
+def _record_class(module: str, name: str) -> type:
+    return type(name, (_Record,), {"__module__": f"_record.{module}"})
+
+
+_ALLOWED = {
+    ("collections", "OrderedDict"): collections.OrderedDict,
+    ("torch._utils", "_rebuild_tensor_v2"): torch._utils._rebuild_tensor_v2,
+    ("torch._utils", "_rebuild_parameter"): torch._utils._rebuild_parameter,
+    ("torch._utils", "_rebuild_parameter_with_state"): torch._utils._rebuild_parameter_with_state,
+    ("torch", "Size"): torch.Size,
+    ("torch", "float32"): torch.float32,
+    ("builtins", "set"): set,
+    ("builtins", "frozenset"): frozenset,
+    ("copyreg", "_reconstructor"): None,  # replaced below (must not call arbitrary __new__)
+}
+
+
+def _reconstructor(cls, base, state):
+    if isinstance(cls, type) and issubclass(cls, _Record):
+        return cls.__new__(cls)
+    raise pickle.UnpicklingError(f"refusing to reconstruct {cls!r}")
+
+
+class _SafeUnpickler(pickle.Unpickler):
+    def find_class(self, module: str, name: str):
+        if (module, name) == ("copyreg", "_reconstructor"):
+            return _reconstructor
+        if (module, name) in _ALLOWED:
+            return _ALLOWED[(module, name)]
+        return _record_class(module, name)
+
+
+_safe_pickle = types.SimpleNamespace(Unpickler=_SafeUnpickler, load=pickle.load,
+                                     __name__="b2f_safe_pickle")
+
+
+def _collect_state(obj, prefix: str, out: dict[str, torch.Tensor]) -> None:
+    d = getattr(obj, "__dict__", {})
+    skip = set(d.get("_non_persistent_buffers_set", ()) or ())
+    for kind in ("_parameters", "_buffers"):
+        for name, t in (d.get(kind) or {}).items():
+            if isinstance(t, torch.Tensor) and not (kind == "_buffers" and name in skip):
+                out[prefix + name] = t
+    for name, child in (d.get("_modules") or {}).items():
+        if child is not None:
+            _collect_state(child, f"{prefix}{name}.", out)
+
+
+def read_module_pickle(path: str | Path) -> dict[str, torch.Tensor]:
+    """State dict of a ``torch.save(module)`` zip pickle, read without running its code."""
+    obj = torch.load(Path(path), map_location="cpu", weights_only=False, pickle_module=_safe_pickle)
+    out: dict[str, torch.Tensor] = {}
+    _collect_state(obj, "", out)
+    if not out:
+        raise ValueError(f"{path}: no module parameters found in the pickle")
+    return out
+
+
+def load_official_state_dict(path: str | Path) -> dict[str, torch.Tensor]:
+    """Official state dict from a plain ``state_dict()`` file or a whole-module pickle.
+
+    Tries ``torch.load(weights_only=True)`` first (plain state dicts, dicts holding one under
+    ``state_dict`` / ``model``); falls back to the restricted reader for module pickles.
+    """
+    path = Path(path)
+    if not path.is_file():
+        raise FileNotFoundError(f"{path}: file not found")
+    if path.stat().st_size < 1024 and path.read_bytes().startswith(b"version https://git-lfs"):
+        raise ValueError(f"{path}: is a Git LFS pointer, not the weights (fetch the LFS object)")
+    try:
+        obj = torch.load(path, map_location="cpu", weights_only=True)
+    except pickle.UnpicklingError:
+        obj = None
+    except Exception as exc:  # noqa: BLE001 - torch raises many types for a bad file
+        raise ValueError(f"{path}: not a readable torch file ({exc.__class__.__name__})") from None
+    if obj is None:
+        try:
+            return read_module_pickle(path)
+        except Exception as exc:  # noqa: BLE001
+            raise ValueError(f"{path}: cannot read the module pickle ({exc})") from None
+    if isinstance(obj, dict) and "state_dict" in obj and isinstance(obj["state_dict"], dict):
+        obj = obj["state_dict"]
+    elif isinstance(obj, dict) and "model" in obj and isinstance(obj["model"], dict):
+        obj = obj["model"]
+    if not isinstance(obj, dict) or not all(isinstance(v, torch.Tensor) for v in obj.values()):
+        raise ValueError(f"{path}: does not hold a state dict")
+    return dict(obj)
+
+
+def import_official(src: str | Path, out: str | Path) -> Path:
+    """Convert the authors' weights at ``src`` into a b2f-study checkpoint at ``out``."""
+    sd = load_official_state_dict(src)
+    model = official_to_model(sd)
+    return save_checkpoint(out, kind="b2f", model=model.state_dict(), model_config=model.cfg.to_dict(),
+                           extra={"source": str(src), "imported_from": "github.com/jbok6825/B2F"})
+
+
+def main(argv: list[str] | None = None) -> int:
+    parser = argparse.ArgumentParser(prog="b2f import-official", description=__doc__.split("\n")[0])
+    parser.add_argument("src", type=Path, help="the authors' model_ours.pth (state dict or module pickle)")
+    parser.add_argument("--out", type=Path, required=True, help="checkpoint to write")
+    parser.add_argument("--force", action="store_true", help="overwrite --out")
+    args = parser.parse_args(argv)
+    if args.out.exists() and not args.force:
+        raise FileExistsError(f"{args.out}: exists (use --force)")
+    path = import_official(args.src, args.out)
+    print(f"wrote {path}")
+    return 0

@@ -1,0 +1,224 @@
+"""Training loop for B2F (single process, or DistributedDataParallel under ``torchrun``).
+
+Per step (paper §4): batches A and B from two orders; one update on A (with B's style for the
+cross terms), then a fresh forward and one update on B (with A's style). Python use::
+
+    from b2f.train import TrainConfig, train
+    ckpt = train(TrainConfig(data="world/", out="runs/tiny", preset="tiny", steps=600))
+
+Outputs in ``out``: ``log.csv`` (every loss term of every update), ``step_NNNNNN.pt`` every
+``ckpt_every`` steps, ``last.pt`` (with the optimizer, for ``resume``) and ``final.pt``
+(weights only).
+"""
+
+from __future__ import annotations
+
+import csv
+import dataclasses
+import logging
+import math
+import os
+import time
+from dataclasses import dataclass, field
+from pathlib import Path
+
+import numpy as np
+import torch
+import torch.distributed as dist
+from torch import nn
+from tqdm import tqdm
+
+from b2f.checkpoint import load_checkpoint, save_checkpoint
+from b2f.config import B2FConfig, make_config
+from b2f.dataset import Batch, PairSampler, load_clip_set, make_segments, split_clips
+from b2f.losses import LossTerms, b2f_loss
+from b2f.model import B2F, B2FOutput
+
+log = logging.getLogger(__name__)
+
+LOG_FIELDS = ["step", "update", "epoch", "lr", "total", "recon", "recon_expr", "recon_jaw", "align",
+              "kl", "consi_content", "consi_style", "cross_content", "cross_style", "w_kl", "w_jaw",
+              "seconds"]
+
+
+@dataclass
+class TrainConfig:
+    """What to train and for how long (``steps`` wins over ``epochs``; one step = A + B update)."""
+
+    data: str | Path
+    out: str | Path
+    preset: str = "tiny"
+    variant: str = "fixed"
+    ablation: str = "none"
+    steps: int | None = None
+    epochs: float | None = None
+    resume: bool = False
+    seed: int = 0
+    holdout: float = 0.1
+    ckpt_every: int = 500
+    device: str = "cpu"
+    overrides: dict = field(default_factory=dict)
+    progress_bar: bool = True
+
+
+class Objective(nn.Module):
+    """Wraps the network so one DDP forward computes a whole update's loss."""
+
+    def __init__(self, model: B2F) -> None:
+        super().__init__()
+        self.model = model
+
+    def forward(self, own: Batch, other_style: torch.Tensor, progress: float) -> LossTerms:
+        m = self.model
+        s_own = m.encode_style(own.style)
+        content = m.encode_body(own.body)
+        face_content = m.encode_face(own.face)
+
+        def run(style_out) -> B2FOutput:
+            gen = m.generator(content, style_out.embedding)
+            return B2FOutput(gen.face, style_out, style_out.embedding, content, gen, face_content,
+                             m.encode_face(gen.face), m.encode_style(gen.face))
+
+        out_own = run(s_own)
+        crossed = run(m.encode_style(other_style)) if (m.cfg.w_cross_content or m.cfg.w_cross_style) else None
+        return b2f_loss(m.cfg, own.face, out_own, crossed, progress)
+
+
+def lr_factor(cfg: B2FConfig, progress: float) -> float:
+    """Learning-rate multiplier. Paper: constant. Faithful: the authors' cosine warm restarts
+    (T_0 = 50, T_mult = 2 over 150 loop epochs), mapped onto training progress."""
+    if not cfg.faithful:
+        return 1.0
+    e = progress * 150.0
+    pos, length = (e, 50.0) if e < 50 else (e - 50.0, 100.0)
+    return 0.5 * (1 + math.cos(math.pi * pos / length))
+
+
+def _dist_info() -> tuple[int, int]:
+    if int(os.environ.get("WORLD_SIZE", "1")) > 1:
+        if not dist.is_initialized():
+            dist.init_process_group("gloo" if not torch.cuda.is_available() else "nccl")
+        return dist.get_rank(), dist.get_world_size()
+    return 0, 1
+
+
+def build_model(cfg: B2FConfig, seed: int) -> B2F:
+    torch.manual_seed(seed)
+    return B2F(cfg)
+
+
+def train(tc: TrainConfig) -> Path:
+    """Train and return the path of ``final.pt``.
+
+    Raises ``FileExistsError`` if ``out`` holds a run and ``resume`` is False.
+    """
+    out = Path(tc.out)
+    rank, world = _dist_info()
+    device = torch.device(tc.device if tc.device != "cuda" else f"cuda:{rank % max(1, torch.cuda.device_count())}")
+    if (out / "last.pt").exists() and not tc.resume:
+        raise FileExistsError(f"{out}: already holds a run (use resume)")
+    cfg = make_config(tc.preset, tc.variant, tc.ablation, **tc.overrides)
+    clips = load_clip_set(tc.data, "smpl_pose" if cfg.ablation == "smpl_pose_input" else "features")
+    train_idx, held_idx = split_clips(len(clips), tc.holdout, tc.seed)
+    seg = make_segments(clips.subset(train_idx))
+    sampler = PairSampler(seg, cfg.batch_size, tc.seed, rank, world, cfg.t_min, cfg.t_max)
+    total = tc.steps if tc.steps is not None else max(1, int(round((tc.epochs or 1.0) * sampler.steps_per_epoch)))
+
+    model = build_model(cfg, tc.seed)
+    if cfg.normalize_body:
+        flat = seg.body.reshape(-1, seg.body.shape[-1])
+        model.set_body_stats(flat.mean(0), flat.std(0))
+    face_mean = seg.face.reshape(-1, seg.face.shape[-1]).mean(0)
+    model.to(device)
+    opt = torch.optim.AdamW(model.parameters(), lr=cfg.lr, weight_decay=cfg.weight_decay)
+    start = 0
+    if tc.resume and (out / "last.pt").exists():
+        ck = load_checkpoint(out / "last.pt", kind="b2f")
+        if ck["model_config"] != cfg.to_dict():
+            raise ValueError(f"{out / 'last.pt'}: was trained with another configuration")
+        model.load_state_dict(ck["model"])
+        opt.load_state_dict(ck["optimizer"])
+        start = int(ck["step"])
+        log.info("resuming %s at step %d", out, start)
+    objective: nn.Module = Objective(model)
+    if world > 1:
+        objective = nn.parallel.DistributedDataParallel(objective)
+    extra = {"body_kind": "smpl_pose" if cfg.ablation == "smpl_pose_input" else "features",
+             "face_mean": face_mean.tolist(), "train_clips": [clips.names[i] for i in train_idx],
+             "heldout_clips": [clips.names[i] for i in held_idx], "data": str(tc.data),
+             "train": {k: (str(v) if isinstance(v, Path) else v) for k, v in dataclasses.asdict(tc).items()},
+             "total_steps": total, "world_size": world}
+    if cfg.normalize_body:
+        extra["body_mean"] = model.body_mean.tolist()
+        extra["body_std"] = model.body_std.tolist()
+
+    def save(path: Path, step: int, with_optimizer: bool = True) -> Path:
+        return save_checkpoint(path, kind="b2f", model=model.state_dict(), model_config=cfg.to_dict(),
+                               optimizer=opt.state_dict() if with_optimizer else None, step=step,
+                               extra=extra)
+
+    writer = None
+    if rank == 0:
+        out.mkdir(parents=True, exist_ok=True)
+        new = not (out / "log.csv").exists() or start == 0
+        fh = open(out / "log.csv", "w" if new else "a", newline="")
+        writer = csv.DictWriter(fh, LOG_FIELDS)
+        if new:
+            writer.writeheader()
+    model.train()
+    t0 = time.perf_counter()
+    bar = tqdm(range(start, total), initial=start, total=total, desc="train", disable=rank != 0 or not tc.progress_bar)
+    try:
+        for step in bar:
+            progress = step / total
+            for g in opt.param_groups:
+                g["lr"] = cfg.lr * lr_factor(cfg, progress)
+            a, b = (x.to(device) for x in sampler.pair(step))
+            for update, (own, other) in enumerate(((a, b), (b, a))):
+                terms = objective(own, other.style, progress)
+                opt.zero_grad(set_to_none=True)
+                terms.total.backward()
+                opt.step()
+                if writer is not None:
+                    values = terms.as_floats()
+                    row = {k: values[k] for k in LOG_FIELDS if k in values}
+                    row.update(step=step + 1, update="AB"[update], epoch=step // sampler.steps_per_epoch,
+                               lr=opt.param_groups[0]["lr"], seconds=round(time.perf_counter() - t0, 3))
+                    writer.writerow(row)
+            if not math.isfinite(float(terms.total)):
+                raise FloatingPointError(f"loss became {float(terms.total)} at step {step + 1}")
+            if rank == 0:
+                bar.set_postfix(loss=f"{float(terms.total):.3f}", recon=f"{float(terms.recon):.3f}")
+                if (step + 1) % tc.ckpt_every == 0 and step + 1 < total:
+                    save(out / f"step_{step + 1:06d}.pt", step + 1)
+                    save(out / "last.pt", step + 1)
+    finally:
+        if writer is not None:
+            fh.close()
+    final = out / "final.pt"
+    if rank == 0:
+        save(out / "last.pt", total)
+        save(final, total, with_optimizer=False)
+    if world > 1:
+        dist.barrier()
+    return final
+
+
+def model_from_checkpoint(path: str | Path, device: str = "cpu") -> tuple[B2F, dict]:
+    """Rebuild a network from a ``kind="b2f"`` checkpoint; eval mode. Returns ``(model, payload)``."""
+    ck = load_checkpoint(path, kind="b2f")
+    try:
+        cfg = B2FConfig(**ck["model_config"])
+    except TypeError as exc:
+        raise ValueError(f"{path}: model_config does not fit this toolkit ({exc})") from None
+    model = B2F(cfg)
+    try:
+        model.load_state_dict(ck["model"])
+    except RuntimeError as exc:
+        raise ValueError(f"{path}: weights do not fit the stored configuration ({str(exc)[:200]})") from None
+    return model.to(device).eval(), ck
+
+
+def seed_everything(seed: int) -> None:
+    np.random.seed(seed)
+    torch.manual_seed(seed)

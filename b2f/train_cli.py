@@ -1,0 +1,40 @@
+"""``b2f train``: train a B2F model on a directory of Motion-X clips."""
+
+from __future__ import annotations
+
+import argparse
+import logging
+from pathlib import Path
+
+import torch
+
+from b2f.config import ABLATIONS, PRESETS, VARIANTS
+from b2f.train import TrainConfig, train
+
+
+def main(argv: list[str] | None = None) -> int:
+    p = argparse.ArgumentParser(prog="b2f train", description="Train a B2F model (DDP under torchrun).")
+    p.add_argument("--data", type=Path, required=True, help="dataset folder (b2f synth output or Motion-X tree)")
+    p.add_argument("--out", type=Path, required=True, help="run folder (log.csv, checkpoints)")
+    p.add_argument("--preset", choices=PRESETS, default="tiny")
+    p.add_argument("--variant", choices=VARIANTS, default="fixed")
+    p.add_argument("--ablation", choices=tuple(ABLATIONS), default="none")
+    g = p.add_mutually_exclusive_group()
+    g.add_argument("--steps", type=int, help="optimiser steps (each = an A and a B update)")
+    g.add_argument("--epochs", type=float, help="passes over the training segments")
+    p.add_argument("--resume", action="store_true", help="continue from RUN_DIR/last.pt")
+    p.add_argument("--seed", type=int, default=0)
+    p.add_argument("--holdout", type=float, default=0.1, help="fraction of clips held out (stored in the checkpoint)")
+    p.add_argument("--batch-size", type=int, help="per-process batch size (default: the preset's)")
+    p.add_argument("--ckpt-every", type=int, default=500)
+    p.add_argument("--device", default="cuda" if torch.cuda.is_available() else "cpu")
+    p.add_argument("--threads", type=int, help="torch CPU threads")
+    a = p.parse_args(argv)
+    if a.threads:
+        torch.set_num_threads(a.threads)
+    overrides = {"batch_size": a.batch_size} if a.batch_size else {}
+    final = train(TrainConfig(a.data, a.out, a.preset, a.variant, a.ablation, a.steps, a.epochs, a.resume,
+                              a.seed, a.holdout, a.ckpt_every, a.device, overrides))
+    logging.getLogger(__name__).info("final checkpoint %s", final)
+    print(final)
+    return 0

@@ -1,0 +1,147 @@
+"""Cameras that follow the root, the face inset (picture-in-picture) and the A|B composition.
+
+Each side is a full-body view with a face close-up in its top-right corner; the two sides sit
+next to each other with a dark divider and "A" / "B" labels in their top-left corners.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+from PIL import Image, ImageDraw, ImageFont
+
+from render.config import RenderConfig
+
+_FOOT_JOINTS = ("left_foot", "right_foot", "left_ankle", "right_ankle")
+#: height of the soles below the foot joints (b2f.skeleton.DEFAULT_FOOT_HEIGHT)
+SOLE_BELOW_FOOT_JOINT = 0.05
+
+
+def _look_at(eye: np.ndarray, target: np.ndarray) -> np.ndarray:
+    back = eye - target
+    back = back / np.linalg.norm(back)
+    right = np.cross([0.0, 1.0, 0.0], back)
+    right = right / np.linalg.norm(right)
+    up = np.cross(back, right)
+    pose = np.eye(4)
+    pose[:3, 0], pose[:3, 1], pose[:3, 2], pose[:3, 3] = right, up, back, eye
+    return pose
+
+
+def _heading_xz(root_rotations: np.ndarray) -> np.ndarray:
+    """``(T, 2)`` unit forward (+z of the root) projected on the ground, per frame."""
+    fwd = root_rotations[:, [0, 2], 2]  # (T, 2) x and z of R @ [0, 0, 1]
+    norm = np.linalg.norm(fwd, axis=1, keepdims=True)
+    fwd = np.where(norm > 1e-6, fwd / np.maximum(norm, 1e-6), np.array([0.0, 1.0]))
+    return fwd
+
+
+@dataclass
+class Stage:
+    """What the cameras of a pair share: the main camera's heading and the floor height.
+
+    Attributes
+    ----------
+    heading : ``(2,)`` unit xz vector; the main camera looks along ``-heading`` at the body.
+    floor_y : floor height in metres.
+    """
+
+    heading: np.ndarray
+    floor_y: float
+
+    @classmethod
+    def from_motion(cls, positions: np.ndarray, rotations: np.ndarray, names: tuple[str, ...]) -> Stage:
+        """Mean body heading and the lowest sole of a clip (``positions (T, J, 3)``)."""
+        mean = _heading_xz(rotations[:, 0]).mean(axis=0)
+        n = np.linalg.norm(mean)
+        heading = mean / n if n > 1e-3 else _heading_xz(rotations[:1, 0])[0]
+        feet = [names.index(j) for j in _FOOT_JOINTS if j in names]
+        low = positions[:, feet, 1].min() if feet else positions[:, :, 1].min()
+        return cls(heading=heading, floor_y=float(low) - SOLE_BELOW_FOOT_JOINT)
+
+
+def main_camera_pose(stage: Stage, root: np.ndarray, config: RenderConfig) -> np.ndarray:
+    """``(4, 4)`` full-body camera for a root position ``(3,)``: in front of the body along the
+    stage heading, at a fixed height above the floor, following the root on the ground."""
+    h = np.array([stage.heading[0], 0.0, stage.heading[1]])
+    side = np.cross([0.0, 1.0, 0.0], h)  # the character's left on the ground
+    ground = np.array([root[0], stage.floor_y, root[2]]) - config.camera_lateral * side
+    target = ground + np.array([0.0, config.camera_target_height, 0.0])
+    eye = ground + h * config.camera_distance + np.array([0.0, config.camera_height, 0.0])
+    return _look_at(eye, target)
+
+
+def inset_camera_pose(head: np.ndarray, root_rotation: np.ndarray, config: RenderConfig) -> np.ndarray:
+    """``(4, 4)`` face close-up: in front of the head centre ``(3,)`` along the body's heading
+    (so head turns relative to the body show)."""
+    fwd = _heading_xz(root_rotation[None])[0]
+    h = np.array([fwd[0], 0.0, fwd[1]])
+    return _look_at(head + h * config.inset_distance + np.array([0.0, 0.01, 0.0]), head)
+
+
+def project(points: np.ndarray, camera_pose: np.ndarray, yfov_deg: float, width: int, height: int) -> np.ndarray:
+    """Pixel coordinates ``(N, 2)`` (x right, y down) of world ``points (N, 3)``."""
+    world_to_cam = np.linalg.inv(camera_pose)
+    p = points @ world_to_cam[:3, :3].T + world_to_cam[:3, 3]
+    f = 0.5 * height / np.tan(np.radians(yfov_deg) / 2)
+    x = width / 2 + f * p[:, 0] / -p[:, 2]
+    y = height / 2 - f * p[:, 1] / -p[:, 2]
+    return np.stack([x, y], 1)
+
+
+def head_box(head: np.ndarray, camera_pose: np.ndarray, config: RenderConfig, radius: float = 0.17) -> tuple[int, int, int, int]:
+    """``(x0, y0, x1, y1)`` pixel box of one side's main view that contains the head (a sphere
+    of ``radius`` metres around the head centre), clipped to the side."""
+    offsets = np.array([[dx, dy, dz] for dx in (-1, 1) for dy in (-1, 1) for dz in (-1, 1)], float) * radius
+    px = project(head + offsets, camera_pose, config.camera_yfov_deg, config.width, config.height)
+    x0, y0 = np.floor(px.min(axis=0)).astype(int)
+    x1, y1 = np.ceil(px.max(axis=0)).astype(int)
+    return max(x0, 0), max(y0, 0), min(x1, config.width), min(y1, config.height)
+
+
+def _label_patch(text: str, size: int) -> tuple[np.ndarray, np.ndarray]:
+    """An RGB patch and its ``(h, w, 1)`` alpha: a white letter on a dark rounded box."""
+    w = int(size * 1.0)
+    img = Image.new("RGBA", (w, size), (0, 0, 0, 0))
+    draw = ImageDraw.Draw(img)
+    draw.rounded_rectangle((0, 0, w - 1, size - 1), radius=size // 5, fill=(20, 24, 32, 210))
+    font = ImageFont.load_default(size=int(size * 0.72))
+    draw.text((w / 2, size / 2), text, fill=(255, 255, 255, 255), font=font, anchor="mm")
+    arr = np.asarray(img).astype(np.float32) / 255.0
+    return arr[..., :3] * 255.0, arr[..., 3:4]
+
+
+class Compositor:
+    """Builds side-by-side frames ``(height, 2 * width, 3)`` uint8 from the four renders."""
+
+    def __init__(self, config: RenderConfig, labels: tuple[str, str] = ("A", "B")) -> None:
+        self.config = config
+        self.labels = [_label_patch(t, config.label_size) for t in labels]
+        self.label_origin = (config.inset_margin, config.inset_margin)
+
+    def label_box(self) -> tuple[int, int, int, int]:
+        """``(x0, y0, x1, y1)`` of the label inside one side."""
+        x0, y0 = self.label_origin
+        h, w = self.labels[0][0].shape[:2]
+        return x0, y0, x0 + w, y0 + h
+
+    def compose(self, left: tuple[np.ndarray, np.ndarray], right: tuple[np.ndarray, np.ndarray]) -> np.ndarray:
+        """``left`` and ``right`` are ``(main (H, W, 3), inset (S, S, 3))``."""
+        c = self.config
+        out = np.empty((c.height, 2 * c.width, 3), dtype=np.uint8)
+        x0, y0, x1, y1 = c.inset_box()
+        b = c.inset_border
+        lx0, ly0, lx1, ly1 = self.label_box()
+        for k, (main, inset) in enumerate((left, right)):
+            ox = k * c.width
+            side = out[:, ox : ox + c.width]
+            side[:] = main
+            side[y0:y1, x0:x1] = 245  # border
+            side[y0 + b : y1 - b, x0 + b : x1 - b] = inset[b : c.inset_size - b, b : c.inset_size - b]
+            rgb, alpha = self.labels[k]
+            region = side[ly0:ly1, lx0:lx1].astype(np.float32)
+            side[ly0:ly1, lx0:lx1] = (region * (1 - alpha) + rgb * alpha + 0.5).astype(np.uint8)
+        half = c.divider // 2
+        out[:, c.width - half : c.width + half] = 25
+        return out

@@ -1,0 +1,225 @@
+"""``b2f study check DIR``: validate a built study package and print a summary table.
+
+Checks that the manifest loads (schema, both side orders of every pair, derangements without a
+fixed point), that every video and poster is present with the recorded size and SHA-256, that
+each video decodes as H.264 yuv420p with the recorded frame count, size, frame rate and duration
+(ffprobe, else imageio-ffmpeg), that no other file sits in ``videos/``, and that the contact sheet
+exists. Exit code 0 when the package is sound, 1 when a problem was found.
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import shutil
+import subprocess
+from collections.abc import Sequence
+from dataclasses import dataclass, field
+from pathlib import Path
+
+from study.manifest import Manifest, derangement_problem, load_manifest
+
+DURATION_TOLERANCE_S = 0.05
+
+
+@dataclass
+class VideoProbe:
+    """What the decoder says about a video."""
+
+    frames: int
+    width: int
+    height: int
+    fps: float
+    codec: str | None = None
+    pix_fmt: str | None = None
+
+
+@dataclass
+class CheckReport:
+    """The outcome of a package check: ``problems`` (fatal) and a summary ``rows`` table."""
+
+    package: Path
+    problems: list[str] = field(default_factory=list)
+    warnings: list[str] = field(default_factory=list)
+    rows: list[dict[str, object]] = field(default_factory=list)
+    manifest: Manifest | None = None
+
+    @property
+    def ok(self) -> bool:
+        return not self.problems
+
+
+def probe_video(path: Path) -> VideoProbe:
+    """Decode ``path`` fully and count its frames (ffprobe if on PATH, else imageio-ffmpeg)."""
+    ffprobe = shutil.which("ffprobe")
+    if ffprobe:
+        out = subprocess.run(
+            [ffprobe, "-v", "error", "-select_streams", "v:0", "-count_frames", "-show_entries",
+             "stream=nb_read_frames,width,height,r_frame_rate,codec_name,pix_fmt", "-of", "json", str(path)],
+            capture_output=True, text=True, timeout=120,
+        )
+        if out.returncode != 0:
+            raise ValueError(f"{path}: ffprobe cannot read it ({out.stderr.strip()[:200]})")
+        streams = json.loads(out.stdout).get("streams") or []
+        if not streams:
+            raise ValueError(f"{path}: no video stream")
+        s = streams[0]
+        num, _, den = str(s.get("r_frame_rate", "0/1")).partition("/")
+        return VideoProbe(frames=int(s.get("nb_read_frames", 0)), width=int(s["width"]),
+                          height=int(s["height"]), fps=float(num) / float(den or 1),
+                          codec=s.get("codec_name"), pix_fmt=s.get("pix_fmt"))
+    import imageio_ffmpeg
+
+    reader = imageio_ffmpeg.read_frames(str(path))
+    meta = next(reader)
+    frames = sum(1 for _ in reader)
+    w, h = meta["size"]
+    codec = str(meta.get("codec", "")).split()[0] or None
+    return VideoProbe(frames=frames, width=int(w), height=int(h), fps=float(meta["fps"]), codec=codec,
+                      pix_fmt=str(meta.get("pix_fmt", "")).split("(")[0] or None)
+
+
+def _check_file(report: CheckReport, root: Path, rel: str, size: int | None, sha: str | None,
+                what: str) -> bool:
+    from study.hashing import sha256_file
+
+    path = root / rel
+    if not path.is_file():
+        report.problems.append(f"{what}: {rel} is missing")
+        return False
+    if size is not None and size and path.stat().st_size != size:
+        report.problems.append(f"{what}: {rel} has {path.stat().st_size} bytes, manifest says {size}")
+        return False
+    if sha is not None and sha256_file(path) != sha:
+        report.problems.append(f"{what}: {rel} does not match its sha256 (modified or corrupt)")
+        return False
+    return True
+
+
+def _check_video(report: CheckReport, root: Path, rel: str, frames: int, width: int, height: int,
+                 fps: int, duration_s: float, what: str) -> None:
+    try:
+        p = probe_video(root / rel)
+    except (ValueError, OSError, RuntimeError, subprocess.SubprocessError) as exc:
+        report.problems.append(f"{what}: {rel} does not decode ({exc})")
+        return
+    if p.frames != frames:
+        report.problems.append(f"{what}: {rel} has {p.frames} frames, manifest says {frames}")
+    if (p.width, p.height) != (width, height):
+        report.problems.append(f"{what}: {rel} is {p.width}x{p.height}, manifest says {width}x{height}")
+    if abs(p.fps - fps) > 1e-3:
+        report.problems.append(f"{what}: {rel} plays at {p.fps:g} fps, manifest says {fps}")
+    if abs(frames / fps - duration_s) > DURATION_TOLERANCE_S:
+        report.problems.append(f"{what}: duration_s {duration_s} disagrees with {frames} frames at {fps} fps")
+    if p.codec is not None and p.codec != "h264":
+        report.problems.append(f"{what}: {rel} is {p.codec}, not H.264")
+    if p.pix_fmt is not None and p.pix_fmt != "yuv420p":
+        report.problems.append(f"{what}: {rel} is {p.pix_fmt}, not yuv420p")
+
+
+def check_package(package_dir: str | Path, verify_hashes: bool = True, decode: bool = True) -> CheckReport:
+    """Check a study package; problems are collected, never raised (except a missing folder)."""
+    root = Path(package_dir)
+    if not root.is_dir():
+        raise FileNotFoundError(f"{root}: no such study package folder")
+    report = CheckReport(package=root)
+    try:
+        manifest = load_manifest(root)
+    except (ValueError, FileNotFoundError) as exc:
+        report.problems.append(str(exc))
+        return report
+    report.manifest = manifest
+
+    for exp in manifest.experiments:
+        if exp.derangement is not None:
+            problem = derangement_problem(exp.derangement, exp.clips)
+            if problem:
+                report.problems.append(f"experiment {exp.name}: derangement: {problem}")
+        if "misaligned" in (exp.method, exp.baseline) and exp.derangement is None:
+            report.problems.append(f"experiment {exp.name}: a misaligned condition without a derangement")
+        pairs = manifest.pairs(exp.name, "main")
+        missing = [c for c in exp.clips if f"{exp.name}:{c}" not in pairs]
+        if missing:
+            report.problems.append(f"experiment {exp.name}: no stimuli for clip(s) {', '.join(missing)}")
+
+    sides: dict[str, set[str]] = {}
+    for stim in manifest.stimuli:
+        sides.setdefault(stim.pair, set()).add(stim.method_side)
+    for pair, got in sides.items():
+        if got != {"A", "B"}:
+            report.problems.append(f"pair {pair}: side orders {sorted(got)}, expected A and B")
+
+    checked: set[str] = set()
+    for stim in manifest.stimuli:
+        what = f"stimulus {stim.id} ({stim.pair}, method on {stim.method_side})"
+        if stim.file not in checked:
+            checked.add(stim.file)
+            if _check_file(report, root, stim.file, stim.bytes, stim.sha256 if verify_hashes else None, what) and decode:
+                _check_video(report, root, stim.file, stim.frames, stim.width, stim.height, stim.fps,
+                             stim.duration_s, what)
+        if stim.poster:
+            _check_file(report, root, stim.poster, None, None, what)
+    if manifest.practice is None:
+        report.problems.append("practice: the package has no practice trial (the server needs one)")
+    else:
+        p = manifest.practice
+        if _check_file(report, root, p.file, p.bytes, p.sha256 if verify_hashes else None, "practice") and decode:
+            _check_video(report, root, p.file, p.frames, p.width, p.height, p.fps, p.duration_s, "practice")
+        if p.poster:
+            _check_file(report, root, p.poster, None, None, "practice")
+    if manifest.contact_sheet and not (root / manifest.contact_sheet).is_file():
+        report.problems.append(f"contact sheet {manifest.contact_sheet} is missing")
+
+    listed = {s.file for s in manifest.stimuli} | ({manifest.practice.file} if manifest.practice else set())
+    for path in sorted((root / "videos").glob("*")) if (root / "videos").is_dir() else []:
+        if f"videos/{path.name}" not in listed:
+            report.warnings.append(f"videos/{path.name} is not in the manifest (stale file)")
+
+    groups: dict[tuple[str, str, str], list] = {}
+    for stim in manifest.stimuli:
+        groups.setdefault((stim.experiment or "(all)", stim.kind, stim.baseline), []).append(stim)
+    for (exp, kind, baseline), members in groups.items():
+        report.rows.append({
+            "experiment": exp, "kind": kind, "baseline": baseline,
+            "pairs": len({s.pair for s in members}), "videos": len(members),
+            "seconds": round(sum(s.duration_s for s in members), 1),
+            "MB": round(sum(s.bytes for s in members) / 1e6, 2),
+        })
+    return report
+
+
+def format_table(rows: list[dict[str, object]]) -> str:
+    """A plain-text table of ``rows`` (same keys in each)."""
+    if not rows:
+        return "(no stimuli)"
+    cols = list(rows[0])
+    widths = {c: max(len(c), *(len(str(r[c])) for r in rows)) for c in cols}
+    lines = ["  ".join(c.ljust(widths[c]) for c in cols), "  ".join("-" * widths[c] for c in cols)]
+    lines += ["  ".join(str(r[c]).ljust(widths[c]) for c in cols) for r in rows]
+    return "\n".join(lines)
+
+
+def main(argv: Sequence[str] | None = None) -> int:
+    parser = argparse.ArgumentParser(prog="b2f study check", description=__doc__.splitlines()[0])
+    parser.add_argument("package", type=Path, help="the study package folder (with manifest.json)")
+    parser.add_argument("--no-hash", action="store_true", help="skip re-hashing the files")
+    parser.add_argument("--no-decode", action="store_true", help="skip decoding the videos")
+    args = parser.parse_args(argv)
+    report = check_package(args.package, verify_hashes=not args.no_hash, decode=not args.no_decode)
+    if report.manifest is not None:
+        m = report.manifest
+        print(f"study {m.study.id}: {m.study.title}")
+        print(f"experiments: {', '.join(f'{e.name} ({e.method} vs {e.baseline}, {len(e.clips)} clips)' for e in m.experiments)}")
+        for e in m.experiments:
+            if e.derangement:
+                print(f"derangement {e.name}: " + ", ".join(f"{k}->{v}" for k, v in e.derangement.items()))
+        print()
+        print(format_table(report.rows))
+        print()
+    for w in report.warnings:
+        print(f"warning: {w}")
+    for p in report.problems:
+        print(f"problem: {p}")
+    print(f"{len(report.problems)} problem(s), {len(report.warnings)} warning(s): "
+          f"{'OK' if report.ok else 'FAILED'}")
+    return 0 if report.ok else 1

@@ -1,0 +1,114 @@
+"""``b2f study export``: the study database to ``responses.csv`` in the analysis schema.
+
+One row per answer, columns exactly :data:`COLUMNS` in order (docs/architecture.md, "Response
+schema"). Worker ids leave the database only as salted hashes (the salt is stored with the data).
+"""
+
+from __future__ import annotations
+
+import argparse
+import csv
+import hashlib
+import os
+import tempfile
+from collections.abc import Sequence
+from datetime import datetime, timezone
+from pathlib import Path
+from typing import IO
+
+from sqlalchemy import select
+from sqlalchemy.orm import Session
+
+from study.server.db import make_engine, worker_hash_salt
+from study.server.lifecycle import Status
+from study.server.models import Answer, Participant, Worker
+
+COLUMNS = ("study", "experiment", "participant", "platform", "worker_hash", "trial", "kind",
+           "stimulus", "clip", "method_side", "baseline", "question", "response", "rt_ms", "plays",
+           "completed", "answered_at")
+
+
+def worker_hash(salt: str, platform: str, worker_id: str) -> str:
+    """Salted SHA-256 of a platform worker id (16 hex digits)."""
+    return hashlib.sha256(f"{salt}:{platform}:{worker_id}".encode()).hexdigest()[:16]
+
+
+def _iso(t: datetime) -> str:
+    t = t if t.tzinfo else t.replace(tzinfo=timezone.utc)
+    return t.astimezone(timezone.utc).isoformat(timespec="milliseconds")
+
+
+def export_rows(session: Session, study: str | None = None) -> list[dict[str, object]]:
+    """Every answer as a dict keyed by :data:`COLUMNS`, ordered by participant, trial, question."""
+    salt = worker_hash_salt(session)
+    query = (select(Answer, Participant, Worker)
+             .join(Participant, Answer.participant_id == Participant.id)
+             .join(Worker, Participant.worker_pk == Worker.id)
+             .order_by(Participant.started_at, Participant.id, Answer.trial, Answer.id))
+    if study is not None:
+        query = query.where(Participant.study == study)
+    rows = []
+    for answer, part, worker in session.execute(query):
+        trial = part.plan[answer.trial - 1]
+        rows.append({
+            "study": part.study, "experiment": part.experiment, "participant": part.id,
+            "platform": part.platform, "worker_hash": worker_hash(salt, worker.platform, worker.worker_id),
+            "trial": answer.trial, "kind": "main" if trial["kind"] == "main" else "catch",
+            "stimulus": trial["stimulus"], "clip": trial["clip"], "method_side": trial["method_side"],
+            "baseline": trial["baseline"], "question": answer.question, "response": answer.response,
+            "rt_ms": answer.rt_ms, "plays": answer.plays,
+            "completed": str(Status(part.status) >= Status.COMPLETED).lower(),
+            "answered_at": _iso(answer.answered_at),
+        })
+    return rows
+
+
+def write_rows(session: Session, fh: IO[str], study: str | None = None) -> int:
+    """Write the CSV (header + rows) to an open text file; returns the number of rows."""
+    rows = export_rows(session, study)
+    writer = csv.DictWriter(fh, fieldnames=COLUMNS, lineterminator="\n")
+    writer.writeheader()
+    writer.writerows(rows)
+    return len(rows)
+
+
+def export_responses(db_url: str, out: str | Path, study: str | None = None) -> int:
+    """Export the database at ``db_url`` to ``out`` atomically; returns the number of answers."""
+    out = Path(out)
+    engine = make_engine(db_url)
+    try:
+        with Session(engine) as session:
+            fd, tmp = tempfile.mkstemp(dir=out.parent, prefix=f".{out.name}.", suffix=".tmp")
+            try:
+                with os.fdopen(fd, "w", newline="", encoding="utf-8") as fh:
+                    n = write_rows(session, fh, study)
+                os.replace(tmp, out)
+            except BaseException:
+                Path(tmp).unlink(missing_ok=True)
+                raise
+    finally:
+        engine.dispose()
+    return n
+
+
+def default_db_url(package_dir: str | Path) -> str:
+    """The database ``b2f study serve DIR`` uses without ``--db``."""
+    path = Path(package_dir).resolve() / "instance" / "study.sqlite3"
+    if not path.is_file():
+        raise FileNotFoundError(f"{path}: no study database (pass --db URL?)")
+    return f"sqlite:///{path}"
+
+
+def main(argv: Sequence[str] | None = None) -> int:
+    parser = argparse.ArgumentParser(prog="b2f study export", description=__doc__.splitlines()[0])
+    parser.add_argument("package", nargs="?", help="study package folder (its instance/study.sqlite3)")
+    parser.add_argument("--db", help="database URL (sqlite:///..., postgresql+psycopg2://...)")
+    parser.add_argument("--study", help="only this study id (default: every study in the database)")
+    parser.add_argument("--out", required=True, help="output responses.csv")
+    args = parser.parse_args(argv)
+    if not args.db and not args.package:
+        parser.error("give a package folder or --db URL")
+    url = args.db or default_db_url(args.package)
+    n = export_responses(url, args.out, study=args.study)
+    print(f"wrote {n} answers to {args.out}")
+    return 0

@@ -1,0 +1,95 @@
+"""Instructed-response catch videos: a visible instruction burned into every frame.
+
+The instruction (e.g. "Attention check: for this video, please answer “Strongly A” to every
+question.") is drawn as a banner across the bottom of the composed side-by-side frame, on the
+rendered video and its poster, and the video is re-encoded with the same settings (H.264, yuv420p,
+``+faststart``, the study's frame rate), so it plays in every browser like the other stimuli.
+"""
+
+from __future__ import annotations
+
+import os
+import tempfile
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+BANNER_FRACTION = 0.16  # of the frame height
+
+
+def _font(size: int):
+    from PIL import ImageFont
+
+    return ImageFont.load_default(size=size)
+
+
+def _wrap(text: str, font, width: int, draw) -> list[str]:
+    lines: list[str] = []
+    for word in text.split():
+        trial = f"{lines[-1]} {word}" if lines else word
+        if lines and draw.textlength(trial, font=font) <= width:
+            lines[-1] = trial
+        else:
+            lines.append(word)
+    return lines
+
+
+def draw_banner(frame: np.ndarray, text: str) -> np.ndarray:
+    """Return ``frame (H, W, 3) uint8`` with ``text`` in a dark banner along the bottom."""
+    from PIL import Image, ImageDraw
+
+    h, w = frame.shape[:2]
+    img = Image.fromarray(np.ascontiguousarray(frame[..., :3]))
+    draw = ImageDraw.Draw(img)
+    band = max(24, int(round(h * BANNER_FRACTION)))
+    size = max(10, band // 3)
+    font = _font(size)
+    lines = _wrap(text, font, w - 2 * size, draw)
+    while len(lines) * (size + 4) > band - 4 and size > 8:
+        size -= 1
+        font = _font(size)
+        lines = _wrap(text, font, w - 2 * size, draw)
+    draw.rectangle((0, h - band, w, h), fill=(20, 20, 28))
+    y = h - band + (band - len(lines) * (size + 4)) // 2
+    for line in lines:
+        tw = draw.textlength(line, font=font)
+        draw.text(((w - tw) / 2, y), line, fill=(255, 230, 90), font=font)
+        y += size + 4
+    return np.asarray(img)
+
+
+def burn_in_instruction(video: Path, poster: Path | None, text: str, config: Any) -> None:
+    """Rewrite ``video`` (and ``poster``) in place with the instruction banner on every frame.
+
+    ``config`` is the ``RenderConfig`` used (frame rate, crf, preset, ffmpeg binary).
+    """
+    import imageio_ffmpeg
+
+    video = Path(video)
+    reader = imageio_ffmpeg.read_frames(str(video))
+    meta = next(reader)
+    w, h = meta["size"]
+    fd, tmp = tempfile.mkstemp(prefix=f".{video.stem}.", suffix=".mp4", dir=video.parent)
+    os.close(fd)
+    try:
+        writer = imageio_ffmpeg.write_frames(
+            tmp, (w, h), fps=config.fps, codec="libx264", pix_fmt_out="yuv420p", macro_block_size=2, quality=None,
+            output_params=["-crf", str(config.crf), "-preset", str(config.preset), "-movflags", "+faststart"],
+            ffmpeg_log_level="error",
+        )
+        writer.send(None)
+        for raw in reader:
+            frame = np.frombuffer(raw, dtype=np.uint8).reshape(h, w, 3)
+            writer.send(np.ascontiguousarray(draw_banner(frame, text)))
+        writer.close()
+        os.replace(tmp, video)
+    except BaseException:
+        Path(tmp).unlink(missing_ok=True)
+        raise
+    if poster is not None and Path(poster).is_file():
+        from PIL import Image
+
+        with Image.open(poster) as img:
+            arr = np.asarray(img.convert("RGB"))
+        Image.fromarray(draw_banner(arr, text)).save(poster, format="PNG")

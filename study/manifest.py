@@ -1,0 +1,608 @@
+"""The study package manifest (``DIR/manifest.json``, format 1): dataclasses, loading, writing.
+
+This is the contract between the stimulus builder (which writes it) and the HIT server and the
+package check (which read it). ``docs/manifest.md`` is the reference of every field.
+
+Loading validates the structure and the cross-references (every stimulus of a pair in both side
+orders, experiments that exist, files inside the package) and raises ``ValueError`` naming the file
+and the field. Writing is atomic (temporary file + ``os.replace``).
+
+Only the standard library is imported here, so the web server can use it without torch or pyrender.
+"""
+
+from __future__ import annotations
+
+import json
+import os
+import tempfile
+from collections.abc import Iterable, Mapping
+from dataclasses import asdict, dataclass, field
+from pathlib import Path, PurePosixPath
+from typing import Any
+
+FORMAT_VERSION = 1
+MANIFEST_NAME = "manifest.json"
+
+#: response values of the five-point scale, in order (fixed: the response schema uses them)
+SCALE_VALUES: tuple[str, ...] = (
+    "strongly_a",
+    "slightly_a",
+    "no_difference",
+    "slightly_b",
+    "strongly_b",
+)
+#: stimulus kinds: main trial, step-motion catch, instructed-response catch
+KINDS: tuple[str, ...] = ("main", "catch", "instructed")
+SIDES: tuple[str, ...] = ("A", "B")
+
+
+@dataclass(frozen=True)
+class Question:
+    """One question asked after every video; ``id`` is the ``question`` column of responses."""
+
+    id: str
+    text: str
+
+
+@dataclass(frozen=True)
+class ScaleOption:
+    """One button of the five-point scale: ``value`` (fixed, see ``SCALE_VALUES``) and its label."""
+
+    value: str
+    label: str
+
+
+@dataclass(frozen=True)
+class Presentation:
+    """Per-participant presentation rules; the server draws each plan from ``seed``.
+
+    ``catch_positions`` lists 1-based trial positions of the catch trials, or is ``None`` for
+    random positions. ``instructed_trials`` instructed-response catches are shown in addition to
+    ``catch_trials`` step catches (0 unless the study has instructed stimuli).
+    """
+
+    main_trials: int = 8
+    catch_trials: int = 2
+    seed: int = 1234
+    randomize_order: bool = True
+    randomize_sides: bool = True
+    catch_positions: list[int] | None = None
+    instructed_trials: int = 0
+
+    @property
+    def total_trials(self) -> int:
+        return self.main_trials + self.catch_trials + self.instructed_trials
+
+
+@dataclass(frozen=True)
+class StudyInfo:
+    """The study's identity, questions, scale, presentation rules and platform settings.
+
+    ``exclude_studies`` lists ids of other studies whose participants may not take this one.
+    ``platforms`` is ``{"prolific": {...}, "mturk": {...}}`` with only the configured platforms;
+    see ``docs/study_toml.md`` for their keys.
+    """
+
+    id: str
+    title: str
+    questions: list[Question]
+    scale: list[ScaleOption]
+    presentation: Presentation
+    platforms: dict[str, dict[str, Any]] = field(default_factory=dict)
+    description: str = ""
+    exclude_studies: list[str] = field(default_factory=list)
+
+
+@dataclass(frozen=True)
+class Experiment:
+    """One between-participants experiment: the method condition against one baseline condition.
+
+    ``derangement`` maps each clip to the clip whose face it borrows (``misaligned`` baselines),
+    else ``None``.
+    """
+
+    name: str
+    preset: str | None
+    method: str
+    baseline: str
+    clips: list[str]
+    derangement: dict[str, str] | None = None
+
+
+@dataclass(frozen=True)
+class Stimulus:
+    """One side-by-side video. Every ``pair`` exists twice: ``method_side`` ``A`` and ``B``.
+
+    ``experiment`` is ``None`` for catch stimuli shared by all experiments. ``expected`` (only for
+    kind ``instructed``) maps question id to the response the burned-in instruction asks for;
+    ``instruction`` is that visible text.
+    """
+
+    id: str
+    pair: str
+    experiment: str | None
+    kind: str
+    clip: str
+    side_a: str
+    side_b: str
+    method_side: str
+    baseline: str
+    file: str
+    poster: str | None
+    duration_s: float
+    frames: int
+    fps: int
+    width: int
+    height: int
+    bytes: int
+    sha256: str
+    expected: dict[str, str] | None = None
+    instruction: str | None = None
+
+
+@dataclass(frozen=True)
+class Practice:
+    """The practice trial shown once after the instructions (never analysed)."""
+
+    id: str
+    file: str
+    poster: str | None
+    duration_s: float
+    frames: int
+    width: int
+    height: int
+    sha256: str
+    fps: int = 30
+    bytes: int = 0
+
+
+@dataclass(frozen=True)
+class Manifest:
+    """The whole manifest. ``contact_sheet`` and ``built_at`` are optional format-1 extensions."""
+
+    study: StudyInfo
+    experiments: list[Experiment]
+    stimuli: list[Stimulus]
+    practice: Practice | None
+    seeds: dict[str, int]
+    versions: dict[str, str]
+    study_file: str
+    format: int = FORMAT_VERSION
+    contact_sheet: str | None = None
+    built_at: str | None = None
+
+    # --- lookups used by the server and the check ---------------------------------------------
+    def experiment(self, name: str) -> Experiment:
+        """The experiment called ``name`` (``KeyError`` if there is none)."""
+        for exp in self.experiments:
+            if exp.name == name:
+                return exp
+        raise KeyError(name)
+
+    def stimulus(self, stimulus_id: str) -> Stimulus:
+        """The stimulus with id ``stimulus_id`` (``KeyError`` if there is none)."""
+        for stim in self.stimuli:
+            if stim.id == stimulus_id:
+                return stim
+        raise KeyError(stimulus_id)
+
+    def stimuli_for(self, experiment: str, kind: str = "main") -> list[Stimulus]:
+        """Stimuli of ``kind`` a participant of ``experiment`` can see (shared catches included)."""
+        return [
+            s
+            for s in self.stimuli
+            if s.kind == kind and (s.experiment == experiment or s.experiment is None)
+        ]
+
+    def pairs(self, experiment: str, kind: str = "main") -> dict[str, dict[str, Stimulus]]:
+        """``{pair: {"A": stimulus with method on A, "B": ...}}`` for one experiment and kind."""
+        out: dict[str, dict[str, Stimulus]] = {}
+        for stim in self.stimuli_for(experiment, kind):
+            out.setdefault(stim.pair, {})[stim.method_side] = stim
+        return out
+
+    def to_dict(self) -> dict[str, Any]:
+        """The JSON-ready dictionary (key order as in ``docs/manifest.md``)."""
+        d = asdict(self)
+        out: dict[str, Any] = {"format": d.pop("format")}
+        out.update(d)
+        for key in ("contact_sheet", "built_at"):
+            if out[key] is None:
+                del out[key]
+        for stim in out["stimuli"]:
+            for key in ("expected", "instruction"):
+                if stim[key] is None:
+                    del stim[key]
+        return out
+
+
+# --- writing -----------------------------------------------------------------------------------
+def write_json_atomic(data: Any, path: str | Path) -> Path:
+    """Write ``data`` as indented UTF-8 JSON to ``path`` atomically (temp file + ``os.replace``)."""
+    path = Path(path)
+    path.parent.mkdir(parents=True, exist_ok=True)
+    fd, tmp = tempfile.mkstemp(prefix=f".{path.name}.", suffix=".tmp", dir=path.parent)
+    try:
+        with os.fdopen(fd, "w", encoding="utf-8") as fh:
+            json.dump(data, fh, indent=2, ensure_ascii=False)
+            fh.write("\n")
+            fh.flush()
+            os.fsync(fh.fileno())
+        os.replace(tmp, path)
+    except BaseException:
+        Path(tmp).unlink(missing_ok=True)
+        raise
+    return path
+
+
+def write_manifest(manifest: Manifest, package_dir: str | Path) -> Path:
+    """Validate ``manifest`` and write ``package_dir/manifest.json`` atomically; return its path."""
+    path = Path(package_dir) / MANIFEST_NAME
+    data = manifest.to_dict()
+    manifest_from_dict(data, source=str(path))  # never write what we could not load back
+    return write_json_atomic(data, path)
+
+
+# --- loading and validation --------------------------------------------------------------------
+def load_manifest(package_dir: str | Path) -> Manifest:
+    """Read and validate ``package_dir/manifest.json`` (or a path to the JSON file itself).
+
+    Raises
+    ------
+    FileNotFoundError
+        if the package folder or its manifest is missing.
+    ValueError
+        naming the file and the field, for invalid JSON or a field of the wrong type or value.
+    """
+    path = Path(package_dir)
+    if path.is_dir():
+        path = path / MANIFEST_NAME
+    if not path.is_file():
+        raise FileNotFoundError(f"{path}: no study manifest here (build one with 'b2f study build')")
+    try:
+        data = json.loads(path.read_text(encoding="utf-8"))
+    except (json.JSONDecodeError, UnicodeDecodeError) as exc:
+        raise ValueError(f"{path}: not valid JSON ({exc})") from None
+    return manifest_from_dict(data, source=str(path))
+
+
+class _Reader:
+    """Typed access to a JSON object with errors naming ``source`` and the field path."""
+
+    def __init__(self, source: str):
+        self.source = source
+
+    def fail(self, where: str, problem: str) -> ValueError:
+        return ValueError(f"{self.source}: {where}: {problem}")
+
+    def obj(self, value: Any, where: str) -> Mapping[str, Any]:
+        if not isinstance(value, Mapping):
+            raise self.fail(where, f"expected an object, got {type(value).__name__}")
+        return value
+
+    def get(self, d: Mapping[str, Any], key: str, where: str, types: type | tuple[type, ...],
+            default: Any = ..., nullable: bool = False) -> Any:
+        name = f"{where}.{key}" if where else key
+        if key not in d:
+            if default is ...:
+                raise self.fail(name, "missing")
+            return default
+        value = d[key]
+        if value is None and nullable:
+            return None
+        ok = isinstance(value, types) and not (isinstance(value, bool) and bool not in _tuple(types))
+        if not ok:
+            want = " or ".join(t.__name__ for t in _tuple(types))
+            raise self.fail(name, f"expected {want}, got {type(value).__name__} {value!r:.60}")
+        return value
+
+    def text(self, d: Mapping[str, Any], key: str, where: str, **kw: Any) -> str:
+        value = self.get(d, key, where, str, **kw)
+        if value is not None and not value.strip() and kw.get("default", ...) is ...:
+            raise self.fail(f"{where}.{key}" if where else key, "must not be empty")
+        return value
+
+    def integer(self, d: Mapping[str, Any], key: str, where: str, minimum: int | None = None,
+                **kw: Any) -> int:
+        value = self.get(d, key, where, int, **kw)
+        if value is not None and minimum is not None and value < minimum:
+            raise self.fail(f"{where}.{key}", f"must be >= {minimum}, got {value}")
+        return value
+
+    def number(self, d: Mapping[str, Any], key: str, where: str, **kw: Any) -> float:
+        value = self.get(d, key, where, (int, float), **kw)
+        if value is not None and not value >= 0:
+            raise self.fail(f"{where}.{key}", f"must be a number >= 0, got {value!r}")
+        return None if value is None else float(value)
+
+    def rel_path(self, d: Mapping[str, Any], key: str, where: str, nullable: bool = False) -> str:
+        value = self.get(d, key, where, str, nullable=nullable)
+        if value is None:
+            return None
+        p = PurePosixPath(value)
+        if not value or p.is_absolute() or ".." in p.parts or "\\" in value or value.startswith("."):
+            raise self.fail(f"{where}.{key}", f"must be a relative path inside the package, got {value!r}")
+        return value
+
+    def str_map(self, value: Any, where: str) -> dict[str, str]:
+        m = self.obj(value, where)
+        for k, v in m.items():
+            if not isinstance(v, str):
+                raise self.fail(f"{where}.{k}", f"expected str, got {type(v).__name__}")
+        return dict(m)
+
+
+def _tuple(types: type | tuple[type, ...]) -> tuple[type, ...]:
+    return types if isinstance(types, tuple) else (types,)
+
+
+def _is_sha256(value: str) -> bool:
+    return len(value) == 64 and all(c in "0123456789abcdef" for c in value)
+
+
+def manifest_from_dict(data: Any, source: str = MANIFEST_NAME) -> Manifest:
+    """Build a validated ``Manifest`` from its JSON dictionary (errors name ``source``)."""
+    r = _Reader(source)
+    top = r.obj(data, "manifest")
+    fmt = r.get(top, "format", "", int)
+    if fmt != FORMAT_VERSION:
+        raise r.fail("format", f"unsupported manifest format {fmt} (this toolkit reads {FORMAT_VERSION})")
+
+    study = _study(r, r.obj(r.get(top, "study", "", dict), "study"))
+    experiments = _experiments(r, r.get(top, "experiments", "", list))
+    stimuli = _stimuli(r, r.get(top, "stimuli", "", list), experiments, study)
+    practice_raw = r.get(top, "practice", "", dict, default=None, nullable=True)
+    practice = None if practice_raw is None else _practice(r, practice_raw)
+
+    seeds = r.obj(r.get(top, "seeds", "", dict), "seeds")
+    for k, v in seeds.items():
+        if not isinstance(v, int) or isinstance(v, bool):
+            raise r.fail(f"seeds.{k}", f"expected int, got {type(v).__name__}")
+    versions = r.str_map(r.get(top, "versions", "", dict), "versions")
+    study_file = r.get(top, "study_file", "", str)
+    contact_sheet = r.rel_path(top, "contact_sheet", "", nullable=True) if "contact_sheet" in top else None
+    built_at = r.get(top, "built_at", "", str, default=None, nullable=True)
+
+    _check_presentation_fits(r, study.presentation, experiments, stimuli)
+    return Manifest(
+        study=study,
+        experiments=experiments,
+        stimuli=stimuli,
+        practice=practice,
+        seeds=dict(seeds),
+        versions=versions,
+        study_file=study_file,
+        format=fmt,
+        contact_sheet=contact_sheet,
+        built_at=built_at,
+    )
+
+
+def _study(r: _Reader, d: Mapping[str, Any]) -> StudyInfo:
+    questions = []
+    ids: set[str] = set()
+    raw_q = r.get(d, "questions", "study", list)
+    if not raw_q:
+        raise r.fail("study.questions", "at least one question is needed")
+    for i, q in enumerate(raw_q):
+        where = f"study.questions[{i}]"
+        q = r.obj(q, where)
+        qid = r.text(q, "id", where)
+        if qid in ids:
+            raise r.fail(f"{where}.id", f"duplicate question id {qid!r}")
+        ids.add(qid)
+        questions.append(Question(id=qid, text=r.text(q, "text", where)))
+    scale = []
+    raw_s = r.get(d, "scale", "study", list)
+    for i, s in enumerate(raw_s):
+        where = f"study.scale[{i}]"
+        s = r.obj(s, where)
+        scale.append(ScaleOption(value=r.text(s, "value", where), label=r.text(s, "label", where)))
+    if tuple(s.value for s in scale) != SCALE_VALUES:
+        raise r.fail("study.scale", f"values must be {list(SCALE_VALUES)} in this order "
+                                    "(labels are free), got {[s.value for s in scale]}")
+    p = r.obj(r.get(d, "presentation", "study", dict), "study.presentation")
+    where = "study.presentation"
+    positions = r.get(p, "catch_positions", where, list, default=None, nullable=True)
+    if positions is not None:
+        for i, v in enumerate(positions):
+            if not isinstance(v, int) or isinstance(v, bool) or v < 1:
+                raise r.fail(f"{where}.catch_positions[{i}]", f"expected a 1-based trial position, got {v!r}")
+    presentation = Presentation(
+        main_trials=r.integer(p, "main_trials", where, minimum=1),
+        catch_trials=r.integer(p, "catch_trials", where, minimum=0),
+        seed=r.integer(p, "seed", where),
+        randomize_order=r.get(p, "randomize_order", where, bool, default=True),
+        randomize_sides=r.get(p, "randomize_sides", where, bool, default=True),
+        catch_positions=None if positions is None else list(positions),
+        instructed_trials=r.integer(p, "instructed_trials", where, minimum=0, default=0),
+    )
+    if positions is not None:
+        if len(positions) != presentation.catch_trials + presentation.instructed_trials:
+            raise r.fail(f"{where}.catch_positions", f"{len(positions)} positions for "
+                         f"{presentation.catch_trials + presentation.instructed_trials} catch trials")
+        if len(set(positions)) != len(positions) or max(positions, default=0) > presentation.total_trials:
+            raise r.fail(f"{where}.catch_positions", f"positions must be distinct and <= "
+                         f"{presentation.total_trials}, got {positions}")
+    platforms_raw = r.obj(r.get(d, "platforms", "study", dict, default={}), "study.platforms")
+    platforms: dict[str, dict[str, Any]] = {}
+    for name, conf in platforms_raw.items():
+        if name not in ("prolific", "mturk"):
+            raise r.fail(f"study.platforms.{name}", "unknown platform (expected prolific or mturk)")
+        platforms[name] = dict(r.obj(conf, f"study.platforms.{name}"))
+    return StudyInfo(
+        id=r.text(d, "id", "study"),
+        title=r.text(d, "title", "study"),
+        questions=questions,
+        scale=scale,
+        presentation=presentation,
+        platforms=platforms,
+        description=r.get(d, "description", "study", str, default=""),
+        exclude_studies=_str_list(r, d, "exclude_studies", "study"),
+    )
+
+
+def _str_list(r: _Reader, d: Mapping[str, Any], key: str, where: str) -> list[str]:
+    value = r.get(d, key, where, list, default=[])
+    if not all(isinstance(v, str) and v for v in value):
+        raise r.fail(f"{where}.{key}", "expected a list of non-empty strings")
+    return list(value)
+
+
+def _experiments(r: _Reader, raw: list[Any]) -> list[Experiment]:
+    if not raw:
+        raise r.fail("experiments", "at least one experiment is needed")
+    out = []
+    names: set[str] = set()
+    for i, e in enumerate(raw):
+        where = f"experiments[{i}]"
+        e = r.obj(e, where)
+        name = r.text(e, "name", where)
+        if name in names:
+            raise r.fail(f"{where}.name", f"duplicate experiment name {name!r}")
+        names.add(name)
+        clips = r.get(e, "clips", where, list)
+        if not clips or not all(isinstance(c, str) and c for c in clips):
+            raise r.fail(f"{where}.clips", "expected a non-empty list of clip ids")
+        if len(set(clips)) != len(clips):
+            raise r.fail(f"{where}.clips", "duplicate clip ids")
+        der_raw = r.get(e, "derangement", where, dict, default=None, nullable=True)
+        der = None
+        if der_raw is not None:
+            der = r.str_map(der_raw, f"{where}.derangement")
+            problem = derangement_problem(der, clips)
+            if problem:
+                raise r.fail(f"{where}.derangement", problem)
+        out.append(Experiment(
+            name=name,
+            preset=r.get(e, "preset", where, str, default=None, nullable=True),
+            method=r.text(e, "method", where),
+            baseline=r.text(e, "baseline", where),
+            clips=list(clips),
+            derangement=der,
+        ))
+    return out
+
+
+def derangement_problem(derangement: Mapping[str, str], clips: Iterable[str]) -> str | None:
+    """Why ``derangement`` is not a fixed-point-free permutation of ``clips`` (``None`` if it is)."""
+    clips = list(clips)
+    if set(derangement) != set(clips):
+        return f"keys {sorted(derangement)} are not the experiment's clips {sorted(clips)}"
+    if sorted(derangement.values()) != sorted(clips):
+        return "values are not a permutation of the clips"
+    fixed = [c for c, d in derangement.items() if c == d]
+    if fixed:
+        return f"clip {fixed[0]!r} is paired with itself (a derangement has no fixed point)"
+    return None
+
+
+def _stimuli(r: _Reader, raw: list[Any], experiments: list[Experiment], study: StudyInfo) -> list[Stimulus]:
+    exp_names = {e.name for e in experiments}
+    question_ids = {q.id for q in study.questions}
+    out = []
+    ids: set[str] = set()
+    for i, s in enumerate(raw):
+        where = f"stimuli[{i}]"
+        s = r.obj(s, where)
+        sid = r.text(s, "id", where)
+        if sid in ids:
+            raise r.fail(f"{where}.id", f"duplicate stimulus id {sid!r}")
+        ids.add(sid)
+        kind = r.text(s, "kind", where)
+        if kind not in KINDS:
+            raise r.fail(f"{where}.kind", f"expected one of {list(KINDS)}, got {kind!r}")
+        experiment = r.get(s, "experiment", where, str, nullable=True)
+        if experiment is not None and experiment not in exp_names:
+            raise r.fail(f"{where}.experiment", f"unknown experiment {experiment!r}")
+        if kind == "main" and experiment is None:
+            raise r.fail(f"{where}.experiment", "a main stimulus belongs to an experiment")
+        method_side = r.text(s, "method_side", where)
+        if method_side not in SIDES:
+            raise r.fail(f"{where}.method_side", f"expected 'A' or 'B', got {method_side!r}")
+        side_a, side_b = r.text(s, "side_a", where), r.text(s, "side_b", where)
+        baseline = r.text(s, "baseline", where)
+        if (side_b if method_side == "A" else side_a) != baseline:
+            raise r.fail(f"{where}.baseline", f"{baseline!r} is not the condition on the "
+                                              f"non-method side ({side_a!r} | {side_b!r}, method on {method_side})")
+        sha = r.text(s, "sha256", where)
+        if not _is_sha256(sha):
+            raise r.fail(f"{where}.sha256", f"expected 64 lowercase hex digits, got {sha!r}")
+        expected = None
+        if kind == "instructed":
+            expected = r.str_map(r.get(s, "expected", where, dict), f"{where}.expected")
+            for q, v in expected.items():
+                if q not in question_ids:
+                    raise r.fail(f"{where}.expected.{q}", "not a question of this study")
+                if v not in SCALE_VALUES:
+                    raise r.fail(f"{where}.expected.{q}", f"{v!r} is not a scale value")
+        out.append(Stimulus(
+            id=sid,
+            pair=r.text(s, "pair", where),
+            experiment=experiment,
+            kind=kind,
+            clip=r.text(s, "clip", where),
+            side_a=side_a,
+            side_b=side_b,
+            method_side=method_side,
+            baseline=baseline,
+            file=r.rel_path(s, "file", where),
+            poster=r.rel_path(s, "poster", where, nullable=True),
+            duration_s=r.number(s, "duration_s", where),
+            frames=r.integer(s, "frames", where, minimum=1),
+            fps=r.integer(s, "fps", where, minimum=1),
+            width=r.integer(s, "width", where, minimum=2),
+            height=r.integer(s, "height", where, minimum=2),
+            bytes=r.integer(s, "bytes", where, minimum=0),
+            sha256=sha,
+            expected=expected,
+            instruction=r.get(s, "instruction", where, str, default=None, nullable=True),
+        ))
+    # every pair exactly once in each side order, with the same clip, kind and conditions
+    by_pair: dict[str, list[Stimulus]] = {}
+    for stim in out:
+        by_pair.setdefault(stim.pair, []).append(stim)
+    for pair, members in by_pair.items():
+        sides = sorted(m.method_side for m in members)
+        if sides != ["A", "B"]:
+            raise r.fail(f"stimuli (pair {pair!r})", f"expected one stimulus with method_side A and "
+                                                    f"one with B, got {sides}")
+        a, b = members
+        if (a.clip, a.kind, a.experiment, a.baseline) != (b.clip, b.kind, b.experiment, b.baseline):
+            raise r.fail(f"stimuli (pair {pair!r})", "the two side orders differ in clip, kind, "
+                                                    "experiment or baseline")
+        if (a.side_a, a.side_b) != (b.side_b, b.side_a):
+            raise r.fail(f"stimuli (pair {pair!r})", "the two side orders must swap side_a and side_b")
+    return out
+
+
+def _practice(r: _Reader, d: Mapping[str, Any]) -> Practice:
+    where = "practice"
+    sha = r.text(d, "sha256", where)
+    if not _is_sha256(sha):
+        raise r.fail(f"{where}.sha256", f"expected 64 lowercase hex digits, got {sha!r}")
+    return Practice(
+        id=r.text(d, "id", where),
+        file=r.rel_path(d, "file", where),
+        poster=r.rel_path(d, "poster", where, nullable=True),
+        duration_s=r.number(d, "duration_s", where),
+        frames=r.integer(d, "frames", where, minimum=1),
+        width=r.integer(d, "width", where, minimum=2),
+        height=r.integer(d, "height", where, minimum=2),
+        sha256=sha,
+        fps=r.integer(d, "fps", where, minimum=1, default=30),
+        bytes=r.integer(d, "bytes", where, minimum=0, default=0),
+    )
+
+
+def _check_presentation_fits(r: _Reader, p: Presentation, experiments: list[Experiment],
+                             stimuli: list[Stimulus]) -> None:
+    """Each experiment must have enough distinct pairs for one participant's plan."""
+    for exp in experiments:
+        for kind, need in (("main", p.main_trials), ("catch", p.catch_trials),
+                           ("instructed", p.instructed_trials)):
+            have = len({s.pair for s in stimuli if s.kind == kind
+                        and (s.experiment == exp.name or s.experiment is None)})
+            if have < need:
+                raise r.fail("study.presentation", f"experiment {exp.name!r} has {have} {kind} "
+                                                   f"pairs but a participant sees {need}")

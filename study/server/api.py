@@ -1,0 +1,146 @@
+"""The participant JSON API (docs/participant_api.md): state, device, consent, start, events,
+answers, complete. Every POST needs the page's CSRF token in ``X-CSRF-Token``."""
+
+from __future__ import annotations
+
+import re
+from typing import Any
+
+from flask import Blueprint, current_app, jsonify, request, url_for
+
+from . import context
+from .db import get_session
+from .errors import StudyError
+from .lifecycle import Status, advance
+from .models import Participant, utcnow
+from .responses import answered, complete, next_trial, record_answer, record_event
+from .tokens import check_csrf, csrf_token
+
+bp = Blueprint("api", __name__, url_prefix="/api/s/<token>")
+_PHONE_UA = re.compile(r"Mobi|Android|iPhone|iPad|iPod", re.IGNORECASE)
+#: room needed around the video (questions are below it and may scroll)
+VIEWPORT_MARGIN_PX = (16, 64)
+
+
+def _post(token: str) -> tuple[Participant, dict[str, Any]]:
+    participant = context.participant_for(token)
+    check_csrf(participant.id, request.headers.get("X-CSRF-Token"))
+    payload = request.get_json(silent=True)
+    if payload is None:
+        payload = {}
+        if request.get_data():
+            raise StudyError("invalid_json", "The body must be JSON.", 400)
+    if not isinstance(payload, dict):
+        raise StudyError("invalid_json", "The body must be a JSON object.", 400)
+    return participant, payload
+
+
+def _page(token: str, participant: Participant) -> str:
+    from .lifecycle import NEXT_PAGE
+
+    return url_for("participant.page", token=token, name=NEXT_PAGE[Status(participant.status)])
+
+
+def _move(participant: Participant, new: Status) -> None:
+    try:
+        participant.status = int(advance(Status(participant.status), new))
+    except ValueError as exc:
+        raise StudyError("wrong_step", f"Not possible now: {exc}.", 409) from None
+
+
+@bp.get("/state")
+def state(token: str):  # noqa: ANN201 - Flask response
+    participant = context.participant_for(token)
+    pkg = context.package()
+    held = answered(get_session(), participant)
+
+    def video(stim) -> dict:  # noqa: ANN001
+        return {"video": url_for("media.media", kind="videos", name=stim.file.split("/", 1)[1]),
+                "poster": url_for("media.media", kind="posters", name=stim.poster.split("/", 1)[1])
+                if stim.poster else None,
+                "duration_s": stim.duration_s, "width": stim.width, "height": stim.height}
+
+    return jsonify({
+        "ok": True,
+        "status": Status(participant.status).name.lower(),
+        "page": _page(token, participant),
+        "csrf_token": csrf_token(participant.id),
+        "questions": [{"id": q.id, "text": q.text} for q in pkg.questions],
+        "scale": [{"value": s.value, "label": s.label} for s in pkg.scale],
+        "practice": video(pkg.practice),
+        "trials": [{"trial": t["position"], **video(pkg.stimuli[t["stimulus"]])} for t in participant.plan],
+        "answered": {str(k): v for k, v in held.items()},
+        "next_trial": next_trial(pkg, participant, held),
+        "min_viewport": [pkg.max_width() + VIEWPORT_MARGIN_PX[0], pkg.max_height() + VIEWPORT_MARGIN_PX[1]],
+    })
+
+
+@bp.post("/device")
+def device(token: str):  # noqa: ANN201
+    participant, payload = _post(token)
+    pkg = context.package()
+    width, height = payload.get("width"), payload.get("height")
+    if not all(isinstance(v, int) and not isinstance(v, bool) and 0 < v < 100_000 for v in (width, height)):
+        raise StudyError("invalid_field", "width and height must be positive integers.", 422)
+    ua = request.headers.get("User-Agent", "")
+    phone = bool(payload.get("mobile")) or bool(_PHONE_UA.search(ua))
+    if phone and not current_app.config["ALLOW_PHONES"]:
+        raise StudyError("phone", "This study needs a computer with a larger screen; phones and "
+                         "tablets cannot take part.", 403)
+    need_w, need_h = pkg.max_width() + VIEWPORT_MARGIN_PX[0], pkg.max_height() + VIEWPORT_MARGIN_PX[1]
+    if width < need_w or height < need_h:
+        raise StudyError("too_small", f"Your browser window is {width}x{height}; the videos need at "
+                         f"least {need_w}x{need_h}. Please enlarge the window or zoom out, then retry.", 422)
+    if Status(participant.status) == Status.ALLOCATED:
+        _move(participant, Status.CHECKED)
+        participant.device = {"width": width, "height": height, "user_agent": ua[:300],
+                              "touch": bool(payload.get("touch"))}
+        get_session().commit()
+    return jsonify({"ok": True, "next": _page(token, participant)})
+
+
+@bp.post("/consent")
+def consent(token: str):  # noqa: ANN201
+    participant, payload = _post(token)
+    agree = payload.get("agree")
+    if not isinstance(agree, bool):
+        raise StudyError("invalid_field", "agree must be true or false.", 422)
+    status = Status(participant.status)
+    if agree and status < Status.CONSENTED:
+        _move(participant, Status.CONSENTED)
+        participant.consented_at = utcnow()
+    elif not agree and status != Status.DECLINED:
+        _move(participant, Status.DECLINED)
+    get_session().commit()
+    return jsonify({"ok": True, "next": _page(token, participant)})
+
+
+@bp.post("/start")
+def start(token: str):  # noqa: ANN201
+    participant, _payload = _post(token)
+    if Status(participant.status) < Status.STARTED:
+        _move(participant, Status.STARTED)
+        get_session().commit()
+    return jsonify({"ok": True, "next": _page(token, participant)})
+
+
+@bp.post("/events")
+def events(token: str):  # noqa: ANN201
+    participant, payload = _post(token)
+    event, created = record_event(get_session(), context.package(), participant, payload, context.view_rules())
+    return jsonify({"ok": True, "duplicate": not created, "full_view": event.full_view})
+
+
+@bp.post("/answers")
+def answers(token: str):  # noqa: ANN201
+    participant, payload = _post(token)
+    answer, created = record_answer(get_session(), context.package(), participant, payload)
+    return jsonify({"ok": True, "duplicate": not created, "trial": answer.trial,
+                    "question": answer.question, "plays": answer.plays}), (201 if created else 200)
+
+
+@bp.post("/complete")
+def finish(token: str):  # noqa: ANN201
+    participant, _payload = _post(token)
+    complete(get_session(), context.package(), participant)
+    return jsonify({"ok": True, "next": _page(token, participant)})

@@ -1,0 +1,110 @@
+"""The Flask app factory of the HIT server.
+
+Configuration, lowest to highest precedence: the defaults below, ``instance/config.py``, environment
+variables ``B2F_STUDY_PACKAGE``, ``B2F_STUDY_DB``, ``B2F_STUDY_SECRET``, ``B2F_ADMIN_SECRET``,
+``B2F_STRICT_VIEW_TIMING``, and ``test_config``. Without a configured secret one is created once in
+the instance folder (so several gunicorn workers share it).
+"""
+
+from __future__ import annotations
+
+import logging
+import os
+import secrets
+from pathlib import Path
+from typing import Any
+
+from flask import Flask, jsonify, render_template, request
+
+from . import db
+from .errors import StudyError
+from .package import load_package
+
+log = logging.getLogger(__name__)
+
+DEFAULTS: dict[str, Any] = {
+    "PACKAGE_DIR": None,
+    "DATABASE_URL": None,  # default: sqlite in the instance folder
+    "SECRET_KEY": None,
+    "ADMIN_SECRET": None,  # admin pages are disabled without one
+    "START_TIMEOUT_S": 3600,  # an unfinished participant stops filling a slot after this
+    "STRICT_VIEW_TIMING": False,  # True: also time play->ended on the server clock
+    "ALLOW_PHONES": False,
+    "ALLOW_LOCAL": True,
+    "TURK_SUBMIT_HOSTS": ["https://www.mturk.com", "https://workersandbox.mturk.com"],
+    "PROLIFIC_COMPLETION_URL": "https://app.prolific.com/submissions/complete?cc={code}",
+    "VIDEO_MAX_AGE_S": 7 * 24 * 3600,
+    "CREATE_TABLES": True,
+}
+ENV = {
+    "B2F_STUDY_PACKAGE": "PACKAGE_DIR",
+    "B2F_STUDY_DB": "DATABASE_URL",
+    "B2F_STUDY_SECRET": "SECRET_KEY",
+    "B2F_ADMIN_SECRET": "ADMIN_SECRET",
+}
+
+
+def _instance_secret(instance: Path) -> str:
+    path = instance / "secret_key"
+    try:
+        fd = os.open(path, os.O_WRONLY | os.O_CREAT | os.O_EXCL, 0o600)
+    except FileExistsError:
+        return path.read_text().strip()
+    with os.fdopen(fd, "w") as fh:
+        fh.write(secrets.token_hex(32))
+    return path.read_text().strip()
+
+
+def create_app(test_config: dict[str, Any] | None = None) -> Flask:
+    """Build the app for one study package.
+
+    Parameters
+    ----------
+    test_config : settings that override everything else (tests, ``b2f study serve``).
+    """
+    cfg = dict(test_config or {})
+    package_dir = cfg.get("PACKAGE_DIR") or os.environ.get("B2F_STUDY_PACKAGE")
+    if not package_dir:
+        raise ValueError("no study package: set PACKAGE_DIR or B2F_STUDY_PACKAGE")
+    instance = Path(cfg.get("INSTANCE_PATH") or os.environ.get("B2F_STUDY_INSTANCE")
+                    or Path(package_dir).resolve() / "instance")
+    app = Flask(__name__, instance_path=str(instance.resolve()), instance_relative_config=True)
+    app.config.from_mapping(DEFAULTS)
+    app.config.from_pyfile("config.py", silent=True)
+    for env, key in ENV.items():
+        if os.environ.get(env):
+            app.config[key] = os.environ[env]
+    if os.environ.get("B2F_STRICT_VIEW_TIMING"):
+        app.config["STRICT_VIEW_TIMING"] = os.environ["B2F_STRICT_VIEW_TIMING"] not in ("0", "false", "no")
+    app.config.update(cfg)
+    app.config["PACKAGE_DIR"] = package_dir
+    Path(app.instance_path).mkdir(parents=True, exist_ok=True)
+    if not app.config["SECRET_KEY"]:
+        app.config["SECRET_KEY"] = _instance_secret(Path(app.instance_path))
+    if not app.config["DATABASE_URL"]:
+        app.config["DATABASE_URL"] = f"sqlite:///{Path(app.instance_path) / 'study.sqlite3'}"
+    app.extensions["b2f_package"] = load_package(package_dir)
+    db.init_app(app)
+
+    from . import admin, api, media, participant
+
+    app.register_blueprint(participant.bp)
+    app.register_blueprint(api.bp)
+    app.register_blueprint(media.bp)
+    app.register_blueprint(admin.bp)
+
+    @app.errorhandler(StudyError)
+    def _study_error(exc: StudyError):  # noqa: ANN202 - Flask response
+        if request.path.startswith("/api/"):
+            return jsonify(exc.to_json()), exc.status
+        return render_template("error.html", error=exc), exc.status
+
+    @app.after_request
+    def _headers(resp):  # noqa: ANN001, ANN202 - Flask response
+        resp.headers.setdefault("X-Content-Type-Options", "nosniff")
+        resp.headers.setdefault("Referrer-Policy", "no-referrer")
+        if not request.path.startswith("/media/"):
+            resp.headers.setdefault("Cache-Control", "no-store")
+        return resp
+
+    return app

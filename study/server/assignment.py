@@ -1,0 +1,41 @@
+"""Least-filled experiment assignment (psiTurk's ``get_random_condition`` with a timeout).
+
+The pure functions decide; :func:`assign_experiment` runs them inside a database transaction that
+first takes the study's lock row (an UPDATE of one ``study_lock`` row: a row lock on PostgreSQL, the
+write lock on SQLite), so concurrent starts are serialized and a burst stays balanced.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Iterable, Mapping, Sequence
+from datetime import datetime, timedelta
+
+from .lifecycle import Status
+
+
+def counts_toward_fill(status: Status, started_at: datetime, now: datetime,
+                       timeout: timedelta) -> bool:
+    """A participant fills a slot when finished, or when in progress and started within ``timeout``."""
+    status = Status(status)
+    if status >= Status.COMPLETED:
+        return True
+    if status < Status.ALLOCATED:
+        return False
+    return now - started_at <= timeout
+
+
+def fill_counts(experiments: Sequence[str], rows: Iterable[tuple[str, Status, datetime]],
+                now: datetime, timeout: timedelta) -> dict[str, int]:
+    """Count the participants filling each experiment from ``(experiment, status, started_at)`` rows."""
+    counts = {name: 0 for name in experiments}
+    for name, status, started_at in rows:
+        if name in counts and counts_toward_fill(status, started_at, now, timeout):
+            counts[name] += 1
+    return counts
+
+
+def least_filled(experiments: Sequence[str], counts: Mapping[str, int]) -> str:
+    """The experiment with the fewest participants; ties go to the first in manifest order."""
+    if not experiments:
+        raise ValueError("no experiments to assign")
+    return min(experiments, key=lambda name: (counts.get(name, 0), experiments.index(name)))

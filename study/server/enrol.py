@@ -1,0 +1,156 @@
+"""Entry of a participant: parse the platform's ids, refuse what must be refused, allocate.
+
+Refused with a clear message (and nothing written): malformed ids, unfilled Prolific placeholders,
+an assignment/session id that arrives with another worker id (ids changed mid-session), a worker
+who already took part in this study or in one of the listed other studies.
+"""
+
+from __future__ import annotations
+
+import logging
+import re
+import secrets
+from collections.abc import Mapping, Sequence
+from dataclasses import dataclass
+from datetime import datetime, timedelta
+from urllib.parse import urlsplit
+
+from sqlalchemy import select, update
+from sqlalchemy.exc import IntegrityError
+from sqlalchemy.orm import Session
+
+from .assignment import fill_counts, least_filled
+from .errors import StudyError
+from .lifecycle import Status
+from .models import Participant, StudyLock, Worker, utcnow
+from .package import Package
+from .plan import make_plan, participant_seed
+
+log = logging.getLogger(__name__)
+PREVIEW_ASSIGNMENT = "ASSIGNMENT_ID_NOT_AVAILABLE"
+_ID = re.compile(r"^[A-Za-z0-9_.:-]{1,128}$")
+_PLACEHOLDER = re.compile(r"[{}%]")
+
+
+@dataclass(frozen=True)
+class EntryIds:
+    platform: str  # mturk | prolific | local
+    worker_id: str
+    assignment_id: str
+    hit_id: str | None = None
+    turk_submit_to: str | None = None
+
+
+def _check_id(name: str, value: str | None) -> str:
+    if value is None or value == "":
+        raise StudyError("missing_id", f"The link is missing {name}; please use the link from the platform.", 400)
+    if _PLACEHOLDER.search(value):
+        raise StudyError("placeholder_id", f"{name} is an unfilled placeholder ({value!r}); "
+                         "please open the study from the platform, not a copied link.", 400)
+    if not _ID.match(value):
+        raise StudyError("invalid_id", f"{name} is not a valid id.", 400)
+    return value
+
+
+def parse_entry(args: Mapping[str, str], allowed_submit_hosts: Sequence[str]) -> EntryIds | None:
+    """Read the entry query string; ``None`` means an MTurk preview (show the ad, write nothing).
+
+    Raises
+    ------
+    StudyError : missing, malformed or placeholder ids; a ``turkSubmitTo`` outside the allowed hosts.
+    """
+    if "assignmentId" in args or "workerId" in args or "hitId" in args:
+        assignment = args.get("assignmentId", "")
+        if assignment == PREVIEW_ASSIGNMENT:
+            return None
+        submit_to = args.get("turkSubmitTo", "")
+        parts = urlsplit(submit_to)
+        if parts.scheme not in ("http", "https") or not parts.netloc:
+            raise StudyError("invalid_id", "turkSubmitTo is missing or not a URL.", 400)
+        if f"{parts.scheme}://{parts.netloc}" not in allowed_submit_hosts:
+            raise StudyError("invalid_id", f"turkSubmitTo {parts.netloc!r} is not an MTurk host.", 400)
+        return EntryIds("mturk", _check_id("workerId", args.get("workerId")),
+                        _check_id("assignmentId", assignment), _check_id("hitId", args.get("hitId")),
+                        f"{parts.scheme}://{parts.netloc}")
+    if "PROLIFIC_PID" in args or "SESSION_ID" in args or "STUDY_ID" in args:
+        return EntryIds("prolific", _check_id("PROLIFIC_PID", args.get("PROLIFIC_PID")),
+                        _check_id("SESSION_ID", args.get("SESSION_ID")),
+                        _check_id("STUDY_ID", args.get("STUDY_ID")))
+    if "local" in args:
+        name = _check_id("local", args.get("local"))
+        return EntryIds("local", name, f"local-{name}")
+    raise StudyError("missing_id", "This link has no participant ids; please use the link from the "
+                     "platform or the local link you were given.", 400)
+
+
+def _refusal_for_existing(session: Session, package: Package, ids: EntryIds) -> Participant | None:
+    """The participant to resume for ``ids``, ``None`` for a new one; raise for a refusal."""
+    existing = session.scalar(select(Participant).where(
+        Participant.platform == ids.platform, Participant.assignment_id == ids.assignment_id))
+    if existing is not None:
+        if existing.worker.worker_id != ids.worker_id or existing.study != package.study_id:
+            raise StudyError("ids_changed", "These ids do not match the ones this session started "
+                             "with; ids cannot change mid-session.", 409)
+        return existing
+    worker = session.scalar(select(Worker).where(
+        Worker.platform == ids.platform, Worker.worker_id == ids.worker_id))
+    if worker is None:
+        return None
+    studies = session.scalars(select(Participant.study).where(Participant.worker_pk == worker.id)).all()
+    if package.study_id in studies:
+        raise StudyError("already_participated", "You have already taken part in this study; each "
+                         "person can take part only once. Please return this task.", 403)
+    listed = sorted(set(studies) & set(package.exclude_studies))
+    if listed:
+        raise StudyError("excluded_study", "You took part in a related study, so you cannot take "
+                         "part in this one. Please return this task.", 403)
+    return None
+
+
+def enrol(session: Session, package: Package, ids: EntryIds, *, timeout: timedelta,
+          now: datetime | None = None) -> tuple[Participant, bool]:
+    """Find the participant of ``ids`` or allocate a new one; returns ``(participant, created)``.
+
+    The allocation is one transaction that starts by updating the study's lock row, so concurrent
+    entries are serialized and the least-filled choice sees every earlier allocation.
+    """
+    for _attempt in range(5):
+        now = now or utcnow()
+        try:
+            if session.execute(update(StudyLock).where(StudyLock.study == package.study_id)
+                               .values(assignments=StudyLock.assignments + 1)).rowcount == 0:
+                session.add(StudyLock(study=package.study_id, assignments=1))
+                session.flush()
+            found = _refusal_for_existing(session, package, ids)
+            if found is not None:
+                session.rollback()
+                return found, False
+            worker = session.scalar(select(Worker).where(
+                Worker.platform == ids.platform, Worker.worker_id == ids.worker_id))
+            if worker is None:
+                worker = Worker(platform=ids.platform, worker_id=ids.worker_id)
+                session.add(worker)
+                session.flush()
+            names = [e.name for e in package.experiments]
+            rows = session.execute(select(Participant.experiment, Participant.status, Participant.started_at)
+                                   .where(Participant.study == package.study_id)).all()
+            rows = [(e, Status(s), t if t.tzinfo else t.replace(tzinfo=now.tzinfo)) for e, s, t in rows]
+            experiment = least_filled(names, fill_counts(names, rows, now, timeout))
+            pid = secrets.token_hex(16)
+            seed = participant_seed(package.presentation.seed, pid)
+            plan = [t.to_dict() for t in make_plan(package, experiment, seed)]
+            participant = Participant(
+                id=pid, study=package.study_id, experiment=experiment, platform=ids.platform,
+                worker_pk=worker.id, assignment_id=ids.assignment_id, hit_id=ids.hit_id,
+                turk_submit_to=ids.turk_submit_to, status=int(Status.ALLOCATED), seed=seed,
+                plan=plan, started_at=now, completion_code=secrets.token_hex(4).upper())
+            session.add(participant)
+            session.commit()
+            log.info("allocated participant %s to %s", pid, experiment)
+            return participant, True
+        except IntegrityError:
+            session.rollback()  # a concurrent entry with the same ids won: look again
+        except StudyError:
+            session.rollback()
+            raise
+    raise StudyError("busy", "The server is busy; please reload the page.", 503)

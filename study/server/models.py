@@ -1,0 +1,118 @@
+"""Database tables of the HIT server (SQLAlchemy 2 declarative).
+
+Integrity lives in the database, not only in code:
+
+* ``workers``: raw platform worker ids, in their own table, unique per (platform, worker id);
+  exports carry only salted hashes of them.
+* ``participants``: one per (study, worker) -- a worker can never take part twice in a study,
+  whatever experiment -- and one per (platform, assignment/session id).
+* ``answers``: unique per (participant, trial, question), and per idempotency key.
+"""
+
+from __future__ import annotations
+
+from datetime import datetime, timezone
+
+from sqlalchemy import (
+    JSON,
+    Boolean,
+    DateTime,
+    ForeignKey,
+    Integer,
+    String,
+    Text,
+    UniqueConstraint,
+)
+from sqlalchemy.orm import DeclarativeBase, Mapped, mapped_column, relationship
+
+
+def utcnow() -> datetime:
+    return datetime.now(timezone.utc)
+
+
+class Base(DeclarativeBase):
+    pass
+
+
+class Setting(Base):
+    """Key/value settings kept with the data (e.g. the salt of the worker hashes)."""
+
+    __tablename__ = "settings"
+    key: Mapped[str] = mapped_column(String(64), primary_key=True)
+    value: Mapped[str] = mapped_column(Text)
+
+
+class StudyLock(Base):
+    """One row per study, updated at the start of every assignment transaction to serialize them."""
+
+    __tablename__ = "study_lock"
+    study: Mapped[str] = mapped_column(String(128), primary_key=True)
+    assignments: Mapped[int] = mapped_column(Integer, default=0)
+
+
+class Worker(Base):
+    __tablename__ = "workers"
+    __table_args__ = (UniqueConstraint("platform", "worker_id", name="uq_worker_platform_id"),)
+    id: Mapped[int] = mapped_column(Integer, primary_key=True, autoincrement=True)
+    platform: Mapped[str] = mapped_column(String(16))
+    worker_id: Mapped[str] = mapped_column(String(128))
+    created_at: Mapped[datetime] = mapped_column(DateTime(timezone=True), default=utcnow)
+
+
+class Participant(Base):
+    __tablename__ = "participants"
+    __table_args__ = (
+        UniqueConstraint("study", "worker_pk", name="uq_participant_study_worker"),
+        UniqueConstraint("platform", "assignment_id", name="uq_participant_assignment"),
+    )
+    id: Mapped[str] = mapped_column(String(32), primary_key=True)  # opaque, random
+    study: Mapped[str] = mapped_column(String(128), index=True)
+    experiment: Mapped[str] = mapped_column(String(128))
+    platform: Mapped[str] = mapped_column(String(16))
+    worker_pk: Mapped[int] = mapped_column(ForeignKey("workers.id"))
+    assignment_id: Mapped[str] = mapped_column(String(128))  # MTurk assignmentId / Prolific SESSION_ID
+    hit_id: Mapped[str | None] = mapped_column(String(128), nullable=True)  # or Prolific STUDY_ID
+    turk_submit_to: Mapped[str | None] = mapped_column(String(256), nullable=True)
+    status: Mapped[int] = mapped_column(Integer, default=1)
+    seed: Mapped[int] = mapped_column(Integer)
+    plan: Mapped[list] = mapped_column(JSON)
+    device: Mapped[dict | None] = mapped_column(JSON, nullable=True)
+    catch_failed: Mapped[bool | None] = mapped_column(Boolean, nullable=True)
+    completion_code: Mapped[str | None] = mapped_column(String(64), nullable=True)
+    flagged: Mapped[str | None] = mapped_column(Text, nullable=True)
+    started_at: Mapped[datetime] = mapped_column(DateTime(timezone=True), default=utcnow)
+    consented_at: Mapped[datetime | None] = mapped_column(DateTime(timezone=True), nullable=True)
+    completed_at: Mapped[datetime | None] = mapped_column(DateTime(timezone=True), nullable=True)
+    worker: Mapped[Worker] = relationship()
+
+
+class Answer(Base):
+    __tablename__ = "answers"
+    __table_args__ = (
+        UniqueConstraint("participant_id", "trial", "question", name="uq_answer_trial_question"),
+        UniqueConstraint("idempotency_key", name="uq_answer_idempotency_key"),
+    )
+    id: Mapped[int] = mapped_column(Integer, primary_key=True, autoincrement=True)
+    participant_id: Mapped[str] = mapped_column(ForeignKey("participants.id"), index=True)
+    trial: Mapped[int] = mapped_column(Integer)
+    question: Mapped[str] = mapped_column(String(64))
+    response: Mapped[str] = mapped_column(String(32))
+    rt_ms: Mapped[int] = mapped_column(Integer)
+    plays: Mapped[int] = mapped_column(Integer)
+    idempotency_key: Mapped[str] = mapped_column(String(64))
+    answered_at: Mapped[datetime] = mapped_column(DateTime(timezone=True), default=utcnow)
+
+
+class Event(Base):
+    """Viewing events: play, ended (a full viewing), stall, blur, focus, error, practice."""
+
+    __tablename__ = "events"
+    __table_args__ = (UniqueConstraint("idempotency_key", name="uq_event_idempotency_key"),)
+    id: Mapped[int] = mapped_column(Integer, primary_key=True, autoincrement=True)
+    participant_id: Mapped[str] = mapped_column(ForeignKey("participants.id"), index=True)
+    trial: Mapped[int] = mapped_column(Integer)  # 0 = practice / outside a trial
+    type: Mapped[str] = mapped_column(String(16))
+    data: Mapped[dict | None] = mapped_column(JSON, nullable=True)
+    full_view: Mapped[bool] = mapped_column(Boolean, default=False)
+    idempotency_key: Mapped[str] = mapped_column(String(64))
+    at: Mapped[datetime] = mapped_column(DateTime(timezone=True), default=utcnow)

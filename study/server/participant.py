@@ -1,0 +1,98 @@
+"""Participant pages: entry (MTurk, Prolific, local), device check, consent, instructions with a
+practice trial, trials and completion. Pages are thin shells; the JSON API does the work."""
+
+from __future__ import annotations
+
+import secrets
+
+from flask import (
+    Blueprint,
+    abort,
+    current_app,
+    redirect,
+    render_template,
+    request,
+    url_for,
+)
+
+from . import context
+from .db import get_session
+from .enrol import enrol, parse_entry
+from .errors import StudyError
+from .lifecycle import NEXT_PAGE, Status
+from .models import Participant
+from .tokens import csrf_token, participant_token, read_participant_token
+
+bp = Blueprint("participant", __name__)
+COOKIE = "b2f_session"
+PAGES = ("device", "consent", "instructions", "trials", "complete", "ended")
+
+
+def _check_cookie(ids) -> None:  # noqa: ANN001 - EntryIds
+    """Refuse an entry whose ids differ from the unfinished session this browser already holds."""
+    raw = request.cookies.get(COOKIE)
+    if not raw:
+        return
+    try:
+        pid = read_participant_token(raw)
+    except StudyError:
+        return
+    other = get_session().get(Participant, pid)
+    if other is None or other.study != context.package().study_id:
+        return
+    if not Status.ALLOCATED <= Status(other.status) <= Status.STARTED:
+        return
+    if (other.platform, other.worker.worker_id, other.assignment_id) != (ids.platform, ids.worker_id, ids.assignment_id):
+        raise StudyError("ids_changed", "This browser is in the middle of another session of this "
+                         "study; ids cannot change mid-session. Please finish or return it first.", 409)
+
+
+@bp.get("/")
+def entry():  # noqa: ANN201 - Flask response
+    ids = parse_entry(request.args, current_app.config["TURK_SUBMIT_HOSTS"])
+    if ids is None:  # MTurk preview: the ad only, nothing written
+        return render_template("ad.html", package=context.package())
+    if ids.platform == "local" and not current_app.config["ALLOW_LOCAL"]:
+        raise StudyError("local_disabled", "Local links are disabled on this server.", 403)
+    _check_cookie(ids)
+    participant, _created = enrol(get_session(), context.package(), ids, timeout=context.start_timeout())
+    token = participant_token(participant.id)
+    resp = redirect(url_for("participant.step", token=token))
+    resp.set_cookie(COOKIE, token, httponly=True, samesite="Lax", secure=request.is_secure)
+    return resp
+
+
+@bp.get("/local")
+def local_new():  # noqa: ANN201
+    if not current_app.config["ALLOW_LOCAL"]:
+        abort(404)
+    return redirect(url_for("participant.entry", local=f"lab-{secrets.token_hex(6)}"))
+
+
+@bp.get("/s/<token>/")
+def step(token: str):  # noqa: ANN201
+    participant = context.participant_for(token)
+    return redirect(url_for("participant.page", token=token, name=NEXT_PAGE[Status(participant.status)]))
+
+
+@bp.get("/s/<token>/<name>")
+def page(token: str, name: str):  # noqa: ANN201
+    if name not in PAGES:
+        abort(404)
+    participant = context.participant_for(token)
+    expected = NEXT_PAGE[Status(participant.status)]
+    if name != expected:  # no skipping ahead, no going back
+        return redirect(url_for("participant.page", token=token, name=expected))
+    pkg = context.package()
+    if name == "complete":
+        code = participant.completion_code
+        if participant.platform == "prolific":
+            prolific = pkg.platforms.get("prolific", {})
+            code = prolific.get("failed_check_code" if participant.catch_failed else "completion_code", code)
+            return redirect(current_app.config["PROLIFIC_COMPLETION_URL"].format(code=code))
+        if participant.platform == "mturk":
+            return render_template("complete_mturk.html", package=pkg, participant=participant,
+                                   action=f"{participant.turk_submit_to}/mturk/externalSubmit")
+    return render_template(f"{name}.html", package=pkg, participant=participant, token=token,
+                           csrf=csrf_token(participant.id),
+                           api=url_for("api.state", token=token).rsplit("/", 1)[0])

@@ -1,0 +1,97 @@
+"""The seeded, server-side trial plan of one participant.
+
+Given the package, the experiment and the participant's recorded seed the plan is a pure function:
+which main pairs (``presentation.main_trials`` of the experiment's main pairs), which catch pairs
+(``presentation.catch_trials`` of the catch/instructed pairs shared or owned by the experiment), the
+order, the catch positions (never the first trial) and the side the method appears on (balanced:
+half A, half B, shuffled), realised by choosing the stimulus of the pair with that ``method_side``.
+"""
+
+from __future__ import annotations
+
+import hashlib
+import random
+from dataclasses import asdict, dataclass
+
+from .package import Package, Stimulus
+
+
+@dataclass(frozen=True)
+class Trial:
+    position: int  # 1-based presentation position
+    kind: str  # main | catch | instructed
+    stimulus: str  # stimulus id (its video is the chosen side order)
+    pair: str
+    clip: str
+    method_side: str
+    baseline: str
+
+    def to_dict(self) -> dict:
+        return asdict(self)
+
+
+def participant_seed(presentation_seed: int, participant_id: str) -> int:
+    """Derive a participant's plan seed (recorded with the participant)."""
+    digest = hashlib.sha256(f"{presentation_seed}:{participant_id}".encode()).digest()
+    return int.from_bytes(digest[:4], "big") & 0x7FFFFFFF
+
+
+def _pairs(package: Package, experiment: str, kinds: tuple[str, ...],
+           shared: bool) -> dict[str, dict[str, Stimulus]]:
+    """``pair -> {method_side: stimulus}`` of the experiment (and the shared ones if ``shared``)."""
+    owners = (experiment, None) if shared else (experiment,)
+    pairs: dict[str, dict[str, Stimulus]] = {}
+    for stim in package.stimuli.values():
+        if stim.kind in kinds and stim.experiment in owners:
+            pairs.setdefault(stim.pair, {})[stim.method_side] = stim
+    return dict(sorted(pairs.items()))
+
+
+def _sides(rng: random.Random, n: int, randomize: bool) -> list[str]:
+    if not randomize:
+        return ["A"] * n
+    sides = (["A", "B"] * ((n + 1) // 2))[:n]
+    rng.shuffle(sides)
+    return sides
+
+
+def make_plan(package: Package, experiment: str, seed: int) -> list[Trial]:
+    """Draw the trial plan; the same ``(package, experiment, seed)`` always gives the same plan.
+
+    Raises
+    ------
+    ValueError : the experiment has fewer main or catch pairs than the presentation asks for.
+    """
+    package.experiment(experiment)  # raises for an unknown name
+    pres = package.presentation
+    rng = random.Random(seed)
+    mains = _pairs(package, experiment, ("main",), shared=False)
+    catches = _pairs(package, experiment, ("catch", "instructed"), shared=True)
+    if len(mains) < pres.main_trials:
+        raise ValueError(f"experiment {experiment!r} has {len(mains)} main pairs, "
+                         f"presentation asks for {pres.main_trials}")
+    if len(catches) < pres.catch_trials:
+        raise ValueError(f"experiment {experiment!r} has {len(catches)} catch pairs, "
+                         f"presentation asks for {pres.catch_trials}")
+    main_keys = list(mains)
+    main_keys = rng.sample(main_keys, pres.main_trials) if pres.randomize_order else main_keys[: pres.main_trials]
+    catch_keys = rng.sample(list(catches), pres.catch_trials)
+    n = pres.main_trials + pres.catch_trials
+    if pres.randomize_order:
+        catch_positions = sorted(rng.sample(range(2, n + 1), pres.catch_trials)) if n > 1 else []
+    else:  # evenly spaced, never first
+        step = n / (pres.catch_trials + 1) if pres.catch_trials else 0
+        catch_positions = [max(2, round(step * (i + 1)) + 1) for i in range(pres.catch_trials)]
+    main_sides = _sides(rng, len(main_keys), pres.randomize_sides)
+    catch_sides = _sides(rng, len(catch_keys), pres.randomize_sides)
+    trials: list[Trial] = []
+    mi = ci = 0
+    for pos in range(1, n + 1):
+        if ci < len(catch_keys) and pos == catch_positions[ci]:
+            stim = catches[catch_keys[ci]][catch_sides[ci]]
+            ci += 1
+        else:
+            stim = mains[main_keys[mi]][main_sides[mi]]
+            mi += 1
+        trials.append(Trial(pos, stim.kind, stim.id, stim.pair, stim.clip, stim.method_side, stim.baseline))
+    return trials
