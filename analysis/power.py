@@ -32,10 +32,10 @@ def _simulate_scores(rng: np.random.Generator, n_participants: int, n_trials: in
 
 def _p_value(test: str, scores: np.ndarray, x: np.ndarray, zero_method: str) -> float:
     if test == "wilcoxon":
-        means = scores.mean(axis=1)
-        if not np.any(means != 0):
-            return 1.0
-        return float(stats.wilcoxon(means, zero_method=zero_method).pvalue)
+        from analysis.stats import signed_rank_test
+
+        p = signed_rank_test(scores.mean(axis=1), zero_method)[1]
+        return 1.0 if np.isnan(p) else p
     if test == "sign":
         signs = np.sign((scores > 0).sum(axis=1) - (scores < 0).sum(axis=1))
         n_pos, n = int((signs > 0).sum()), int((signs != 0).sum())

@@ -194,13 +194,12 @@ def methods_text(result: AnalysisResult) -> list[str]:
         f"with replacement ({s.n_boot} resamples, seed {s.seed}).",
         f"**Tests.** The unit of analysis is the participant. Per experiment and question, each "
         f"participant's mean score was tested against 0 with a two-sided Wilcoxon signed-rank "
-        f"test (scipy.stats.wilcoxon, zero_method='{s.zero_method}'"
+        f"test (zero method '{s.zero_method}'"
         + (": participants with a mean of exactly 0 are dropped" if s.zero_method == "wilcox"
            else "") +
-        "; p-values from the exact null distribution for up to 50 participants without "
-        "ties or zeros, an exhaustive permutation distribution for up to 13 participants "
-        "with ties, otherwise the tie-corrected normal approximation, as listed in the "
-        "stats.csv column wilcoxon_method). A sign test (exact binomial, p = 0.5) was run on "
+        "; exact p-values from the sign-flip permutation distribution of R+ given the "
+        "observed ranks, midranks for ties, which equals scipy.stats.wilcoxon's exact method "
+        "without ties and its exhaustive permutation method with ties). A sign test (exact binomial, p = 0.5) was run on "
         "each participant's net sign (more answers for the method than for the baseline, or "
         "fewer; ties dropped). The effect size is the matched-pairs rank-biserial correlation "
         f"(Kerby, 2014) with a {level}% participant-bootstrap CI.",

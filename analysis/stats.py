@@ -2,9 +2,10 @@
 
 Per experiment x question:
 
-* Wilcoxon signed-rank test of the per-participant mean score (-2..+2) against 0
-  (``scipy.stats.wilcoxon``; zero method explicit, default ``"wilcox"``: participants whose mean
-  is exactly 0 are dropped, as in the sign test);
+* Wilcoxon signed-rank test of the per-participant mean score (-2..+2) against 0 with an exact
+  p-value (the sign-flip distribution given the ranks; agrees with ``scipy.stats.wilcoxon``'s
+  exact and permutation methods); zero method explicit, default ``"wilcox"``: participants whose
+  mean is exactly 0 are dropped, as in the sign test;
 * sign test of the per-participant net sign (``scipy.stats.binomtest``, ties dropped);
 * the cumulative-logit model of :mod:`analysis.ordinal` (participant-clustered SEs);
 * Holm correction across the questions of one experiment, done with
@@ -86,17 +87,51 @@ def _bootstrap_rb(x: np.ndarray, zero_method: str, n_boot: int, rng: np.random.G
     return float(lo), float(hi)
 
 
-def wilcoxon_method(x: np.ndarray, zero_method: str = "wilcox") -> str:
-    """How the Wilcoxon p-value is computed, chosen explicitly (as scipy's ``"auto"`` documents):
-    ``"exact"`` for at most 50 values without ties or (kept) zeros, ``"permutation"``
-    (exhaustive) for at most 13 values otherwise, else ``"asymptotic"`` (tie-corrected normal)."""
+def signed_rank_test(x: np.ndarray, zero_method: str = "wilcox") -> tuple[float, float]:
+    """Two-sided Wilcoxon signed-rank test of ``x`` against 0 with an exact p-value.
+
+    The p-value comes from the exact permutation (sign-flip) distribution of R+ given the
+    observed ranks, midranks for ties, computed by convolution (so it is exact for any n, with
+    or without ties): ``p = min(1, 2 * min(P(R+ <= r), P(R+ >= r)))``. Without ties or zeros it
+    equals ``scipy.stats.wilcoxon(x, method="exact")``; with ties it equals scipy's exhaustive
+    ``PermutationMethod`` result.
+
+    Parameters
+    ----------
+    x : (n,) values (per-participant mean scores).
+    zero_method : ``"wilcox"`` drops zeros before ranking; ``"pratt"`` ranks them and gives
+        their ranks no sign; ``"zsplit"`` ranks them and splits their ranks between R+ and R-
+        (a constant: same p-value as ``"pratt"``).
+
+    Returns
+    -------
+    (W, p): ``W = min(R+, R-)`` (scipy's two-sided statistic) and the p-value; NaNs if every
+    value is zero.
+    """
+    if zero_method not in ZERO_METHODS:
+        raise ValueError(f"zero_method must be one of {', '.join(ZERO_METHODS)}, got {zero_method!r}")
     x = np.asarray(x, dtype=float)
     if zero_method == "wilcox":
         x = x[x != 0]
-    has_ties = np.unique(np.abs(x)).size < x.size or bool(np.any(x == 0))
-    if not has_ties and x.size <= 50:
-        return "exact"
-    return "permutation" if x.size <= 13 else "asymptotic"
+    ranks = stats.rankdata(np.abs(x))
+    nonzero = x != 0
+    if not nonzero.any():
+        return float("nan"), float("nan")
+    doubled = np.rint(2 * ranks[nonzero]).astype(int)  # midranks are multiples of 1/2
+    positive = x[nonzero] > 0
+    dist = np.zeros(int(doubled.sum()) + 1)
+    dist[0] = 1.0
+    for r in doubled:  # each rank is added to R+ with probability 1/2
+        shifted = np.zeros_like(dist)
+        shifted[r:] = dist[:-r]
+        dist = 0.5 * (dist + shifted)
+    obs = int(doubled[positive].sum())
+    p = min(1.0, 2 * min(dist[: obs + 1].sum(), dist[obs:].sum()))
+    r_plus, r_minus = ranks[x > 0].sum(), ranks[x < 0].sum()
+    if zero_method == "zsplit":
+        half_zero = ranks[~nonzero].sum() / 2
+        r_plus, r_minus = r_plus + half_zero, r_minus + half_zero
+    return float(min(r_plus, r_minus)), float(p)
 
 
 def wilcoxon_test(scores: pd.DataFrame, *, dv: str = "mean_score", zero_method: str = "wilcox",
@@ -113,8 +148,8 @@ def wilcoxon_test(scores: pd.DataFrame, *, dv: str = "mean_score", zero_method: 
     Returns
     -------
     DataFrame ``experiment, question, n_participants, n_zero, wilcoxon_W, wilcoxon_p,
-    wilcoxon_method, rank_biserial, rb_ci_low, rb_ci_high`` (two-sided; ``W`` is scipy's
-    statistic, the smaller of R+ and R-; the p-value method from :func:`wilcoxon_method`).
+    rank_biserial, rb_ci_low, rb_ci_high`` (two-sided; ``W = min(R+, R-)``; exact p-value from
+    :func:`signed_rank_test`).
     """
     if zero_method not in ZERO_METHODS:
         raise ValueError(f"zero_method must be one of {', '.join(ZERO_METHODS)}, got {zero_method!r}")
@@ -122,18 +157,11 @@ def wilcoxon_test(scores: pd.DataFrame, *, dv: str = "mean_score", zero_method: 
     for (experiment, question), group in scores.groupby(GROUP, sort=False):
         x = group[dv].to_numpy(dtype=float)
         n_zero = int((x == 0).sum())
-        method = wilcoxon_method(x, zero_method)
-        if np.count_nonzero(x) == 0:
-            w, p = np.nan, np.nan
-        else:
-            how = stats.PermutationMethod() if method == "permutation" else method
-            res = stats.wilcoxon(x, zero_method=zero_method, alternative="two-sided", method=how)
-            w, p = float(res.statistic), float(res.pvalue)
+        w, p = signed_rank_test(x, zero_method)
         lo, hi = _bootstrap_rb(x, zero_method, n_boot,
                                group_seed(seed, "rank_biserial", experiment, question), ci)
         rows.append({"experiment": experiment, "question": question, "n_participants": len(x),
                      "n_zero": n_zero, "wilcoxon_W": w, "wilcoxon_p": p,
-                     "wilcoxon_method": method,
                      "rank_biserial": rank_biserial(x, zero_method), "rb_ci_low": lo,
                      "rb_ci_high": hi})
     return pd.DataFrame(rows)
@@ -232,7 +260,7 @@ def preference_stats(data: pd.DataFrame, *, zero_method: str = "wilcox", n_boot:
     Returns
     -------
     DataFrame: the columns of :func:`analysis.distributions.net_preference`, then
-    ``n_zero, wilcoxon_W, wilcoxon_p, wilcoxon_p_holm, wilcoxon_method, rank_biserial, rb_ci_low, rb_ci_high,
+    ``n_zero, wilcoxon_W, wilcoxon_p, wilcoxon_p_holm, rank_biserial, rb_ci_low, rb_ci_high,
     sign_n_pos, sign_n_neg, sign_n_tie, sign_p, sign_p_holm``, and the ``model_*`` columns of
     :func:`ordinal_model` with ``model_p_holm``.
     """

@@ -120,7 +120,11 @@ def body_features(clip: MotionXClip, skeleton: Skeleton | None = None) -> np.nda
     idx = skeleton.indices(FEATURE_JOINTS)
     root = 0
     return body_features_from_joints(
-        fk.positions[:, idx], fk.rotations[:, idx], fk.rotations[:, root], fk.positions[:, root], fps=clip.fps
+        fk.positions[:, idx],
+        fk.rotations[:, idx],
+        fk.rotations[:, root],
+        fk.positions[:, root],
+        fps=clip.fps,
     )
 
 
@@ -129,6 +133,8 @@ def face_features(clip: MotionXClip) -> np.ndarray:
     return join_face(clip_expression(clip.face_expr), clip.pose_jaw).astype(np.float32)
 
 
-def clip_features(clip: MotionXClip, skeleton: Skeleton | None = None) -> tuple[np.ndarray, np.ndarray]:
+def clip_features(
+    clip: MotionXClip, skeleton: Skeleton | None = None
+) -> tuple[np.ndarray, np.ndarray]:
     """``(body (T, 144), face (T, 53))`` of a clip."""
     return body_features(clip, skeleton), face_features(clip)

@@ -65,7 +65,10 @@ def forward_kinematics(
     root_orient = _as_tensor(root_orient, dtype)
     body_pose = _as_tensor(body_pose, dtype)
     trans = _as_tensor(trans, dtype)
-    if body_pose.shape[-1] == 3 * N_BODY_POSE_JOINTS and body_pose.shape[-2:] != (N_BODY_POSE_JOINTS, 3):
+    if body_pose.shape[-1] == 3 * N_BODY_POSE_JOINTS and body_pose.shape[-2:] != (
+        N_BODY_POSE_JOINTS,
+        3,
+    ):
         body_pose = body_pose.reshape(body_pose.shape[:-1] + (N_BODY_POSE_JOINTS, 3))
     if body_pose.shape[-2:] != (N_BODY_POSE_JOINTS, 3):
         raise ValueError(f"body_pose must be (..., 21, 3), got {tuple(body_pose.shape)}")
@@ -79,7 +82,9 @@ def forward_kinematics(
         local_aa[..., skeleton.index("jaw"), :] = _as_tensor(jaw_pose, dtype)
     local_r = axis_angle_to_matrix(local_aa)  # (..., J, 3, 3)
 
-    offsets = torch.as_tensor(skeleton.bone_offsets(), dtype=dtype, device=root_orient.device)  # (J, 3)
+    offsets = torch.as_tensor(
+        skeleton.bone_offsets(), dtype=dtype, device=root_orient.device
+    )  # (J, 3)
     parents = skeleton.parents.tolist()
     rots: list[torch.Tensor] = [local_r[..., 0, :, :]]
     poss: list[torch.Tensor] = [offsets[0] + trans]
@@ -93,4 +98,6 @@ def forward_kinematics(
 def clip_joints(clip: MotionXClip, skeleton: Skeleton | None = None) -> FKResult:
     """Forward kinematics of a whole clip: ``positions (T, J, 3)``, ``rotations (T, J, 3, 3)``."""
     skeleton = default_skeleton() if skeleton is None else skeleton
-    return forward_kinematics(skeleton, clip.root_orient, clip.body_pose, clip.trans, jaw_pose=clip.pose_jaw)
+    return forward_kinematics(
+        skeleton, clip.root_orient, clip.body_pose, clip.trans, jaw_pose=clip.pose_jaw
+    )

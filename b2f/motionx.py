@@ -16,7 +16,7 @@ import logging
 import os
 import tempfile
 import zipfile
-from dataclasses import dataclass, field, fields
+from dataclasses import dataclass, field
 from pathlib import Path
 
 import numpy as np
@@ -89,11 +89,15 @@ class MotionXClip:
         return MotionXClip(**arrays, name=self.name, path=self.path, fps=self.fps)
 
     @classmethod
-    def from_array(cls, array: np.ndarray, name: str = "clip", path: Path | None = None, fps: float = FPS) -> MotionXClip:
+    def from_array(
+        cls, array: np.ndarray, name: str = "clip", path: Path | None = None, fps: float = FPS
+    ) -> MotionXClip:
         """Build from a ``(T, 322)`` array (validated)."""
         where = str(path) if path is not None else name
         arr = _validate_2d(np.asarray(array), FRAME_DIM, where)
-        return cls(**{n: arr[:, s].copy() for n, s in SLICES.items()}, name=name, path=path, fps=fps)
+        return cls(
+            **{n: arr[:, s].copy() for n, s in SLICES.items()}, name=name, path=path, fps=fps
+        )
 
 
 def _validate_2d(arr: np.ndarray, width: int, where: str, what: str = "array") -> np.ndarray:
@@ -194,7 +198,8 @@ def find_clip_files(root: str | Path) -> list[Path]:
     if not root.is_dir():
         raise NotADirectoryError(f"{root}: not a directory")
     return sorted(
-        p for p in root.rglob("*")
+        p
+        for p in root.rglob("*")
         if p.suffix.lower() in CLIP_SUFFIXES and p.is_file() and not p.name.startswith(".")
     )
 
@@ -213,8 +218,3 @@ def load_directory(root: str | Path, min_frames: int = 1) -> DirectoryLoad:
             result.errors.append((p, str(exc)))
     logger.info("loaded %d clips from %s (%d skipped)", len(result.clips), root, len(result.errors))
     return result
-
-
-def clip_field_names() -> tuple[str, ...]:
-    """Names of the array fields in layout order."""
-    return tuple(f.name for f in fields(MotionXClip))[: len(LAYOUT)]

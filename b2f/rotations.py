@@ -47,10 +47,42 @@ def matrix_to_quaternion(m: torch.Tensor) -> torch.Tensor:
     qz = torch.sqrt((1.0 - m00 - m11 + m22).clamp_min(0.0)) * 0.5
     cands = torch.stack(
         [
-            torch.stack([qw, (m21 - m12) / (4 * qw.clamp_min(_EPS)), (m02 - m20) / (4 * qw.clamp_min(_EPS)), (m10 - m01) / (4 * qw.clamp_min(_EPS))], -1),
-            torch.stack([(m21 - m12) / (4 * qx.clamp_min(_EPS)), qx, (m01 + m10) / (4 * qx.clamp_min(_EPS)), (m02 + m20) / (4 * qx.clamp_min(_EPS))], -1),
-            torch.stack([(m02 - m20) / (4 * qy.clamp_min(_EPS)), (m01 + m10) / (4 * qy.clamp_min(_EPS)), qy, (m12 + m21) / (4 * qy.clamp_min(_EPS))], -1),
-            torch.stack([(m10 - m01) / (4 * qz.clamp_min(_EPS)), (m02 + m20) / (4 * qz.clamp_min(_EPS)), (m12 + m21) / (4 * qz.clamp_min(_EPS)), qz], -1),
+            torch.stack(
+                [
+                    qw,
+                    (m21 - m12) / (4 * qw.clamp_min(_EPS)),
+                    (m02 - m20) / (4 * qw.clamp_min(_EPS)),
+                    (m10 - m01) / (4 * qw.clamp_min(_EPS)),
+                ],
+                -1,
+            ),
+            torch.stack(
+                [
+                    (m21 - m12) / (4 * qx.clamp_min(_EPS)),
+                    qx,
+                    (m01 + m10) / (4 * qx.clamp_min(_EPS)),
+                    (m02 + m20) / (4 * qx.clamp_min(_EPS)),
+                ],
+                -1,
+            ),
+            torch.stack(
+                [
+                    (m02 - m20) / (4 * qy.clamp_min(_EPS)),
+                    (m01 + m10) / (4 * qy.clamp_min(_EPS)),
+                    qy,
+                    (m12 + m21) / (4 * qy.clamp_min(_EPS)),
+                ],
+                -1,
+            ),
+            torch.stack(
+                [
+                    (m10 - m01) / (4 * qz.clamp_min(_EPS)),
+                    (m02 + m20) / (4 * qz.clamp_min(_EPS)),
+                    (m12 + m21) / (4 * qz.clamp_min(_EPS)),
+                    qz,
+                ],
+                -1,
+            ),
         ],
         dim=-2,
     )  # (..., 4 candidates, 4)

@@ -4,9 +4,10 @@ The default rest skeleton approximates the joint positions of the gender-neutral
 at zero shape (betas = 0), in the template's own frame: metres, y up, the body facing +z, the
 character's left on +x, the origin near the chest (the pelvis sits at y = -0.35), as in
 Motion-X, whose ``trans`` is added to the pelvis of this frame. The numbers were entered by hand
-to within about a centimetre of the template's proportions (see ``docs/data.md``); they are not
-the SMPL-X model itself, which is licensed and not shipped. For exact joints, load your own model
-file with :func:`load_model_skeleton`.
+as an approximation of the template's proportions (no model file was available to check them;
+expect differences of a few centimetres, see ``docs/data.md``); they are not the SMPL-X model
+itself, which is licensed and not shipped. For exact joints, load your own model file with
+:func:`load_model_skeleton`.
 """
 
 from __future__ import annotations
@@ -104,8 +105,14 @@ class Skeleton:
             raise ValueError(
                 f"skeleton: {j} names but parents {self.parents.shape}, rest_joints {self.rest_joints.shape}"
             )
-        if self.parents[0] != -1 or np.any(self.parents[1:] >= np.arange(1, j)) or np.any(self.parents[1:] < 0):
-            raise ValueError("skeleton: joint 0 must be the root and every parent must precede its child")
+        if (
+            self.parents[0] != -1
+            or np.any(self.parents[1:] >= np.arange(1, j))
+            or np.any(self.parents[1:] < 0)
+        ):
+            raise ValueError(
+                "skeleton: joint 0 must be the root and every parent must precede its child"
+            )
 
     @property
     def n_joints(self) -> int:
@@ -133,7 +140,9 @@ def default_skeleton() -> Skeleton:
     """The embedded default rest skeleton (27 joints: 22 body, jaw, two eyes, two index1)."""
     names = tuple(row[0] for row in _DEFAULT_REST)
     index = {n: i for i, n in enumerate(names)}
-    parents = np.array([-1 if p is None else index[p] for _, p, *_ in _DEFAULT_REST], dtype=np.int64)
+    parents = np.array(
+        [-1 if p is None else index[p] for _, p, *_ in _DEFAULT_REST], dtype=np.int64
+    )
     rest = np.array([row[2:] for row in _DEFAULT_REST], dtype=np.float64)
     return Skeleton(names=names, parents=parents, rest_joints=rest)
 

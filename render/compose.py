@@ -66,7 +66,7 @@ def main_camera_pose(stage: Stage, root: np.ndarray, config: RenderConfig) -> np
     stage heading, at a fixed height above the floor, following the root on the ground."""
     h = np.array([stage.heading[0], 0.0, stage.heading[1]])
     side = np.cross([0.0, 1.0, 0.0], h)  # the character's left on the ground
-    ground = np.array([root[0], stage.floor_y, root[2]]) - config.camera_lateral * side
+    ground = np.array([root[0], stage.floor_y, root[2]]) + config.camera_lateral * side
     target = ground + np.array([0.0, config.camera_target_height, 0.0])
     eye = ground + h * config.camera_distance + np.array([0.0, config.camera_height, 0.0])
     return _look_at(eye, target)
@@ -119,6 +119,7 @@ class Compositor:
         self.config = config
         self.labels = [_label_patch(t, config.label_size) for t in labels]
         self.label_origin = (config.inset_margin, config.inset_margin)
+        self._out = np.empty((config.height, 2 * config.width, 3), dtype=np.uint8)
 
     def label_box(self) -> tuple[int, int, int, int]:
         """``(x0, y0, x1, y1)`` of the label inside one side."""
@@ -127,9 +128,10 @@ class Compositor:
         return x0, y0, x0 + w, y0 + h
 
     def compose(self, left: tuple[np.ndarray, np.ndarray], right: tuple[np.ndarray, np.ndarray]) -> np.ndarray:
-        """``left`` and ``right`` are ``(main (H, W, 3), inset (S, S, 3))``."""
+        """``left`` and ``right`` are ``(main (H, W, 3), inset (S, S, 3))``; the returned array is
+        overwritten by the next call."""
         c = self.config
-        out = np.empty((c.height, 2 * c.width, 3), dtype=np.uint8)
+        out = self._out  # reused: callers copy or write it out before the next frame
         x0, y0, x1, y1 = c.inset_box()
         b = c.inset_border
         lx0, ly0, lx1, ly1 = self.label_box()

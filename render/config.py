@@ -44,9 +44,9 @@ class RenderConfig:
     trousers: RGB = (0.24, 0.26, 0.33)
     shoes: RGB = (0.16, 0.14, 0.13)
     hair: RGB = (0.28, 0.18, 0.11)
-    key_light: float = 2.3
-    fill_light: float = 0.9
-    ambient: float = 0.30
+    key_light: float = 0.62
+    fill_light: float = 0.22
+    ambient: float = 0.42
 
     # encoding (libx264)
     crf: int = 20

@@ -1,4 +1,4 @@
-"""pyrender scenes built once per side: one dynamic avatar mesh, a floor, lights, two cameras.
+"""The pyrender scene built once per pair: a dynamic avatar mesh and two cameras per side, a floor.
 
 Per frame only the avatar's vertex buffer (uploaded in place with ``glBufferSubData``) and the
 node poses change. :class:`OffscreenContext` wraps ``pyrender.OffscreenRenderer`` in a context
@@ -77,8 +77,10 @@ class OffscreenContext:
     def make_current(self) -> None:
         self._require()._platform.make_current()
 
-    def render(self, scene: pyrender.Scene, width: int | None = None, height: int | None = None) -> np.ndarray:
-        """Render ``scene`` from its main camera: ``(height, width, 3)`` uint8 RGB."""
+    def render(self, scene: pyrender.Scene, width: int | None = None, height: int | None = None, flat: bool = True) -> np.ndarray:
+        """Render ``scene`` from its main camera: ``(height, width, 4)`` uint8 RGBA (alpha 0
+        where nothing was drawn when the scene's ``bg_color`` alpha is 0). ``flat``: vertex
+        colours only (``RenderFlags.FLAT``), else pyrender's lit PBR shader."""
         off = self._require()
         width = self.width if width is None else width
         height = self.height if height is None else height
@@ -87,11 +89,15 @@ class OffscreenContext:
         off._platform.make_current()
         inner = off._renderer
         inner.viewport_width, inner.viewport_height = width, height
+        flags = pyrender.RenderFlags.FLAT if flat else pyrender.RenderFlags.NONE
         if off._platform.supports_framebuffers():  # EGL: pyrender's own offscreen framebuffer
-            color, _ = inner.render(scene, pyrender.RenderFlags.OFFSCREEN)
+            color, _ = inner.render(scene, flags | pyrender.RenderFlags.OFFSCREEN | pyrender.RenderFlags.RGBA)
             return color
-        inner.render(scene, pyrender.RenderFlags.NONE)
-        return inner.read_color_buf()
+        inner.render(scene, flags)
+        GL.glBindFramebuffer(GL.GL_READ_FRAMEBUFFER, 0)
+        GL.glReadBuffer(GL.GL_FRONT)
+        buf = GL.glReadPixels(0, 0, width, height, GL.GL_RGBA, GL.GL_UNSIGNED_BYTE)
+        return np.frombuffer(buf, dtype=np.uint8).reshape(height, width, 4)[::-1]
 
 
 class DynamicMesh:
@@ -105,27 +111,28 @@ class DynamicMesh:
     """
 
     def __init__(self, faces: np.ndarray, colors: np.ndarray, vertices: np.ndarray, normals: np.ndarray) -> None:
-        material = pyrender.MetallicRoughnessMaterial(
-            baseColorFactor=(1.0, 1.0, 1.0, 1.0), metallicFactor=0.0, roughnessFactor=0.75
-        )
+        material = pyrender.MetallicRoughnessMaterial(baseColorFactor=(1.0, 1.0, 1.0, 1.0))
         self.primitive = pyrender.Primitive(
             positions=vertices, normals=normals, color_0=colors, indices=faces, material=material
         )
         self.mesh = pyrender.Mesh([self.primitive])
+        self.albedo = np.asarray(colors, dtype=np.float32)
         # interleaved [position 3, normal 3, colour 4] exactly as pyrender lays out its buffer
         self._interleaved = np.empty((len(vertices), 10), dtype=np.float32)
         self._interleaved[:, 6:] = self.primitive.color_0
 
-    def update(self, gl: OffscreenContext, vertices: np.ndarray, normals: np.ndarray) -> None:
-        """Replace the vertices and normals (``(N, 3)``)."""
+    def update(self, gl: OffscreenContext, vertices: np.ndarray, normals: np.ndarray, colors: np.ndarray) -> None:
+        """Replace the vertices, normals (``(N, 3)``) and vertex colours (``(N, 4)``)."""
         prim = self.primitive
         if prim._vaid is None:  # not uploaded yet: pyrender uploads these on the first draw
             prim.positions = vertices
             prim.normals = normals
+            prim.color_0 = colors
             return
         buf = self._interleaved
         buf[:, 0:3] = vertices
         buf[:, 3:6] = normals
+        buf[:, 6:10] = colors
         gl.make_current()
         GL.glBindBuffer(GL.GL_ARRAY_BUFFER, prim._buffers[0])
         GL.glBufferSubData(GL.GL_ARRAY_BUFFER, 0, buf.nbytes, buf)
@@ -145,57 +152,123 @@ def look_at(eye: np.ndarray, target: np.ndarray, up=(0.0, 1.0, 0.0)) -> np.ndarr
     return pose
 
 
-class SideScene:
-    """The scene of one side: avatar mesh, floor disc, three lights, main and inset cameras."""
+class Lighting:
+    """Per-vertex (Gouraud) lighting computed on the CPU: a sky/ground hemisphere ambient, a warm
+    key light from above camera-left and a cool fill from camera-right.
 
-    def __init__(self, config: RenderConfig, faces: np.ndarray, colors: np.ndarray, vertices: np.ndarray, normals: np.ndarray) -> None:
+    pyrender then draws with ``RenderFlags.FLAT`` (vertex colour only): under llvmpipe its PBR
+    fragment shader costs several times more than the whole CPU lighting of a 7k-vertex mesh.
+    """
+
+    def __init__(self, config: RenderConfig, heading: np.ndarray) -> None:
+        fwd = np.array([heading[0], 0.0, heading[1]])
+        right = np.cross([0.0, 1.0, 0.0], fwd)  # the character's left = the camera's right
+        key = fwd + np.array([0.0, 1.0, 0.0]) * 0.9 - 0.7 * right
+        fill = fwd + np.array([0.0, 0.2, 0.0]) + 0.9 * right
+        self.key = key / np.linalg.norm(key)
+        self.fill = fill / np.linalg.norm(fill)
         self.config = config
-        c = config
+
+    def shade(self, albedo: np.ndarray, normals: np.ndarray) -> np.ndarray:
+        """``(N, 4)`` lit colours from ``albedo (N, 4)`` and unit ``normals (N, 3)``."""
+        c = self.config
+        n = normals.astype(np.float32, copy=False)
+        up = n[:, 1]
+        light = (c.ambient * (0.78 + 0.22 * up)
+                 + c.key_light * np.maximum(n @ self.key.astype(np.float32), 0.0)
+                 + c.fill_light * np.maximum(n @ self.fill.astype(np.float32), 0.0))  # fmt: skip
+        out = albedo.copy()
+        out[:, :3] = np.minimum(albedo[:, :3] * light[:, None], 1.0)
+        return out
+
+
+class StageScene:
+    """One pyrender scene for all sides of a pair (pyrender re-uploads every mesh when one
+    renderer alternates between scenes): per side an avatar mesh and two cameras; a shared
+    floor disc and lights. Only the rendered side's avatar is visible in a render.
+    """
+
+    def __init__(self, config: RenderConfig) -> None:
+        self.config = c = config
         self.scene = pyrender.Scene(bg_color=(*c.background, 1.0), ambient_light=(c.ambient,) * 3)
-        self.avatar = DynamicMesh(faces, colors, vertices, normals)
-        self.avatar_node = self.scene.add(self.avatar.mesh)
-        floor = _disc(radius=9.0, color=c.floor)
-        self.floor_node = self.scene.add(floor)
-        aspect = c.width / c.height
-        self.main_camera = self.scene.add(
-            pyrender.PerspectiveCamera(yfov=np.radians(c.camera_yfov_deg), aspectRatio=aspect, znear=0.3, zfar=40.0)
-        )
-        self.inset_camera = self.scene.add(
+        self.floor_node = self.scene.add(_disc(radius=12.0, color=c.floor))
+        self.floor_node.mesh.is_visible = False  # drawn once into the backdrop
+        self.lighting = Lighting(c, np.array([0.0, 1.0]))
+        self.avatars: list[DynamicMesh] = []
+        self.main_cameras: list[pyrender.Node] = []
+        self.inset_cameras: list[pyrender.Node] = []
+        self._floor_y = 0.0
+        self._inset_bg: np.ndarray | None = None
+
+    def add_side(self, faces: np.ndarray, colors: np.ndarray, vertices: np.ndarray, normals: np.ndarray) -> int:
+        """Add one side's avatar mesh and cameras; returns the side index."""
+        c = self.config
+        mesh = DynamicMesh(faces, colors, vertices, normals)
+        self.scene.add(mesh.mesh)
+        self.avatars.append(mesh)
+        self.main_cameras.append(self.scene.add(
+            pyrender.PerspectiveCamera(yfov=np.radians(c.camera_yfov_deg), aspectRatio=c.width / c.height, znear=0.3, zfar=40.0)
+        ))
+        self.inset_cameras.append(self.scene.add(
             pyrender.PerspectiveCamera(yfov=np.radians(c.inset_yfov_deg), aspectRatio=1.0, znear=0.05, zfar=10.0)
-        )
-        self.key = self.scene.add(pyrender.DirectionalLight(color=(1.0, 0.97, 0.92), intensity=c.key_light))
-        self.fill = self.scene.add(pyrender.DirectionalLight(color=(0.85, 0.9, 1.0), intensity=c.fill_light))
+        ))
+        return len(self.avatars) - 1
 
     def set_stage(self, heading: np.ndarray, floor_y: float) -> None:
         """Orient the lights for a camera looking along ``-heading`` (unit xz vector)."""
-        fwd = np.array([heading[0], 0.0, heading[1]])
-        right = np.cross([0.0, 1.0, 0.0], fwd)  # the character's left = camera's right
-        key_dir = fwd + 0.9 * np.array([0, 1.0, 0]) - 0.6 * right  # from camera-left, above
-        fill_dir = fwd + 0.2 * np.array([0, 1.0, 0]) + 0.9 * right
-        self.scene.set_pose(self.key, look_at(key_dir, np.zeros(3)))
-        self.scene.set_pose(self.fill, look_at(fill_dir, np.zeros(3)))
+        self.lighting = Lighting(self.config, heading)
         self._floor_y = floor_y
 
-    def set_frame(self, gl: OffscreenContext, vertices: np.ndarray, normals: np.ndarray, main_pose: np.ndarray, inset_pose: np.ndarray, root_xz: np.ndarray) -> None:
-        """Upload one frame's avatar and place the cameras and the floor."""
-        self.avatar.update(gl, vertices, normals)
-        self.scene.set_pose(self.main_camera, main_pose)
-        self.scene.set_pose(self.inset_camera, inset_pose)
+    def set_frame(self, gl: OffscreenContext, side: int, vertices: np.ndarray, normals: np.ndarray,
+                  main_pose: np.ndarray, inset_pose: np.ndarray) -> None:
+        """Upload one frame of ``side``'s avatar (lit on the CPU) and place its cameras."""
+        mesh = self.avatars[side]
+        mesh.update(gl, vertices, normals, self.lighting.shade(mesh.albedo, normals))
+        self.scene.set_pose(self.main_cameras[side], main_pose)
+        self.scene.set_pose(self.inset_cameras[side], inset_pose)
+
+    def _show(self, side: int | None) -> None:
+        for k, mesh in enumerate(self.avatars):
+            mesh.mesh.is_visible = k == side
+
+    def background(self, gl: OffscreenContext, main_pose: np.ndarray, root_xz: np.ndarray) -> np.ndarray:
+        """``(height, width, 3)`` backdrop of the main view: sky colour and the lit floor.
+
+        The main camera keeps a fixed height and pitch above the (uniform) floor, so the backdrop
+        is the same in every frame; it is rendered once and the avatar is composited over it.
+        """
+        self._show(None)
         floor = np.eye(4)
         floor[:3, 3] = (root_xz[0], self._floor_y, root_xz[1])
         self.scene.set_pose(self.floor_node, floor)
-
-    def render_main(self, gl: OffscreenContext) -> np.ndarray:
-        """``(height, width, 3)`` full-body view."""
-        self.scene.main_camera_node = self.main_camera
+        self.floor_node.mesh.is_visible = True
+        self.scene.set_pose(self.main_cameras[0], main_pose)
+        self.scene.main_camera_node = self.main_cameras[0]
         self.scene.bg_color = np.array((*self.config.background, 1.0))
-        return gl.render(self.scene, self.config.width, self.config.height)
+        img = gl.render(self.scene, self.config.width, self.config.height)[..., :3].copy()
+        self.floor_node.mesh.is_visible = False
+        return img
 
-    def render_inset(self, gl: OffscreenContext, size: int) -> np.ndarray:
-        """``(size, size, 3)`` face close-up."""
-        self.scene.main_camera_node = self.inset_camera
-        self.scene.bg_color = np.array((*self.config.inset_background, 1.0))
-        return gl.render(self.scene, size, size)
+    def _render_over(self, gl: OffscreenContext, camera: pyrender.Node, backdrop: np.ndarray, size: tuple[int, int]) -> np.ndarray:
+        self.scene.main_camera_node = camera
+        self.scene.bg_color = np.zeros(4)
+        rgba = gl.render(self.scene, *size, flat=True)
+        out = backdrop.copy()
+        np.copyto(out, rgba[..., :3], where=rgba[..., 3:4] > 0)
+        return out
+
+    def render_main(self, gl: OffscreenContext, side: int, backdrop: np.ndarray) -> np.ndarray:
+        """``(height, width, 3)`` full-body view of ``side`` over ``backdrop``."""
+        self._show(side)
+        return self._render_over(gl, self.main_cameras[side], backdrop, (self.config.width, self.config.height))
+
+    def render_inset(self, gl: OffscreenContext, side: int, size: int) -> np.ndarray:
+        """``(size, size, 3)`` face close-up of ``side`` on the inset background colour."""
+        self._show(side)
+        if self._inset_bg is None or self._inset_bg.shape[0] != size:
+            self._inset_bg = np.empty((size, size, 3), dtype=np.uint8)
+            self._inset_bg[:] = (np.asarray(self.config.inset_background) * 255 + 0.5).astype(np.uint8)
+        return self._render_over(gl, self.inset_cameras[side], self._inset_bg, (size, size))
 
 
 def _disc(radius: float, color, n: int = 48) -> pyrender.Mesh:
@@ -203,6 +276,9 @@ def _disc(radius: float, color, n: int = 48) -> pyrender.Mesh:
     verts = np.concatenate([[[0.0, 0.0, 0.0]], np.stack([radius * np.cos(ang), np.zeros(n), radius * np.sin(ang)], 1)])
     faces = np.array([[0, 1 + (i + 1) % n, 1 + i] for i in range(n)], dtype=np.int32)
     normals = np.tile([0.0, 1.0, 0.0], (n + 1, 1))
-    material = pyrender.MetallicRoughnessMaterial(baseColorFactor=(*color, 1.0), metallicFactor=0.0, roughnessFactor=1.0)
-    prim = pyrender.Primitive(positions=verts, normals=normals, indices=faces, material=material)
+    colors = np.ones((n + 1, 4))
+    colors[0, :3] = color
+    colors[1:, :3] = 0.8 * np.asarray(color)  # a soft radial fall-off towards the horizon
+    material = pyrender.MetallicRoughnessMaterial(baseColorFactor=(1.0, 1.0, 1.0, 1.0))
+    prim = pyrender.Primitive(positions=verts, normals=normals, color_0=colors, indices=faces, material=material)
     return pyrender.Mesh([prim])

@@ -27,7 +27,9 @@ def main(argv: Sequence[str] | None = None) -> int:
     if args.workers < 1:
         parser.error("--workers must be >= 1")
     # an entry point: choose the headless GL platform before anything imports pyrender
-    os.environ.setdefault("PYOPENGL_PLATFORM", "osmesa")
+    from render.gl import configure
+
+    configure()
     from study.builder import build_study
 
     result = build_study(args.study, args.out, workers=args.workers, progress=not args.quiet,

@@ -314,13 +314,14 @@ class _Faces:
     def __init__(self, inputs: _Inputs, out_dir: Path):
         self.inputs, self.dir = inputs, out_dir / "faces"
         self.generated = self.reused = 0
-        self._arkit: dict[tuple[str, str], tuple[str, np.ndarray]] = {}
+        self._arkit: dict[tuple[str, str], tuple[str, np.ndarray, np.ndarray]] = {}
         from b2f import __version__
 
         self.version = __version__
 
-    def arkit(self, clip_id: str, style: str) -> tuple[str, np.ndarray]:
-        """``(key, (T, 51))`` ARKit weights of the face B2F generates from ``clip_id``'s body."""
+    def arkit(self, clip_id: str, style: str) -> tuple[str, np.ndarray, np.ndarray]:
+        """``(key, arkit (T, 51), face (T, 53))``: the face B2F generates from ``clip_id``'s body
+        under ``style`` and its ARKit weights."""
         if (clip_id, style) in self._arkit:
             return self._arkit[(clip_id, style)]
         inp, clip = self.inputs, self.inputs.clips[clip_id]
@@ -334,6 +335,7 @@ class _Faces:
             try:
                 with np.load(path, allow_pickle=False) as z:
                     arkit = z["arkit"].astype(np.float32)
+                    face = np.concatenate([z["expression"], z["jaw"]], axis=1).astype(np.float32)
                 self.reused += 1
             except (OSError, ValueError, KeyError):
                 arkit = None
@@ -348,8 +350,8 @@ class _Faces:
                              checkpoint_sha256=np.str_(inp.checkpoint_sha),
                              converter_sha256=np.str_(inp.converter_sha))
             self.generated += 1
-        self._arkit[(clip_id, style)] = (key, arkit)
-        return key, arkit
+        self._arkit[(clip_id, style)] = (key, arkit, face)
+        return key, arkit, face
 
 
 def _save_npz_atomic(path: Path, **arrays: Any) -> None:
@@ -367,11 +369,11 @@ def _save_npz_atomic(path: Path, **arrays: Any) -> None:
         raise
 
 
-def _fit_length(arkit: np.ndarray, n: int) -> np.ndarray:
-    """Cut or loop (ping-pong) ``(T, 51)`` to ``n`` frames."""
-    if arkit.shape[0] >= n:
-        return arkit[:n]
-    cycle = np.concatenate([arkit, arkit[::-1][1:-1]]) if arkit.shape[0] > 2 else arkit
+def _fit_length(track: np.ndarray, n: int) -> np.ndarray:
+    """Cut or loop (ping-pong, so without a jump) a ``(T, C)`` face track to ``n`` frames."""
+    if track.shape[0] >= n:
+        return track[:n]
+    cycle = np.concatenate([track, track[::-1][1:-1]]) if track.shape[0] > 2 else track
     reps = -(-n // cycle.shape[0])
     return np.tile(cycle, (reps, 1))[:n]
 
@@ -381,13 +383,14 @@ def _side_arrays(side: SidePlan, inputs: _Inputs, faces: _Faces) -> tuple[str, S
     clip = inputs.clips[side.clip]
     n = clip.n_frames
     hold = inputs.config.catch.hold_frames if side.condition == "step" else 0
-    if side.face_clip is None:
-        face_key, arkit = "neutral", np.zeros((n, 51), dtype=np.float32)
+    if side.face_clip is None:  # static / step: the neutral face
+        face_key = "neutral"
+        arkit, face = np.zeros((n, 51), dtype=np.float32), np.zeros((n, 53), dtype=np.float32)
     else:
-        face_key, arkit = faces.arkit(side.face_clip, side.style)
-        arkit = _fit_length(arkit, n)
+        face_key, arkit, face = faces.arkit(side.face_clip, side.style)
+        arkit, face = _fit_length(arkit, n), _fit_length(face, n)
     key = input_key(condition=side.condition, body=clip.key, face=face_key, hold=hold, frames=n)
-    return key, SideArrays(clip.root_orient, clip.body_pose, clip.trans, arkit, step_hold=hold)
+    return key, SideArrays(clip.root_orient, clip.body_pose, clip.trans, arkit, face, step_hold=hold)
 
 
 # --- stage 4: rendering ------------------------------------------------------------------------

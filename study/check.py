@@ -32,6 +32,15 @@ class VideoProbe:
     fps: float
     codec: str | None = None
     pix_fmt: str | None = None
+    faststart: bool | None = None
+
+
+def _faststart(path: Path) -> bool:
+    """Whether the ``moov`` atom comes before ``mdat`` (the video can start before it is loaded)."""
+    with open(path, "rb") as fh:
+        head = fh.read(1 << 16)
+    moov, mdat = head.find(b"moov"), head.find(b"mdat")
+    return moov != -1 and (mdat == -1 or moov < mdat)
 
 
 @dataclass
@@ -67,16 +76,19 @@ def probe_video(path: Path) -> VideoProbe:
         num, _, den = str(s.get("r_frame_rate", "0/1")).partition("/")
         return VideoProbe(frames=int(s.get("nb_read_frames", 0)), width=int(s["width"]),
                           height=int(s["height"]), fps=float(num) / float(den or 1),
-                          codec=s.get("codec_name"), pix_fmt=s.get("pix_fmt"))
+                          codec=s.get("codec_name"), pix_fmt=s.get("pix_fmt"), faststart=_faststart(path))
     import imageio_ffmpeg
 
     reader = imageio_ffmpeg.read_frames(str(path))
-    meta = next(reader)
-    frames = sum(1 for _ in reader)
+    try:
+        meta = next(reader)
+        frames = sum(1 for _ in reader)
+    finally:
+        reader.close()
     w, h = meta["size"]
     codec = str(meta.get("codec", "")).split()[0] or None
     return VideoProbe(frames=frames, width=int(w), height=int(h), fps=float(meta["fps"]), codec=codec,
-                      pix_fmt=str(meta.get("pix_fmt", "")).split("(")[0] or None)
+                      pix_fmt=str(meta.get("pix_fmt", "")).split("(")[0] or None, faststart=_faststart(path))
 
 
 def _check_file(report: CheckReport, root: Path, rel: str, size: int | None, sha: str | None,
@@ -113,6 +125,8 @@ def _check_video(report: CheckReport, root: Path, rel: str, frames: int, width: 
         report.problems.append(f"{what}: duration_s {duration_s} disagrees with {frames} frames at {fps} fps")
     if p.codec is not None and p.codec != "h264":
         report.problems.append(f"{what}: {rel} is {p.codec}, not H.264")
+    if p.faststart is False:
+        report.problems.append(f"{what}: {rel} is not +faststart (moov after mdat)")
     if p.pix_fmt is not None and p.pix_fmt != "yuv420p":
         report.problems.append(f"{what}: {rel} is {p.pix_fmt}, not yuv420p")
 

@@ -379,10 +379,13 @@ def _platforms(t: _Table | None) -> dict[str, dict[str, Any]]:
     if p is not None:
         out["prolific"] = {
             "completion_code": p.get("completion_code", str),
-            "failed_check_code": p.get("failed_check_code", str, default=None),
-            "completion_url": p.get("completion_url", str,
-                                    default="https://app.prolific.com/submissions/complete?cc={code}"),
+            "failed_check_code": p.get("failed_check_code", str),
         }
+        url = p.get("completion_url", str, default=None)
+        if url is not None:
+            if "{code}" not in url:
+                raise p.error("must contain {code}", "completion_url")
+            out["prolific"]["completion_url"] = url
         p.done()
     m = t.sub("mturk")
     if m is not None:
@@ -392,26 +395,29 @@ def _platforms(t: _Table | None) -> dict[str, dict[str, Any]]:
         q = m.sub("qualifications")
         quals: dict[str, Any] = {}
         if q is not None:
-            rate = q.get("approval_rate_min", int, default=None)
+            rate = q.get("approval_rate", int, default=None)
             if rate is not None and not 0 <= rate <= 100:
-                raise q.error(f"must be a percentage 0-100, got {rate}", "approval_rate_min")
-            quals = {
-                "approval_rate_min": rate,
-                "approved_min": q.get("approved_min", int, default=None),
-                "locales": list(q.get("locales", list, default=[])),
-            }
+                raise q.error(f"must be a percentage 0-100, got {rate}", "approval_rate")
+            approved = q.get("number_approved", int, default=None)
+            if approved is not None and approved < 0:
+                raise q.error(f"must be >= 0, got {approved}", "number_approved")
+            locale = q.get("locale", (str, list), default=None)
+            if isinstance(locale, list) and not all(isinstance(c, str) and len(c) == 2 for c in locale):
+                raise q.error("expected two-letter country codes", "locale")
+            quals = {k: v for k, v in (("approval_rate", rate), ("number_approved", approved),
+                                       ("locale", locale)) if v is not None}
             q.done()
-        out["mturk"] = {
+        mturk = {
             "reward": reward,
             "title": m.get("title", str, default=None),
             "description": m.get("description", str, default=None),
-            "keywords": m.get("keywords", str, default="video, animation, rating"),
-            "assignments": m.get("assignments", int, default=30),
-            "duration_minutes": m.get("duration_minutes", int, default=30),
-            "lifetime_hours": m.get("lifetime_hours", int, default=72),
-            "auto_approval_hours": m.get("auto_approval_hours", int, default=72),
-            "qualifications": quals,
+            "keywords": m.get("keywords", str, default=None),
+            "assignments": m.get("assignments", int, default=None),
+            "duration_minutes": m.get("duration_minutes", int, default=None),
+            "lifetime_hours": m.get("lifetime_hours", int, default=None),
+            "auto_approval_hours": m.get("auto_approval_hours", int, default=None),
         }
+        out["mturk"] = {k: v for k, v in mturk.items() if v is not None} | {"qualifications": quals}
         m.done()
     t.done()
     return out

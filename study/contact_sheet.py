@@ -33,8 +33,8 @@ def write_contact_sheet(manifest: Manifest, package_dir: Path, out_png: Path) ->
     if not tiles:
         raise ValueError(f"{package_dir}: no posters to put on a contact sheet")
 
-    first = Image.open(tiles[0][2])
-    tile_h = max(2, round(TILE_WIDTH * first.height / first.width))
+    with Image.open(tiles[0][2]) as first:
+        tile_h = max(2, round(TILE_WIDTH * first.height / first.width))
     cols = min(COLUMNS, len(tiles))
     rows = -(-len(tiles) // cols)
     header = 40

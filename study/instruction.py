@@ -9,7 +9,6 @@ rendered video and its poster, and the video is re-encoded with the same setting
 from __future__ import annotations
 
 import os
-import tempfile
 from pathlib import Path
 from typing import Any
 
@@ -62,31 +61,27 @@ def draw_banner(frame: np.ndarray, text: str) -> np.ndarray:
 def burn_in_instruction(video: Path, poster: Path | None, text: str, config: Any) -> None:
     """Rewrite ``video`` (and ``poster``) in place with the instruction banner on every frame.
 
-    ``config`` is the ``RenderConfig`` used (frame rate, crf, preset, ffmpeg binary).
+    ``config`` is the ``RenderConfig`` the video was rendered with (frame rate, crf, preset,
+    ffmpeg binary); the re-encode uses ``render.video.VideoWriter`` like every other stimulus.
     """
     import imageio_ffmpeg
+
+    from render.video import VideoWriter
 
     video = Path(video)
     reader = imageio_ffmpeg.read_frames(str(video))
     meta = next(reader)
     w, h = meta["size"]
-    fd, tmp = tempfile.mkstemp(prefix=f".{video.stem}.", suffix=".mp4", dir=video.parent)
-    os.close(fd)
+    out = video.with_name(f"{video.stem}.instructed{video.suffix}")
     try:
-        writer = imageio_ffmpeg.write_frames(
-            tmp, (w, h), fps=config.fps, codec="libx264", pix_fmt_out="yuv420p", macro_block_size=2, quality=None,
-            output_params=["-crf", str(config.crf), "-preset", str(config.preset), "-movflags", "+faststart"],
-            ffmpeg_log_level="error",
-        )
-        writer.send(None)
-        for raw in reader:
-            frame = np.frombuffer(raw, dtype=np.uint8).reshape(h, w, 3)
-            writer.send(np.ascontiguousarray(draw_banner(frame, text)))
-        writer.close()
-        os.replace(tmp, video)
-    except BaseException:
-        Path(tmp).unlink(missing_ok=True)
-        raise
+        with VideoWriter(out, w, h, config) as writer:
+            for raw in reader:
+                frame = np.frombuffer(raw, dtype=np.uint8).reshape(h, w, 3)
+                writer.write(np.ascontiguousarray(draw_banner(frame, text)))
+        os.replace(out, video)
+    finally:
+        reader.close()
+        out.unlink(missing_ok=True)
     if poster is not None and Path(poster).is_file():
         from PIL import Image
 

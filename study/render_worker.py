@@ -7,7 +7,6 @@ moves them into place, so a killed build never leaves a half-written file in the
 
 from __future__ import annotations
 
-import os
 from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
@@ -17,13 +16,15 @@ import numpy as np
 
 @dataclass
 class SideArrays:
-    """One side's motion: body ``root_orient (T, 3)``, ``body_pose (T, 21, 3)``, ``trans (T, 3)``
-    and the face ``arkit (T, 51)``; ``step_hold`` > 0 turns the body into the step condition."""
+    """One side's motion: body ``root_orient (T, 3)``, ``body_pose (T, 21, 3)``, ``trans (T, 3)``,
+    the face as ``arkit (T, 51)`` (procedural avatar) and ``flame (T, 53)`` (SMPL-X mesh);
+    ``step_hold`` > 0 turns the body into the step condition."""
 
     root_orient: np.ndarray
     body_pose: np.ndarray
     trans: np.ndarray
     arkit: np.ndarray
+    flame: np.ndarray
     step_hold: int = 0
 
 
@@ -41,25 +42,27 @@ class RenderJob:
 
 
 def init_worker() -> None:
-    """Process-pool initializer: headless OpenGL unless the user chose a platform."""
-    os.environ.setdefault("PYOPENGL_PLATFORM", "osmesa")
+    """Process-pool initializer: the worker is an entry point, so it picks the GL platform
+    (EGL with a GPU, else OSMesa, unless ``PYOPENGL_PLATFORM`` is set)."""
+    from render.gl import configure
+
+    configure()
 
 
 def _side_spec(side: SideArrays):
     from render.conditions import step_body
-    from render.stimulus import BodyMotion, SideSpec
+    from render.motion import BodyMotion, SideSpec
 
     body = BodyMotion(root_orient=side.root_orient, body_pose=side.body_pose, trans=side.trans)
     if side.step_hold:
         body = step_body(body, hold=side.step_hold)
-    return SideSpec(body=body, arkit=side.arkit)
+    return SideSpec(body=body, arkit=side.arkit, flame=side.flame)
 
 
 def render_job(job: RenderJob) -> dict[str, Any]:
     """Render ``job`` to its temporary paths; return the stimulus facts (frames, size, fps, ...)."""
-    from render.stimulus import render_pair
-
     from render.config import RenderConfig
+    from render.stimulus import render_pair
 
     config = RenderConfig(**job.render_config)
     info = render_pair(_side_spec(job.left), _side_spec(job.right), job.video_tmp, config,

@@ -86,7 +86,8 @@ class SimulatedParticipant:
             t0 = time.perf_counter()
             try:
                 resp = self.http.request(method, url, timeout=self.timeout_s, **kw)
-            except requests.ConnectionError as exc:
+            except (requests.ConnectionError, requests.Timeout,
+                    requests.exceptions.ChunkedEncodingError) as exc:
                 last = exc
             else:
                 if self.result is not None:

@@ -1,82 +1,21 @@
-"""Fixtures and helpers shared by the ``test_server_*`` files (imported by each of them).
-
-``db_url`` is parametrized over SQLite and a real PostgreSQL server (``B2F_TEST_POSTGRES_URL`` or a
-throwaway cluster, see ``pg_cluster.py``), so every route test runs on both.
-"""
+"""Helpers shared by the ``test_server_*`` files (fixtures are in ``server_fixtures.py``)."""
 
 from __future__ import annotations
 
-import os
 import secrets
+from collections.abc import Callable
 from pathlib import Path
 from typing import Any
-
-import pg_cluster
-import pytest
-from conftest import require
-from study_package_factory import write_package
-
-from study.server import create_app
 
 SUBMIT_HOST = "http://127.0.0.1:9"  # a turkSubmitTo stand-in host allowed in tests
 MTURK_QS = {"hitId": "HIT1", "assignmentId": "ASG1", "workerId": "WORKER1",
             "turkSubmitTo": SUBMIT_HOST}
 
 
-@pytest.fixture(scope="session")
-def package_dir(tmp_path_factory: pytest.TempPathFactory, ffmpeg_exe: str) -> Path:
-    """A small valid package: 8 clips x 2 experiments, both side orders, catches, practice."""
-    return write_package(tmp_path_factory.mktemp("package"), ffmpeg_exe)
-
-
-@pytest.fixture(scope="session")
-def pg_admin_url():
-    """Admin URL of a PostgreSQL server for this test session."""
-    url = os.environ.get("B2F_TEST_POSTGRES_URL")
-    if url:
-        yield url
-        return
-    ok, why = pg_cluster.can_start()
-    require(ok, why)
-    try:
-        cluster = pg_cluster.throwaway_cluster()
-        url = cluster.__enter__()
-    except Exception as exc:  # noqa: BLE001 - any failure to start means "no PostgreSQL here"
-        require(False, f"could not start a throwaway PostgreSQL cluster: {exc}")
-    try:
-        yield url
-    finally:
-        cluster.__exit__(None, None, None)
-
-
-@pytest.fixture(params=["sqlite", "postgres"])
-def db_url(request: pytest.FixtureRequest, tmp_path: Path):
-    if request.param == "sqlite":
-        yield f"sqlite:///{tmp_path / 'study.sqlite3'}"
-        return
-    admin = request.getfixturevalue("pg_admin_url")
-    name = f"b2f_test_{secrets.token_hex(6)}"
-    url = pg_cluster.create_database(admin, name)
-    yield url
-    pg_cluster.drop_database(admin, name)
-
-
 def make_config(package_dir: Path, db_url: str, tmp_path: Path, **overrides: Any) -> dict[str, Any]:
     return {"PACKAGE_DIR": str(package_dir), "DATABASE_URL": db_url, "SECRET_KEY": "test-secret",
             "ADMIN_SECRET": "admin-pw", "INSTANCE_PATH": str(tmp_path / "instance"),
             "TURK_SUBMIT_HOSTS": ["https://www.mturk.com", SUBMIT_HOST], **overrides}
-
-
-@pytest.fixture
-def app(package_dir: Path, db_url: str, tmp_path: Path):
-    app = create_app(make_config(package_dir, db_url, tmp_path))
-    yield app
-    app.extensions["b2f_study_db.engine"].dispose()
-
-
-@pytest.fixture
-def client(app):
-    return app.test_client()
 
 
 def count(app, model) -> int:  # noqa: ANN001
@@ -128,12 +67,35 @@ class Walker:
         return self.post("answers", {"trial": trial, "question": question, "response": response,
                                      "rt_ms": rt_ms, "key": key or secrets.token_hex(8)})
 
-    def answer_all(self, response: str = "slightly_a", upto: int | None = None) -> None:
+    def answer_all(self, response: str | Callable[[int], str] = "slightly_a", upto: int | None = None) -> None:
+        """Answer every open trial (up to ``upto``) with ``response`` or ``response(trial)``."""
         questions = [q["id"] for q in self.state["questions"]]
         for t in self.state["trials"][:upto]:
             if set(self.state["answered"].get(str(t["trial"]), {})) == set(questions):
                 continue  # already held
             self.view(t["trial"], t["duration_s"])
             for q in questions:
-                resp = self.answer(t["trial"], q, response)
+                value = response(t["trial"]) if callable(response) else response
+                resp = self.answer(t["trial"], q, value)
                 assert resp.status_code == 201, resp.get_json()
+
+
+def plan_of(app, token: str) -> list[dict[str, Any]]:  # noqa: ANN001
+    """The server-side plan of the participant of ``token`` (tests only: the API never shows it)."""
+    from sqlalchemy.orm import Session
+
+    from study.server.models import Participant
+    from study.server.tokens import read_participant_token
+
+    with app.app_context():
+        pid = read_participant_token(token)
+    with Session(app.extensions["b2f_study_db.engine"]) as s:
+        return s.get(Participant, pid).plan
+
+
+def passing_catches(app, token: str, main: str = "slightly_a") -> Callable[[int], str]:  # noqa: ANN001
+    """A response function that answers ``main`` on main trials and passes every catch trial
+    (strongly for the method's side: the step-motion side is never rated more natural, and the
+    factory's instructed catch expects strongly_<method side>)."""
+    plan = {t["position"]: t for t in plan_of(app, token)}
+    return lambda pos: main if plan[pos]["kind"] == "main" else f"strongly_{plan[pos]['method_side'].lower()}"

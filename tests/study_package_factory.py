@@ -26,17 +26,24 @@ SCALE = [
 ]
 
 
-def _video(ffmpeg: str, out_dir: Path, duration_s: float, pattern: int, size: str) -> tuple[str, int]:
-    """Encode a distinct test pattern; returns (sha256, bytes); file named by its hash."""
-    tmp = out_dir / f"tmp_{pattern}.mp4"
-    source = f"testsrc=size={size}:rate=30" if pattern % 2 == 0 else f"testsrc2=size={size}:rate=30"
-    subprocess.run([ffmpeg, "-loglevel", "error", "-y", "-f", "lavfi", "-i", source, "-t", str(duration_s),
-                    "-vf", f"hue=h={pattern * 37 % 360}", "-c:v", "libx264", "-pix_fmt", "yuv420p",
-                    "-movflags", "+faststart", str(tmp)], check=True)
-    data = tmp.read_bytes()
-    sha = hashlib.sha256(data).hexdigest()
-    tmp.replace(out_dir / f"{sha}.mp4")
-    return sha, len(data)
+def _encode(ffmpeg: str, out_dir: Path, count: int, duration_s: float, size: str) -> list[tuple[str, int]]:
+    """Encode ``count`` test-pattern videos in one ffmpeg run (each output carries its own title
+    metadata, so every file has its own content hash); returns ``[(sha256, bytes)]``, files named
+    ``<sha>.mp4``."""
+    cmd = [ffmpeg, "-loglevel", "error", "-y", "-f", "lavfi", "-i", f"testsrc=size={size}:rate=30",
+           "-t", str(duration_s)]
+    tmps = [out_dir / f"tmp_{i}.mp4" for i in range(count)]
+    for i, tmp in enumerate(tmps):
+        cmd += ["-map", "0", "-c:v", "libx264", "-preset", "ultrafast", "-pix_fmt", "yuv420p",
+                "-movflags", "+faststart", "-metadata", f"title=stimulus {i}", str(tmp)]
+    subprocess.run(cmd, check=True)
+    out = []
+    for tmp in tmps:
+        data = tmp.read_bytes()
+        sha = hashlib.sha256(data).hexdigest()
+        tmp.replace(out_dir / f"{sha}.mp4")
+        out.append((sha, len(data)))
+    return out
 
 
 def write_package(root: Path, ffmpeg: str, *, clips: int = 8, duration_s: float = 1.0,
@@ -51,12 +58,13 @@ def write_package(root: Path, ffmpeg: str, *, clips: int = 8, duration_s: float 
     videos = root / "videos"
     videos.mkdir(parents=True, exist_ok=True)
     width, height = (int(v) for v in size.split("x"))
-    counter = iter(range(10_000))
+    n_videos = 2 * clips * 2 + 2 * 2 + (2 if instructed else 0) + 1
+    videos_made = iter(_encode(ffmpeg, videos, n_videos, duration_s, size))
     stimuli = []
 
     def stim(pair: str, experiment: str | None, kind: str, clip: str, method: str, baseline: str,
              side: str, **extra) -> None:
-        sha, nbytes = _video(ffmpeg, videos, duration_s, next(counter), size)
+        sha, nbytes = next(videos_made)
         a, b = (method, baseline) if side == "A" else (baseline, method)
         stimuli.append({"id": sha, "pair": pair, "experiment": experiment, "kind": kind, "clip": clip,
                         "side_a": a, "side_b": b, "method_side": side, "baseline": baseline,
@@ -78,7 +86,7 @@ def write_package(root: Path, ffmpeg: str, *, clips: int = 8, duration_s: float 
             expected = {"naturalness": "strongly_a" if side == "A" else "strongly_b"}
             stim("catch:instructed", None, "instructed", "catch_instr", "aligned", "instructed", side,
                  expected=expected)
-    sha, nbytes = _video(ffmpeg, videos, duration_s, next(counter), size)
+    sha, nbytes = next(videos_made)
     manifest = {
         "format": 1,
         "study": {

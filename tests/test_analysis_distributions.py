@@ -7,7 +7,12 @@ import pandas as pd
 import pytest
 
 from analysis.distributions import (
-    clip_table, cluster_bootstrap, group_seed, net_preference, preference_table)
+    clip_table,
+    cluster_bootstrap,
+    group_seed,
+    net_preference,
+    preference_table,
+)
 from analysis.remap import remap_responses
 from analysis.schema import validate_responses
 from analysis.simulate import build_responses

@@ -34,12 +34,14 @@ def test_ordinal_power_runs():
 
 def test_power_model_matches_simulate_responses():
     # the same generative model: the mean net preference agrees (large samples)
-    r = simulate_power(400, 8, 0.5, sd_participant=0.5, n_sims=20, seed=3)
+    r = simulate_power(200, 8, 0.5, sd_participant=0.5, n_sims=40, seed=3)
     data = validate_responses(simulate_responses(
-        n_participants=400, n_catch=0, questions=("naturalness",),
+        n_participants=200, n_catch=0, questions=("naturalness",),
         effects={"naturalness": 0.5}, sd_participant=0.5, seed=3))
-    net = net_preference(data, n_boot=0)["net"].iloc[0]
-    assert net == pytest.approx(r["mean_net"], abs=3.0)
+    row = net_preference(data, n_boot=300, seed=0).iloc[0]
+    # mean_net averages 40 simulated studies, so it is far more precise than this one study:
+    # the study's 95% cluster-bootstrap CI must contain it
+    assert row["net_ci_low"] < r["mean_net"] < row["net_ci_high"]
 
 
 def test_bad_power_settings():

@@ -13,8 +13,15 @@ from analysis.ordinal import ORDER, fit_ordinal
 from analysis.schema import validate_responses
 from analysis.simulate import THRESHOLDS, build_responses, simulate_responses
 from analysis.stats import (
-    holm, participant_scores, preference_stats, rank_biserial, side_bias, sign_test,
-    wilcoxon_method, wilcoxon_test)
+    holm,
+    participant_scores,
+    preference_stats,
+    rank_biserial,
+    side_bias,
+    sign_test,
+    signed_rank_test,
+    wilcoxon_test,
+)
 
 # the favours-A score of each answer, written out independently of analysis.remap
 A = {"strongly_a": 2, "slightly_a": 1, "no_difference": 0, "slightly_b": -1, "strongly_b": -2}
@@ -52,18 +59,33 @@ def test_wilcoxon_matches_scipy(sim, zero_method):
     for row in ours.itertuples():
         x = hand.loc[(hand["experiment"] == row.experiment) & (hand["question"] == row.question),
                      "mean"].to_numpy()
-        method = wilcoxon_method(x, zero_method)
-        direct = stats.wilcoxon(x, zero_method=zero_method, method=(
-            stats.PermutationMethod() if method == "permutation" else method))
         assert row.n_participants == len(x) == 20
         assert row.n_zero == int((x == 0).sum())
-        assert row.wilcoxon_W == pytest.approx(direct.statistic)
-        assert row.wilcoxon_p == pytest.approx(direct.pvalue)
-        assert row.wilcoxon_method == method
-    # with fewer than 51 distinct non-zero values and no ties the exact distribution is used
-    assert wilcoxon_method(np.array([0.5, -1.0, 2.0])) == "exact"
-    assert wilcoxon_method(np.array([0.5, 0.5, 2.0])) == "permutation"
-    assert wilcoxon_method(np.r_[np.ones(20), 2.0]) == "asymptotic"
+        assert row.wilcoxon_W == pytest.approx(stats.wilcoxon(x, zero_method=zero_method).statistic)
+        # 20 participants with ties: scipy's normal approximation is close to our exact p
+        approx = stats.wilcoxon(x, zero_method=zero_method, method="asymptotic").pvalue
+        assert row.wilcoxon_p == pytest.approx(approx, rel=0.25, abs=0.01)
+
+
+@pytest.mark.parametrize("zero_method", ["wilcox", "pratt", "zsplit"])
+def test_signed_rank_exact_p_matches_scipy_permutation(zero_method):
+    rng = np.random.default_rng(1)
+    for _ in range(4):
+        x = rng.integers(-4, 9, size=8) / 4  # ties and zeros
+        if not np.any(x != 0):
+            continue
+        w, p = signed_rank_test(x, zero_method)
+        direct = stats.wilcoxon(x, zero_method=zero_method, method=stats.PermutationMethod())
+        assert p == pytest.approx(direct.pvalue, rel=1e-9)
+        assert w == pytest.approx(stats.wilcoxon(x, zero_method=zero_method).statistic)
+
+
+def test_signed_rank_exact_p_without_ties_matches_scipy_exact():
+    x = np.array([0.3, -1.2, 0.8, 2.1, 1.7, -0.4, 0.9, 1.1, 0.05, 2.6, -0.7, 1.4])
+    w, p = signed_rank_test(x)
+    direct = stats.wilcoxon(x, method="exact")
+    assert (w, p) == pytest.approx((direct.statistic, direct.pvalue), rel=1e-12)
+    assert np.isnan(signed_rank_test(np.zeros(4))[1])
 
 
 def test_rank_biserial_by_hand():

@@ -18,18 +18,29 @@ def test_reproduces_official_feature_pipeline(reference_dir):
     ref = torch.load(reference_dir / "b2f_feature_pipeline_conformance.pt", weights_only=True)
     inp = ref["inputs"]
     root_rot = quaternion_to_matrix(inp["root_quat_wxyz"].double())
-    torch.testing.assert_close(joint_velocities(inp["global_positions"], inp["fps"]).float(), inp["global_velocities"], atol=1e-5, rtol=0)
-    feat = body_features_from_joints(inp["global_positions"], inp["global_rotmats"], root_rot, inp["root_trans"], fps=inp["fps"])
+    torch.testing.assert_close(
+        joint_velocities(inp["global_positions"], inp["fps"]).float(),
+        inp["global_velocities"],
+        atol=1e-5,
+        rtol=0,
+    )
+    feat = body_features_from_joints(
+        inp["global_positions"], inp["global_rotmats"], root_rot, inp["root_trans"], fps=inp["fps"]
+    )
     assert feat.shape == (40, 144) and feat.dtype == np.float32
     np.testing.assert_allclose(feat, ref["outputs"]["body_feature_144"].numpy(), atol=1e-5, rtol=0)
     loc = feat.reshape(40, 12, 12)
-    np.testing.assert_allclose(loc[..., 3:9], ref["intermediates"]["local_rot6d"].numpy(), atol=1e-5)
+    np.testing.assert_allclose(
+        loc[..., 3:9], ref["intermediates"]["local_rot6d"].numpy(), atol=1e-5
+    )
 
 
 def _walk_clip(yaw: float = 0.0, speed: float = 1.2, n: int = 40) -> MotionXClip:
     rng = np.random.default_rng(3)
     arr = np.zeros((n, 322), np.float32)
-    arr[:, 3:66] = 0.2 * np.sin(np.arange(n)[:, None] / 5 + rng.uniform(0, 6, 63))  # some body motion
+    arr[:, 3:66] = 0.2 * np.sin(
+        np.arange(n)[:, None] / 5 + rng.uniform(0, 6, 63)
+    )  # some body motion
     arr[:, 0:3] = [0.0, yaw, 0.0]
     fwd = np.array([np.sin(yaw), 0.0, np.cos(yaw)])
     arr[:, 309:312] = [0.3, 1.3, -0.7] + np.arange(n)[:, None] / 30.0 * speed * fwd

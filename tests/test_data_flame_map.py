@@ -36,7 +36,9 @@ def test_user_matrix_file(tmp_path):
     got = load_arkit_to_flame(tmp_path / "mat_final.npy")
     np.testing.assert_allclose(got, m.astype(np.float32))
     x = np.random.default_rng(1).random((7, 51))
-    np.testing.assert_allclose(arkit_to_flame(x, got), (x @ m).astype(np.float32), rtol=1e-5, atol=1e-5)
+    np.testing.assert_allclose(
+        arkit_to_flame(x, got), (x @ m).astype(np.float32), rtol=1e-5, atol=1e-5
+    )
 
 
 def test_bad_matrix_files(tmp_path):

@@ -51,7 +51,10 @@ def test_save_clip_is_atomic_and_readable(tmp_path):
     for suffix in (".npy", ".npz"):
         p = save_clip(clip, tmp_path / "sub" / f"c{suffix}")
         np.testing.assert_array_equal(load_clip(p).to_array(), clip.to_array())
-    assert sorted(x.name for x in (tmp_path / "sub").iterdir()) == ["c.npy", "c.npz"]  # no temp files left
+    assert sorted(x.name for x in (tmp_path / "sub").iterdir()) == [
+        "c.npy",
+        "c.npz",
+    ]  # no temp files left
 
 
 @pytest.mark.parametrize(
@@ -59,7 +62,10 @@ def test_save_clip_is_atomic_and_readable(tmp_path):
     [
         (lambda p: np.save(p, np.zeros(322, np.float32)), "rank 2"),
         (lambda p: np.save(p, np.zeros((5, 321), np.float32)), "width 322"),
-        (lambda p: np.save(p, np.where(np.arange(322) == 7, np.nan, 0.0)[None].repeat(3, 0)), "NaN/inf"),
+        (
+            lambda p: np.save(p, np.where(np.arange(322) == 7, np.nan, 0.0)[None].repeat(3, 0)),
+            "NaN/inf",
+        ),
         (lambda p: np.save(p, np.full((3, 322), np.inf)), "NaN/inf"),
         (lambda p: p.write_bytes(b"not a numpy file at all"), "unreadable"),
         (lambda p: np.save(p, np.zeros((2, 322), np.float32)), "at least 4"),
@@ -99,7 +105,14 @@ def test_directory_with_one_bad_clip_loads_the_rest(tmp_path, caplog):
 def test_cli_bad_file_one_line_error_and_exit_2(tmp_path, capsys):
     bad_map = tmp_path / "mat_final.npy"
     np.save(bad_map, np.zeros((52, 100), np.float32))
-    code = b2f_main(["synth", "--out", str(tmp_path / "w"), "--clips", "1", "--arkit-map", str(bad_map)])
+    code = b2f_main(
+        ["synth", "--out", str(tmp_path / "w"), "--clips", "1", "--arkit-map", str(bad_map)]
+    )
     err = capsys.readouterr().err.strip()
     assert code == 2
-    assert err.count("\n") == 0 and "b2f synth: error:" in err and "mat_final.npy" in err and "(51, 103)" in err
+    assert (
+        err.count("\n") == 0
+        and "b2f synth: error:" in err
+        and "mat_final.npy" in err
+        and "(51, 103)" in err
+    )

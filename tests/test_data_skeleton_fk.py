@@ -15,9 +15,36 @@ from b2f.skeleton import FEATURE_JOINTS, SMPLX_JOINT_NAMES, default_skeleton, lo
 
 def test_default_skeleton_tree_and_proportions():
     sk = default_skeleton()
-    assert sk.names[:22] == SMPLX_JOINT_NAMES[:22] and "jaw" in sk.names and "left_eye_smplhf" in sk.names
+    assert (
+        sk.names[:22] == SMPLX_JOINT_NAMES[:22]
+        and "jaw" in sk.names
+        and "left_eye_smplhf" in sk.names
+    )
     # SMPL kintree of the 22 body joints (smplx package / SMPL paper)
-    assert sk.parents[:22].tolist() == [-1, 0, 0, 0, 1, 2, 3, 4, 5, 6, 7, 8, 9, 9, 9, 12, 13, 14, 16, 17, 18, 19]
+    assert sk.parents[:22].tolist() == [
+        -1,
+        0,
+        0,
+        0,
+        1,
+        2,
+        3,
+        4,
+        5,
+        6,
+        7,
+        8,
+        9,
+        9,
+        9,
+        12,
+        13,
+        14,
+        16,
+        17,
+        18,
+        19,
+    ]
     assert len(FEATURE_JOINTS) == 12 and FEATURE_JOINTS[8:] == ("left_wrist", "right_wrist") * 2
     r = sk.rest_joints
     # y up, left on +x, height foot->head joint about 1.5 m (head joint sits below the crown)
@@ -28,10 +55,14 @@ def test_default_skeleton_tree_and_proportions():
 def test_zero_pose_reproduces_rest_skeleton():
     sk = default_skeleton()
     trans = torch.tensor([[0.5, 1.0, -2.0], [0.0, 0.0, 0.0]])
-    fk = forward_kinematics(sk, torch.zeros(2, 3), torch.zeros(2, 21, 3), trans, jaw_pose=torch.zeros(2, 3))
+    fk = forward_kinematics(
+        sk, torch.zeros(2, 3), torch.zeros(2, 21, 3), trans, jaw_pose=torch.zeros(2, 3)
+    )
     expected = torch.as_tensor(sk.rest_joints, dtype=torch.float32)[None] + trans[:, None]
     torch.testing.assert_close(fk.positions, expected, atol=1e-6, rtol=0)
-    torch.testing.assert_close(fk.rotations, torch.eye(3).expand(2, sk.n_joints, 3, 3), atol=1e-7, rtol=0)
+    torch.testing.assert_close(
+        fk.rotations, torch.eye(3).expand(2, sk.n_joints, 3, 3), atol=1e-7, rtol=0
+    )
 
 
 def test_known_pose_knee_bend_and_root_yaw():
@@ -54,15 +85,27 @@ def test_known_pose_knee_bend_and_root_yaw():
 def test_batched_leading_dims_and_clip_joints():
     sk = default_skeleton()
     rng = np.random.default_rng(0)
-    ro, bp, tr = rng.normal(size=(2, 5, 3)) * 0.3, rng.normal(size=(2, 5, 21, 3)) * 0.3, rng.normal(size=(2, 5, 3))
+    ro, bp, tr = (
+        rng.normal(size=(2, 5, 3)) * 0.3,
+        rng.normal(size=(2, 5, 21, 3)) * 0.3,
+        rng.normal(size=(2, 5, 3)),
+    )
     fk = forward_kinematics(sk, ro, bp, tr)
-    assert fk.positions.shape == (2, 5, sk.n_joints, 3) and fk.rotations.shape == (2, 5, sk.n_joints, 3, 3)
+    assert fk.positions.shape == (2, 5, sk.n_joints, 3) and fk.rotations.shape == (
+        2,
+        5,
+        sk.n_joints,
+        3,
+        3,
+    )
     one = forward_kinematics(sk, ro[1, 3], bp[1, 3], tr[1, 3])
     torch.testing.assert_close(fk.positions[1, 3], one.positions)
     arr = np.zeros((5, 322), np.float32)
     arr[:, 3:66] = bp[0].reshape(5, 63)
     out = clip_joints(MotionXClip.from_array(arr))
-    torch.testing.assert_close(out.positions, forward_kinematics(sk, np.zeros((5, 3)), bp[0], np.zeros((5, 3))).positions)
+    torch.testing.assert_close(
+        out.positions, forward_kinematics(sk, np.zeros((5, 3)), bp[0], np.zeros((5, 3))).positions
+    )
 
 
 def _tiny_model(n_joints: int, rng: np.random.Generator) -> dict:
@@ -73,7 +116,12 @@ def _tiny_model(n_joints: int, rng: np.random.Generator) -> dict:
     parents = [-1] + [int(rng.integers(0, i)) for i in range(1, n_joints)]
     kin = np.array([parents, list(range(n_joints))], dtype=np.int64)
     kin[0, 0] = 2**32 - 1  # as stored in the official .pkl/.npz files
-    return {"v_template": v, "J_regressor": reg, "kintree_table": kin, "f": np.zeros((1, 3), np.int64)}
+    return {
+        "v_template": v,
+        "J_regressor": reg,
+        "kintree_table": kin,
+        "f": np.zeros((1, 3), np.int64),
+    }
 
 
 @pytest.mark.parametrize(("suffix", "n_joints"), [(".npz", 52), (".pkl", 55)])

@@ -5,21 +5,13 @@ from __future__ import annotations
 import csv
 import io
 
-from server_support import (  # noqa: F401 - fixtures
-    MTURK_QS,
-    SUBMIT_HOST,
-    Walker,
-    app,
-    client,
-    count,
-    db_url,
-    package_dir,
-    pg_admin_url,
-)
+from server_support import MTURK_QS, SUBMIT_HOST, Walker, count
 
 from study.export import COLUMNS
 from study.server.lifecycle import Status
 from study.server.models import Answer, Event, Participant, Worker
+
+pytest_plugins = ("server_fixtures",)  # fixtures: package_dir, db_url, app, client
 
 
 def test_mturk_preview_shows_the_ad_and_writes_nothing(app, client):

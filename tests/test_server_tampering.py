@@ -2,18 +2,11 @@
 
 from __future__ import annotations
 
-from server_support import (  # noqa: F401 - fixtures
-    MTURK_QS,
-    Walker,
-    app,
-    client,
-    count,
-    db_url,
-    package_dir,
-    pg_admin_url,
-)
+from server_support import MTURK_QS, Walker, count
 
 from study.server.models import Answer, Participant, Worker
+
+pytest_plugins = ("server_fixtures",)  # fixtures: package_dir, db_url, app, client
 
 
 def started(client) -> Walker:  # noqa: ANN001
@@ -54,17 +47,22 @@ def test_second_participation_across_experiments_unfinished(app, client):
     assert resp.status_code == 403 and count(app, Participant) == 1
 
 
-def test_worker_from_a_listed_other_study(package_dir, db_url, tmp_path, ffmpeg_exe):
+def test_worker_from_a_listed_other_study(package_dir, db_url, tmp_path):
+    import json
+    import shutil
+
     from server_support import make_config
-    from study_package_factory import write_package
 
     from study.server import create_app
 
     first = create_app(make_config(package_dir, db_url, tmp_path))
     Walker(first.test_client()).enter()  # WORKER1 takes part in b2f-test
     first.extensions["b2f_study_db.engine"].dispose()
-    pkg2 = write_package(tmp_path / "pkg2", ffmpeg_exe, clips=8, study_id="b2f-followup",
-                         exclude_studies=("b2f-test",), instructed=False)
+    pkg2 = tmp_path / "pkg2"  # a follow-up study that lists b2f-test as excluded
+    shutil.copytree(package_dir, pkg2, ignore=shutil.ignore_patterns("instance"))
+    manifest = json.loads((pkg2 / "manifest.json").read_text())
+    manifest["study"].update(id="b2f-followup", exclude_studies=["b2f-test"])
+    (pkg2 / "manifest.json").write_text(json.dumps(manifest))
     second = create_app(make_config(pkg2, db_url, tmp_path / "i2"))
     try:
         resp = second.test_client().get("/", query_string={**MTURK_QS, "assignmentId": "ASG-F"})

@@ -70,7 +70,8 @@ def test_example_study_file_parses():
     assert cfg.clips.synthetic_clips == 12 and cfg.clips.main == 8
     assert cfg.presentation.main_trials == 8 and cfg.presentation.catch_trials == 2
     assert set(cfg.platforms) == {"prolific", "mturk"}
-    assert cfg.platforms["mturk"]["qualifications"]["approval_rate_min"] == 95
+    assert cfg.platforms["mturk"]["qualifications"] == {
+        "approval_rate": 95, "number_approved": 500, "locale": ["US", "GB", "CA"]}
 
 
 @pytest.mark.parametrize(

@@ -28,7 +28,7 @@ def test_same_seed_same_pairing_other_seed_other_pairing():
 def test_uniform_over_all_derangements_of_four():
     # D(4) = 9 derangements of 4 items (subfactorial, by hand: 4! (1 - 1 + 1/2 - 1/6 + 1/24) = 9)
     items = ["a", "b", "c", "d"]
-    all_der = [p for p in itertools.permutations(items) if all(x != y for x, y in zip(items, p))]
+    all_der = [p for p in itertools.permutations(items) if all(x != y for x, y in zip(items, p, strict=True))]
     assert len(all_der) == 9
     counts = Counter(tuple(random_derangement(items, s).values()) for s in range(1800))
     assert set(counts) == set(all_der)

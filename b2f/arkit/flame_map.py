@@ -21,6 +21,7 @@ recover a real mixing.
 
 from __future__ import annotations
 
+import functools
 import logging
 from pathlib import Path
 
@@ -40,13 +41,18 @@ _JAW_SHAPES = ("jawOpen", "jawLeft", "jawRight")
 
 def default_arkit_to_flame() -> np.ndarray:
     """The built-in ``(51, 103)`` float32 map (see the module docstring for its rules)."""
+    return _default_map().copy()
+
+
+@functools.lru_cache(maxsize=1)
+def _default_map() -> np.ndarray:
     rng = np.random.default_rng(DEFAULT_MAP_SEED)
     m = np.zeros((N_ARKIT, FLAME_DIM), dtype=np.float64)
     jaw_idx = {ARKIT_INDEX[n] for n in _JAW_SHAPES}
     others = [i for i in range(N_ARKIT) if i not in jaw_idx]
     perm = rng.permutation(50)
     primaries, jaw_side_comps = perm[: len(others)], perm[len(others) :]
-    for i, comp in zip(others, primaries):
+    for i, comp in zip(others, primaries, strict=True):
         m[i, comp] = rng.choice([-1.0, 1.0]) * rng.uniform(1.0, 2.0)
         for sec in rng.choice(50, size=2, replace=False):
             if sec != comp:
@@ -74,11 +80,17 @@ def load_arkit_to_flame(path: str | Path | None = None) -> np.ndarray:
     try:
         m = np.load(path, allow_pickle=False)
     except (OSError, ValueError, EOFError) as exc:
-        raise ValueError(f"{path}: unreadable ARKit->FLAME matrix ({type(exc).__name__}: {exc})") from None
+        raise ValueError(
+            f"{path}: unreadable ARKit->FLAME matrix ({type(exc).__name__}: {exc})"
+        ) from None
     m = np.asarray(m)
     if m.shape != (N_ARKIT, FLAME_DIM):
-        hint = " (transposed? expected rows = ARKit shapes)" if m.shape == (FLAME_DIM, N_ARKIT) else ""
-        raise ValueError(f"{path}: ARKit->FLAME matrix must be ({N_ARKIT}, {FLAME_DIM}), got {m.shape}{hint}")
+        hint = (
+            " (transposed? expected rows = ARKit shapes)" if m.shape == (FLAME_DIM, N_ARKIT) else ""
+        )
+        raise ValueError(
+            f"{path}: ARKit->FLAME matrix must be ({N_ARKIT}, {FLAME_DIM}), got {m.shape}{hint}"
+        )
     if m.dtype.kind not in "fiu" or not np.all(np.isfinite(m)):
         raise ValueError(f"{path}: ARKit->FLAME matrix must be finite numbers")
     logger.info("loaded ARKit->FLAME matrix from %s", path)

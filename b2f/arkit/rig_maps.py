@@ -89,14 +89,13 @@ def load_rig_map(name_or_path: str | Path) -> RigMap:
         lines = [(n, line) for n, line in enumerate(fh, 1) if line.strip() and not line.lstrip().startswith("#")]
     if not lines:
         raise ValueError(f"{path}: empty rig map")
-    reader = csv.reader([line for _, line in lines])
-    header = [h.strip() for h in next(reader)]
+    header = [h.strip() for h in next(csv.reader([lines[0][1]]))]
     if header[:2] != ["arkit", "target"] or (len(header) > 2 and header[2] != "weight"):
         raise ValueError(f"{path}:{lines[0][0]}: header must be 'arkit,target[,weight]', got {','.join(header)}")
     rows: list[tuple[str, str, float]] = []
     seen: set[tuple[str, str]] = set()
-    for (lineno, _), rec in zip(lines[1:], reader):
-        rec = [c.strip() for c in rec]
+    for lineno, line in lines[1:]:
+        rec = [c.strip() for c in next(csv.reader([line]))]
         if len(rec) < 2 or not rec[0] or not rec[1]:
             raise ValueError(f"{path}:{lineno}: expected 'arkit,target[,weight]'")
         src, dst = rec[0], rec[1]

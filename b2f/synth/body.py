@@ -15,10 +15,8 @@ from collections.abc import Callable
 from dataclasses import dataclass, field
 
 import numpy as np
-import torch
 from scipy.spatial.transform import Rotation
 
-from b2f.fk import forward_kinematics
 from b2f.skeleton import BODY_JOINT_NAMES, DEFAULT_FOOT_HEIGHT, Skeleton, default_skeleton
 
 FPS = 30.0
@@ -91,8 +89,8 @@ def _window(t: np.ndarray, a: float, b: float, c: float, d: float) -> np.ndarray
 def _base_pose(n: int) -> np.ndarray:
     """Relaxed standing pose, ``(n, 22, 3)``: arms down, elbows slightly bent."""
     e = np.zeros((n, N_J, 3))
-    e[:, J["left_shoulder"], 2] = -1.2
-    e[:, J["right_shoulder"], 2] = 1.2
+    e[:, J["left_shoulder"], 2] = -1.3
+    e[:, J["right_shoulder"], 2] = 1.3
     e[:, J["left_collar"], 2] = -0.1
     e[:, J["right_collar"], 2] = 0.1
     e[:, J["left_elbow"], 1] = -0.25
@@ -101,7 +99,9 @@ def _base_pose(n: int) -> np.ndarray:
 
 
 def _track(n: int) -> ActionTrack:
-    return ActionTrack(euler=_base_pose(n), speed=np.zeros(n), yaw_rate=np.zeros(n), lift=np.zeros(n))
+    return ActionTrack(
+        euler=_base_pose(n), speed=np.zeros(n), yaw_rate=np.zeros(n), lift=np.zeros(n)
+    )
 
 
 def _breathe(tr: ActionTrack, t: np.ndarray, rng: np.random.Generator) -> None:
@@ -230,8 +230,9 @@ def _squat_like(n: int, s: float, a: float, rng: np.random.Generator, lift: bool
         e[:, J[f"{side}_hip"], 2] = sign * 0.15 * depth
         e[:, J[f"{side}_ankle"], 0] = -0.45 * depth
         # arms reach down and forward to the load (lift) or forward for balance (squat)
-        e[:, J[f"{side}_shoulder"], 0] = -(0.3 if lift else 1.2) * depth
-        e[:, J[f"{side}_shoulder"], 2] = -sign * (1.2 - (0.15 if lift else 0.9) * depth)
+        # arms first hang straight down (z), then swing forward about x (R = Rx Ry Rz)
+        e[:, J[f"{side}_shoulder"], 2] = -sign * (1.3 + 0.2 * depth)
+        e[:, J[f"{side}_shoulder"], 0] = -(0.35 if lift else 1.4) * depth
     e[:, J["spine1"], 0] = (0.55 if lift else 0.25) * depth
     e[:, J["spine2"], 0] = (0.25 if lift else 0.1) * depth
     e[:, J["head"], 0] = -0.3 * depth
@@ -363,7 +364,9 @@ ACTIONS: dict[str, Callable[[int, float, float, np.random.Generator], ActionTrac
 ACTION_S = (2.0, 4.0)
 
 
-def plan_actions(rng: np.random.Generator, n_frames: int, actions: list[str] | None = None) -> list[dict]:
+def plan_actions(
+    rng: np.random.Generator, n_frames: int, actions: list[str] | None = None
+) -> list[dict]:
     """Random action plan filling ``n_frames``: ``[{name, start, end, speed, amplitude}]``.
 
     ``actions`` fixes the sequence of names (split evenly over the clip).
@@ -372,7 +375,9 @@ def plan_actions(rng: np.random.Generator, n_frames: int, actions: list[str] | N
     if actions is not None:
         unknown = [a for a in actions if a not in ACTIONS]
         if unknown or not actions:
-            raise ValueError(f"unknown or empty actions {unknown or actions}; choose from {', '.join(ACTIONS)}")
+            raise ValueError(
+                f"unknown or empty actions {unknown or actions}; choose from {', '.join(ACTIONS)}"
+            )
         bounds = np.linspace(0, n_frames, len(actions) + 1).round().astype(int)
         names = list(actions)
     else:
@@ -417,8 +422,25 @@ def _compose(plan: list[dict], n_frames: int, rng: np.random.Generator) -> Actio
         out.yaw_rate[lo:hi] += w * tr.yaw_rate
         out.lift[lo:hi] += w * tr.lift
         for c, sig in tr.causes.items():
-            out.causes[c][lo:hi] += (w * sig) if c not in IMPULSE_CAUSES else np.where(w > 0.5, sig, 0.0)
+            out.causes[c][lo:hi] += (
+                (w * sig) if c not in IMPULSE_CAUSES else np.where(w > 0.5, sig, 0.0)
+            )
     return out
+
+
+def _fk_positions(skeleton: Skeleton, root_r: np.ndarray, body_r: np.ndarray) -> np.ndarray:
+    """Joint positions ``(T, J, 3)`` at zero translation (numpy twin of :mod:`b2f.fk`, used only
+    for grounding; the jaw, eyes and fingers keep their rest orientation)."""
+    off = skeleton.bone_offsets()
+    n, n_joints = root_r.shape[0], skeleton.n_joints
+    rots = [root_r]
+    pos = [np.broadcast_to(off[0], (n, 3))]
+    for i in range(1, n_joints):
+        p = skeleton.parents[i]
+        local = body_r[:, i - 1] if i < N_J else np.eye(3)
+        rots.append(rots[p] @ local)
+        pos.append(pos[p] + rots[p] @ off[i])
+    return np.stack(pos, axis=1)
 
 
 def synth_body(
@@ -443,8 +465,9 @@ def synth_body(
     fwd = np.stack([np.sin(heading), np.cos(heading)], -1)
     xz = start + np.cumsum(tr.speed[:, None] * fwd, axis=0) / FPS
     # put the lowest foot joint on the ground (plus the flight height)
-    zero = np.zeros((n_frames, 3))
-    pos = forward_kinematics(skeleton, root_orient, pose_body, zero, dtype=torch.float64).positions.numpy()
+    pos = _fk_positions(
+        skeleton, root.as_matrix(), local.as_matrix().reshape(n_frames, N_J - 1, 3, 3)
+    )
     feet = [skeleton.index(nm) for nm in ("left_ankle", "right_ankle", "left_foot", "right_foot")]
     lowest = pos[:, feet, 1].min(axis=1)
     trans = np.stack([xz[:, 0], DEFAULT_FOOT_HEIGHT + tr.lift - lowest, xz[:, 1]], -1)
@@ -453,4 +476,3 @@ def synth_body(
         trans=trans.astype(np.float32), causes={c: tr.causes[c].astype(np.float32) for c in CAUSES},
         actions=plan,
     )  # fmt: skip
-

@@ -14,8 +14,12 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--clips", type=int, default=500, help="number of clips (default 500)")
     p.add_argument("--seed", type=int, default=0, help="world seed (default 0)")
     p.add_argument("--duration", type=float, default=10.0, help="seconds per clip (default 10)")
-    p.add_argument("--arkit-map", type=Path, default=None,
-                   help="ARKit->FLAME matrix (51, 103) in EMAGE mat_final.npy format (default: built-in)")
+    p.add_argument(
+        "--arkit-map",
+        type=Path,
+        default=None,
+        help="ARKit->FLAME matrix (51, 103) in EMAGE mat_final.npy format (default: built-in)",
+    )
     p.add_argument("--overwrite", action="store_true", help="replace an existing world in --out")
     p.add_argument("--no-progress", action="store_true", help="no progress bar")
     return p

@@ -16,6 +16,7 @@ from __future__ import annotations
 from dataclasses import dataclass
 
 import numpy as np
+
 from b2f.arkit.names import ARKIT_INDEX, N_ARKIT
 from b2f.synth.body import IMPULSE_CAUSES
 
@@ -153,7 +154,13 @@ def style_weights(persona: Persona, n: int, rng: np.random.Generator) -> np.ndar
     """Persona offsets ``(T, 51)``: base x intensity x (1 +- asymmetry) x slow drift."""
     base = np.zeros(N_ARKIT)
     for ch, v in PERSONAS[persona.name][1].items():
-        side = 1.0 + persona.asymmetry if ch.endswith("Left") else 1.0 - persona.asymmetry if ch.endswith("Right") else 1.0
+        side = (
+            1.0 + persona.asymmetry
+            if ch.endswith("Left")
+            else 1.0 - persona.asymmetry
+            if ch.endswith("Right")
+            else 1.0
+        )
         base[ARKIT_INDEX[ch]] = v * persona.intensity * side
     t = np.arange(n) / FPS
     drift = 1.0 + 0.12 * np.sin(2 * np.pi * rng.uniform(0.05, 0.15) * t + rng.uniform(0, 2 * np.pi))
@@ -184,6 +191,10 @@ def author_face(
 ) -> np.ndarray:
     """The clip's ARKit weights ``(T, 51)`` float32 in [0, 1]."""
     n = next(iter(causes.values())).shape[0]
-    w = style_weights(persona, n, style_rng) + reaction_weights(causes) + blink_weights(n, noise_rng)
+    w = (
+        style_weights(persona, n, style_rng)
+        + reaction_weights(causes)
+        + blink_weights(n, noise_rng)
+    )
     w += noise_rng.normal(0.0, NOISE_STD, size=w.shape)
     return np.clip(w, 0.0, 1.0).astype(np.float32)

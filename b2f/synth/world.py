@@ -65,12 +65,22 @@ def _events(causes: dict[str, np.ndarray]) -> list[dict]:
     for c in CAUSES:
         sig = causes[c]
         if c in IMPULSE_CAUSES:
-            events += [{"cause": c, "frame": int(i), "strength": round(float(sig[i]), 3)} for i in np.flatnonzero(sig)]
+            events += [
+                {"cause": c, "frame": int(i), "strength": round(float(sig[i]), 3)}
+                for i in np.flatnonzero(sig)
+            ]
             continue
         on = np.concatenate([[False], sig > 0.3, [False]])
         edges = np.flatnonzero(np.diff(on.astype(np.int8)))
-        for a, b in zip(edges[::2], edges[1::2]):
-            events.append({"cause": c, "start": int(a), "end": int(b), "peak": round(float(sig[a:b].max()), 3)})
+        for a, b in zip(edges[::2], edges[1::2], strict=True):
+            events.append(
+                {
+                    "cause": c,
+                    "start": int(a),
+                    "end": int(b),
+                    "peak": round(float(sig[a:b].max()), 3),
+                }
+            )
     return events
 
 
@@ -167,7 +177,9 @@ def generate_world(
     if n_clips < 1:
         raise ValueError(f"--clips must be at least 1, got {n_clips}")
     if (out / "world.json").exists() and not overwrite:
-        raise FileExistsError(f"{out}: already holds a synthetic world (world.json); pass --overwrite")
+        raise FileExistsError(
+            f"{out}: already holds a synthetic world (world.json); pass --overwrite"
+        )
     if out.exists() and not out.is_dir():
         raise NotADirectoryError(f"{out}: exists and is not a directory")
     m = load_arkit_to_flame(arkit_map_path)
@@ -183,7 +195,10 @@ def generate_world(
         _atomic_write(out / "arkit" / subset / f"{name}.npy", lambda fh, a=sc.arkit: np.save(fh, a))
         _write_json(out / "meta" / subset / f"{name}.json", sc.meta)
         label = sc.meta["persona"]["label"]
-        _atomic_write(out / "texts" / "emotion" / subset / f"{name}.txt", lambda fh, s=label: fh.write(f"{s}\n".encode()))
+        _atomic_write(
+            out / "texts" / "emotion" / subset / f"{name}.txt",
+            lambda fh, s=label: fh.write(f"{s}\n".encode()),
+        )
         summary.clip_paths.append(p)
         clip_names.append(name)
     _atomic_write(out / "arkit_to_flame.npy", lambda fh: np.save(fh, m))

@@ -45,6 +45,16 @@ class Avatar:
         self.colors = np.concatenate([self.body.part.colors, self.face.colors]).astype(np.float32)
         self.n_vertices = nb + self.face.n_vertices
         self._normals = NormalSolver(self.faces, self.n_vertices)
+        self._face_key: bytes | None = None
+        self._face_cache = np.zeros((0, 3))
+
+    def _face_local(self, arkit: np.ndarray) -> np.ndarray:
+        """Scaled head-frame face vertices, cached for a repeated weight vector (static faces)."""
+        key = np.asarray(arkit, dtype=np.float32).tobytes()
+        if key != self._face_key:
+            self._face_cache = HEAD_SCALE * self.face.vertices(arkit).astype(np.float64)
+            self._face_key = key
+        return self._face_cache
 
     @staticmethod
     def _head_offset(skeleton: Skeleton) -> np.ndarray:
@@ -75,7 +85,7 @@ class Avatar:
         out = np.empty((self.n_vertices, 3), dtype=np.float64)
         out[: self.n_body_vertices] = self.body.pose(positions, rotations)
         r, c = self.head_transform(positions, rotations)
-        out[self.n_body_vertices :] = (HEAD_SCALE * self.face.vertices(arkit).astype(np.float64)) @ r.T + c
+        out[self.n_body_vertices :] = self._face_local(arkit) @ r.T + c
         out32 = out.astype(np.float32)
         return out32, self._normals(out32)
 
@@ -115,3 +125,15 @@ class AvatarMotion:
     def head_center(self, i: int) -> np.ndarray:
         """World position ``(3,)`` of the head centre at frame ``i``."""
         return self.avatar.head_transform(self.positions[i], self.rotations[i])[1]
+
+    @property
+    def faces(self) -> np.ndarray:
+        return self.avatar.faces
+
+    @property
+    def colors(self) -> np.ndarray:
+        return self.avatar.colors
+
+    @property
+    def skeleton(self):
+        return self.avatar.skeleton

@@ -1,0 +1,195 @@
+"""``b2f evaluate``: the paper's measures for one or more checkpoints, as one table.
+
+For every clip: the clip's own body with its own face as style ("aligned", the paper's
+protocol), a body from another clip under a seeded derangement with the clip's own face as style
+("deranged", the misalignment question), and a static face (the training data's mean face).
+Measures on the 50 expression coefficients: frame-wise ℓ2 error and std-dev difference
+(``b2f.metrics``). Where clips carry persona labels (``texts/emotion``), the style-swap test
+generates each clip's body with a reference of another persona and reports how far the output's
+mean expression moves toward that persona (``style_shift``: projection on the persona-centroid
+difference, 0 = unmoved, 1 = fully moved; ``style_closer``: fraction of swaps closer to the new
+persona's centroid than to the old one).
+"""
+
+from __future__ import annotations
+
+import argparse
+import logging
+from dataclasses import asdict, dataclass
+from pathlib import Path
+
+import numpy as np
+import torch
+
+from b2f.dataset import ClipSet, load_clip_set
+from b2f.face import EXPR_DIM
+from b2f.inference import FaceGenerator
+from b2f.metrics import l2_error, std_difference
+
+log = logging.getLogger(__name__)
+
+
+@dataclass
+class EvalRow:
+    """One checkpoint's results (means over clips)."""
+
+    checkpoint: str
+    variant: str
+    clips: int
+    l2_aligned: float
+    l2_deranged: float
+    l2_static: float
+    std_aligned: float
+    std_deranged: float
+    std_static: float
+    style_shift: float = float("nan")
+    style_closer: float = float("nan")
+
+
+def derangement(n: int, seed: int) -> np.ndarray:
+    """A permutation of ``range(n)`` without fixed points (n >= 2), seeded."""
+    if n < 2:
+        raise ValueError("a derangement needs at least 2 clips")
+    rng = np.random.default_rng(seed)
+    while True:
+        p = rng.permutation(n)
+        if not np.any(p == np.arange(n)):
+            return p
+
+
+def clip_labels(data_dir: str | Path, clips: ClipSet) -> list[str | None]:
+    """Persona/emotion label per clip from ``texts/emotion/<rel>.txt`` (first line), or None."""
+    root = Path(data_dir)
+    motion = root / "motion_data" / "smplx_322"
+    out: list[str | None] = []
+    for p in clips.paths:
+        label = None
+        if p is not None:
+            try:
+                rel = Path(p).resolve().relative_to(motion.resolve()).with_suffix(".txt")
+                txt = root / "texts" / "emotion" / rel
+                if txt.is_file():
+                    label = txt.read_text().splitlines()[0].strip().lower() or None
+            except (ValueError, IndexError):
+                label = None
+        out.append(label)
+    return out
+
+
+def _expr(x: np.ndarray) -> np.ndarray:
+    return x[:, :EXPR_DIM]
+
+
+def style_swap(gen: FaceGenerator, clips: ClipSet, labels: list[str | None], seed: int,
+               aligned: list[np.ndarray]) -> tuple[float, float]:
+    """Mean ``(style_shift, style_closer)`` over clips (NaN without two labelled personas)."""
+    have = [i for i, lab in enumerate(labels) if lab is not None]
+    personas = sorted({labels[i] for i in have})
+    if len(personas) < 2:
+        return float("nan"), float("nan")
+    centroid = {p: np.mean([_expr(clips.faces[i]).mean(0) for i in have if labels[i] == p], axis=0)
+                for p in personas}
+    rng = np.random.default_rng(seed + 1)
+    shifts, closer = [], []
+    for i in have:
+        others = [j for j in have if labels[j] != labels[i]]
+        j = int(rng.choice(others))
+        out = gen.generate(clips.bodies[i], clips.faces[j])
+        d = centroid[labels[j]] - centroid[labels[i]]
+        s_out, s_base = _expr(out).mean(0), _expr(aligned[i]).mean(0)
+        shifts.append(float((s_out - s_base) @ d / (d @ d)))
+        closer.append(float(np.linalg.norm(s_out - centroid[labels[j]]) < np.linalg.norm(s_out - centroid[labels[i]])))
+    return float(np.mean(shifts)), float(np.mean(closer))
+
+
+def evaluate_checkpoint(gen: FaceGenerator, clips: ClipSet, labels: list[str | None] | None = None,
+                        seed: int = 0, name: str = "") -> EvalRow:
+    """Evaluate one generator on whole clips (see module doc)."""
+    torch.manual_seed(seed)
+    perm = derangement(len(clips), seed)
+    face_mean = gen.payload.get("extra", {}).get("face_mean")
+    mean = np.asarray(face_mean, np.float32) if face_mean else np.concatenate(clips.faces).mean(0)
+    m = {k: [] for k in ("l2a", "l2d", "l2s", "sda", "sdd", "sds")}
+    aligned = []
+    for i in range(len(clips)):
+        gt = clips.faces[i]
+        out = gen.generate(clips.bodies[i], gt)
+        aligned.append(out)
+        other = clips.bodies[perm[i]]
+        n = min(len(gt), len(other))
+        out_d = gen.generate(other[:n], gt)
+        static = np.repeat(mean[None], len(gt), axis=0)
+        m["l2a"].append(l2_error(_expr(out), _expr(gt)))
+        m["sda"].append(std_difference(_expr(out), _expr(gt)))
+        m["l2d"].append(l2_error(_expr(out_d), _expr(gt[:n])))
+        m["sdd"].append(std_difference(_expr(out_d), _expr(gt[:n])))
+        m["l2s"].append(l2_error(_expr(static), _expr(gt)))
+        m["sds"].append(std_difference(_expr(static), _expr(gt)))
+    shift, closer = style_swap(gen, clips, labels, seed, aligned) if labels else (float("nan"),) * 2
+    v = {k: float(np.mean(x)) for k, x in m.items()}
+    return EvalRow(name, gen.variant, len(clips), v["l2a"], v["l2d"], v["l2s"], v["sda"], v["sdd"], v["sds"],
+                   shift, closer)
+
+
+def evaluate(ckpts: list[str | Path | None], data_dir: str | Path, split: str = "auto",
+             seed: int = 0, max_clips: int | None = None) -> list[EvalRow]:
+    """Evaluate checkpoints on the clips of ``data_dir``.
+
+    ``split``: "all" clips, "heldout" (the checkpoint's held-out clip list; error if none) or
+    "auto" (held-out clips when the checkpoint lists some present in ``data_dir``, else all).
+    """
+    rows = []
+    cache: dict[str, ClipSet] = {}
+    for ck in ckpts:
+        gen = FaceGenerator.from_checkpoint(ck)
+        extra = gen.payload.get("extra", {})
+        kind = extra.get("body_kind", "features")
+        if kind not in cache:
+            cache[kind] = load_clip_set(data_dir, kind)
+        clips = cache[kind]
+        held = set(extra.get("heldout_clips") or [])
+        keep = list(range(len(clips)))
+        if split != "all":
+            sel = [i for i, nm in enumerate(clips.names) if nm in held]
+            if sel:
+                keep = sel
+            elif split == "heldout":
+                raise ValueError(f"{ck}: no held-out clips of this checkpoint are in {data_dir}")
+        if max_clips:
+            keep = keep[:max_clips]
+        sub = clips.subset(keep)
+        labels = clip_labels(data_dir, sub)
+        rows.append(evaluate_checkpoint(gen, sub, labels, seed, str(ck) if ck else "default"))
+    return rows
+
+
+def format_table(rows: list[EvalRow]) -> str:
+    """Rows as an aligned text table."""
+    cols = list(asdict(rows[0]).keys()) if rows else []
+    cells = [[f"{v:.4f}" if isinstance(v, float) else str(v) for v in asdict(r).values()] for r in rows]
+    widths = [max(len(c), *(len(x[k]) for x in cells)) for k, c in enumerate(cols)]
+    lines = ["  ".join(c.ljust(w) for c, w in zip(cols, widths, strict=True))]
+    lines += ["  ".join(x.ljust(w) for x, w in zip(r, widths, strict=True)) for r in cells]
+    return "\n".join(lines)
+
+
+def main(argv: list[str] | None = None) -> int:
+    p = argparse.ArgumentParser(prog="b2f evaluate", description=__doc__.split("\n")[0])
+    p.add_argument("--ckpt", action="append", type=Path, required=True, help="checkpoint (repeat to compare)")
+    p.add_argument("--data", type=Path, required=True, help="dataset folder")
+    p.add_argument("--split", choices=("auto", "heldout", "all"), default="auto")
+    p.add_argument("--seed", type=int, default=0)
+    p.add_argument("--max-clips", type=int)
+    p.add_argument("--csv", type=Path, help="also write the table as CSV")
+    a = p.parse_args(argv)
+    rows = evaluate(a.ckpt, a.data, a.split, a.seed, a.max_clips)
+    print(format_table(rows))
+    if a.csv:
+        import csv
+
+        a.csv.parent.mkdir(parents=True, exist_ok=True)
+        with open(a.csv, "w", newline="") as fh:
+            w = csv.DictWriter(fh, list(asdict(rows[0])))
+            w.writeheader()
+            w.writerows(asdict(r) for r in rows)
+    return 0

@@ -1,0 +1,324 @@
+"""Python API of the renderer, used by the stimulus builder.
+
+``render_pair(left, right, out_mp4, config, poster)`` renders one side-by-side stimulus (left =
+"A", right = "B") of two :class:`SideSpec` of the same body motion and returns
+:class:`StimulusInfo`. ``render_many`` renders many pairs in a process pool. Rendering needs a
+headless GL platform chosen by the entry point (:func:`render.gl.configure`); pyrender is only
+imported when rendering starts.
+"""
+
+from __future__ import annotations
+
+import hashlib
+import logging
+import time
+from collections.abc import Iterator, Sequence
+from dataclasses import dataclass, field
+from pathlib import Path
+
+import numpy as np
+
+from render.config import RenderConfig
+from render.motion import BodyMotion, SideSpec
+
+logger = logging.getLogger(__name__)
+
+__all__ = [
+    "BodyMotion", "SideSpec", "StimulusInfo", "PairJob", "PairRenderer", "render_pair",
+    "render_pair_frames", "render_many", "render_expression_sheet",
+]  # fmt: skip
+
+
+@dataclass
+class StimulusInfo:
+    """Facts about a rendered stimulus (the manifest's per-video fields).
+
+    ``render_s``: seconds spent building frames (FK, meshes, GL, composition);
+    ``encode_s``: seconds the encoder held the pipeline (pipe writes and ffmpeg's finish).
+    """
+
+    path: Path
+    frames: int
+    width: int
+    height: int
+    fps: int
+    duration_s: float
+    sha256: str
+    bytes: int
+    render_s: float
+    encode_s: float
+    poster: Path | None = None
+
+
+def _fk(skeleton, body: BodyMotion, jaw: np.ndarray | None = None) -> tuple[np.ndarray, np.ndarray]:
+    import torch
+
+    from b2f.fk import forward_kinematics
+
+    with torch.no_grad():
+        fk = forward_kinematics(skeleton, body.root_orient, body.body_pose, body.trans, jaw_pose=jaw)
+    return fk.positions.double().numpy(), fk.rotations.double().numpy()
+
+
+@dataclass
+class _Cache:
+    """Avatars and SMPL-X models reused across the sides and pairs of one process."""
+
+    avatars: dict = field(default_factory=dict)
+    smplx: dict = field(default_factory=dict)
+
+
+def side_motion(spec: SideSpec, config: RenderConfig, cache: _Cache | None = None):
+    """The per-frame mesh source of one side: an ``AvatarMotion`` or, with
+    ``config.smplx_model``, an ``SmplxMotion``."""
+    cache = cache or _Cache()
+    if config.smplx_model is not None:
+        from render.smplx_mesh import SmplxModel, SmplxMotion
+
+        if spec.flame is None:
+            raise ValueError("the SMPL-X mesh needs the FLAME face (T, 53) of each side, not ARKit weights")
+        key = str(config.smplx_model)
+        if key not in cache.smplx:
+            cache.smplx[key] = SmplxModel.load(config.smplx_model)
+        return SmplxMotion(cache.smplx[key], spec.body, spec.flame, color=config.skin)
+    from b2f.skeleton import default_skeleton
+    from render.avatar import Avatar, AvatarMotion
+
+    if spec.arkit is None:
+        raise ValueError("the procedural avatar needs ARKit weights (T, 51) for each side")
+    skeleton = spec.skeleton if spec.skeleton is not None else default_skeleton()
+    key = None if spec.skeleton is None else (skeleton.names, skeleton.rest_joints.tobytes())
+    if key not in cache.avatars:
+        cache.avatars[key] = Avatar(skeleton, config)
+    avatar = cache.avatars[key]
+    pos, rot = _fk(skeleton, spec.body)
+    return AvatarMotion(avatar, pos, rot, spec.arkit)
+
+
+class PairRenderer:
+    """Renders the composed frames of one pair inside an ``OffscreenContext``.
+
+    Both sides share the main camera's heading and floor (from the left body), and each
+    camera follows its own side's root, so identical bodies give identical body pixels.
+    """
+
+    def __init__(self, left: SideSpec, right: SideSpec, config: RenderConfig, cache: _Cache | None = None) -> None:
+        if left.n_frames != right.n_frames:
+            raise ValueError(f"pair sides differ in length: {left.n_frames} vs {right.n_frames} frames")
+        from render.compose import Compositor, Stage
+
+        self.config = config
+        cache = cache or _Cache()
+        self.motions = [side_motion(s, config, cache) for s in (left, right)]
+        m0 = self.motions[0]
+        self.stage = Stage.from_motion(m0.positions, m0.rotations, m0.skeleton.names)
+        self.compositor = Compositor(config)
+        self.n_frames = left.n_frames
+
+    def main_pose(self, side: int, i: int) -> np.ndarray:
+        """``(4, 4)`` main camera of ``side`` (0 left, 1 right) at frame ``i``."""
+        from render.compose import main_camera_pose
+
+        return main_camera_pose(self.stage, self.motions[side].positions[i, 0], self.config)
+
+    def head_center(self, side: int, i: int) -> np.ndarray:
+        return self.motions[side].head_center(i)
+
+    def frames(self, gl) -> Iterator[np.ndarray]:
+        """Yield ``(height, 2 * width, 3)`` uint8 frames."""
+        from render.compose import inset_camera_pose
+        from render.scene import StageScene
+
+        c = self.config
+        stage = StageScene(c)
+        for m in self.motions:
+            v, n = m.frame(0)
+            stage.add_side(m.faces, m.colors, v, n)
+        stage.set_stage(self.stage.heading, self.stage.floor_y)
+        m0 = self.motions[0]
+        backdrop = stage.background(gl, self.main_pose(0, 0), m0.positions[0, 0, [0, 2]])
+        for i in range(self.n_frames):
+            images = []
+            for k, m in enumerate(self.motions):
+                v, n = m.frame(i)
+                inset = inset_camera_pose(m.head_center(i), m.rotations[i, 0], c)
+                stage.set_frame(gl, k, v, n, self.main_pose(k, i), inset)
+                images.append((stage.render_main(gl, k, backdrop), stage.render_inset(gl, k, c.inset_size)))
+            yield self.compositor.compose(images[0], images[1])
+
+
+def _context(config: RenderConfig):
+    from render.gl import require_configured
+
+    require_configured()
+    from render.scene import OffscreenContext
+
+    return OffscreenContext(max(config.width, config.inset_size), max(config.height, config.inset_size))
+
+
+def render_pair_frames(left: SideSpec, right: SideSpec, config: RenderConfig | None = None) -> np.ndarray:
+    """All composed frames of a pair in memory: ``(T, height, 2 * width, 3)`` uint8."""
+    config = config or RenderConfig()
+    pair = PairRenderer(left, right, config)
+    with _context(config) as gl:
+        return np.stack([f.copy() for f in pair.frames(gl)])
+
+
+def render_pair(
+    left: SideSpec,
+    right: SideSpec,
+    out_mp4: str | Path,
+    config: RenderConfig | None = None,
+    poster: str | Path | None = None,
+    _cache: _Cache | None = None,
+) -> StimulusInfo:
+    """Render a side-by-side stimulus (``left`` labelled "A", ``right`` "B") to ``out_mp4``.
+
+    Parameters
+    ----------
+    left, right : the two sides (same number of frames ``T``).
+    out_mp4 : target file (written atomically).
+    config : layout, look and encoding; default :class:`RenderConfig`.
+    poster : optional PNG path for the middle frame.
+
+    Returns
+    -------
+    StimulusInfo with frames, size, fps, duration, sha256 and bytes of the MP4, timings.
+    """
+    from render.video import VideoWriter, write_png
+
+    config = config or RenderConfig()
+    out_mp4 = Path(out_mp4)
+    pair = PairRenderer(left, right, config, _cache)
+    width, height = config.frame_size
+    mid = pair.n_frames // 2
+    poster_frame = None
+    render_s = 0.0
+    with _context(config) as gl, VideoWriter(out_mp4, width, height, config) as writer:
+        frames = pair.frames(gl)
+        for i in range(pair.n_frames):
+            t0 = time.perf_counter()
+            frame = next(frames)
+            render_s += time.perf_counter() - t0
+            if i == mid:
+                poster_frame = frame.copy()
+            writer.write(frame)
+    if poster is not None and poster_frame is not None:
+        write_png(poster_frame, poster)
+    data = out_mp4.read_bytes()
+    info = StimulusInfo(
+        path=out_mp4, frames=writer.frames, width=width, height=height, fps=config.fps,
+        duration_s=writer.frames / config.fps, sha256=hashlib.sha256(data).hexdigest(), bytes=len(data),
+        render_s=render_s, encode_s=writer.encode_s, poster=Path(poster) if poster is not None else None,
+    )  # fmt: skip
+    logger.info("%s: %d frames, render %.1fs, encode %.1fs", out_mp4.name, info.frames, render_s, writer.encode_s)
+    return info
+
+
+@dataclass
+class PairJob:
+    """One stimulus for :func:`render_many`."""
+
+    left: SideSpec
+    right: SideSpec
+    out_mp4: Path
+    config: RenderConfig = field(default_factory=RenderConfig)
+    poster: Path | None = None
+
+
+_WORKER_CACHE: _Cache | None = None
+
+
+def _init_worker() -> None:
+    """Process-pool initializer: the worker is an entry point, so it picks the GL platform."""
+    global _WORKER_CACHE
+    from render.gl import configure
+
+    configure()
+    _WORKER_CACHE = _Cache()
+
+
+def _run_job(job: PairJob) -> StimulusInfo:
+    return render_pair(job.left, job.right, job.out_mp4, job.config, job.poster, _cache=_WORKER_CACHE)
+
+
+def render_many(jobs: Sequence[PairJob], workers: int = 1) -> list[StimulusInfo]:
+    """Render many pairs; ``workers > 1`` uses a spawn process pool (one GL context each).
+
+    Results are in the order of ``jobs``. With ``workers == 1`` the jobs run in this process,
+    whose entry point must have called :func:`render.gl.configure`.
+    """
+    from tqdm import tqdm
+
+    if workers < 1:
+        raise ValueError(f"workers must be >= 1, got {workers}")
+    if workers == 1 or len(jobs) <= 1:
+        cache = _Cache()
+        return [render_pair(j.left, j.right, j.out_mp4, j.config, j.poster, _cache=cache) for j in tqdm(jobs, desc="render", unit="video")]
+    import multiprocessing
+    from concurrent.futures import ProcessPoolExecutor
+
+    ctx = multiprocessing.get_context("spawn")
+    with ProcessPoolExecutor(max_workers=workers, mp_context=ctx, initializer=_init_worker) as pool:
+        return list(tqdm(pool.map(_run_job, jobs), total=len(jobs), desc="render", unit="video"))
+
+
+def render_expression_sheet(
+    out_png: str | Path,
+    config: RenderConfig | None = None,
+    names: Sequence[str] | None = None,
+    tile: int | None = None,
+) -> Path:
+    """A contact sheet of face close-ups (the study's inset view) of reference expressions.
+
+    Parameters
+    ----------
+    out_png : target PNG.
+    config : look; ``tile`` defaults to ``config.inset_size`` (the study's resolution).
+    names : expressions from :data:`render.avatar.expressions.EXPRESSIONS` (default: all six).
+    """
+    from PIL import Image, ImageDraw, ImageFont
+
+    from render.avatar.expressions import EXPRESSIONS, expression_weights
+    from render.video import write_png
+
+    config = config or RenderConfig()
+    names = list(names or EXPRESSIONS)
+    tile = tile or config.inset_size
+    t = len(names)
+    body = BodyMotion(np.zeros((t, 3)), _relaxed_arms(t), np.zeros((t, 3)))
+    spec = SideSpec(body, np.stack([expression_weights(n) for n in names]))
+    pair = PairRenderer(spec, spec, config)
+    from render.compose import inset_camera_pose
+    from render.scene import StageScene
+
+    m = pair.motions[0]
+    tiles = []
+    with _context(config) as gl:
+        v, n = m.frame(0)
+        scene = StageScene(config)
+        scene.add_side(m.faces, m.colors, v, n)
+        scene.set_stage(pair.stage.heading, pair.stage.floor_y)
+        for i in range(t):
+            v, n = m.frame(i)
+            inset = inset_camera_pose(m.head_center(i), m.rotations[i, 0], config)
+            scene.set_frame(gl, 0, v, n, pair.main_pose(0, i), inset)
+            tiles.append(scene.render_inset(gl, 0, tile))
+    label_h = max(18, tile // 7)
+    sheet = Image.new("RGB", (tile * t, tile + label_h), (250, 250, 250))
+    draw = ImageDraw.Draw(sheet)
+    font = ImageFont.load_default(size=int(label_h * 0.7))
+    for k, (name, img) in enumerate(zip(names, tiles)):
+        sheet.paste(Image.fromarray(img), (k * tile, 0))
+        draw.text((k * tile + tile / 2, tile + label_h / 2), name, fill=(20, 20, 20), font=font, anchor="mm")
+    return write_png(np.asarray(sheet), out_png)
+
+
+def _relaxed_arms(n_frames: int) -> np.ndarray:
+    """``(T, 21, 3)`` body pose with the arms lowered from the rest T-pose."""
+    from b2f.skeleton import SMPLX_JOINT_NAMES
+
+    pose = np.zeros((n_frames, 21, 3), dtype=np.float32)
+    pose[:, SMPLX_JOINT_NAMES.index("left_shoulder") - 1, 2] = -1.2
+    pose[:, SMPLX_JOINT_NAMES.index("right_shoulder") - 1, 2] = 1.2
+    return pose

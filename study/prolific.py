@@ -1,0 +1,47 @@
+"""``b2f study prolific DIR --url BASE``: print the study URL to paste into Prolific and the codes.
+
+Prolific replaces the ``{{%PROLIFIC_PID%}}``, ``{{%STUDY_ID%}}`` and ``{{%SESSION_ID%}}``
+placeholders; the server refuses a link where they were left unfilled. At the end the server
+redirects to Prolific's completion URL with the package's ``completion_code`` (or
+``failed_check_code`` for a failed attention check).
+"""
+
+from __future__ import annotations
+
+import argparse
+from collections.abc import Sequence
+from pathlib import Path
+
+from study.server.package import load_package
+
+PLACEHOLDERS = "PROLIFIC_PID={{%PROLIFIC_PID%}}&STUDY_ID={{%STUDY_ID%}}&SESSION_ID={{%SESSION_ID%}}"
+
+
+def study_url(base_url: str) -> str:
+    """The URL to paste into Prolific's "study URL" field."""
+    if not base_url.startswith(("https://", "http://")):
+        raise ValueError(f"base URL {base_url!r} must start with https://")
+    return f"{base_url.rstrip('/')}/?{PLACEHOLDERS}"
+
+
+def codes(package_dir: str | Path) -> dict[str, str]:
+    """``{"completion_code": ..., "failed_check_code": ...}`` from the package."""
+    package = load_package(package_dir)
+    prolific = package.platforms.get("prolific", {})
+    missing = [k for k in ("completion_code", "failed_check_code") if not prolific.get(k)]
+    if missing:
+        raise ValueError(f"{package.root / 'manifest.json'}: study.platforms.prolific lacks {', '.join(missing)}")
+    return {k: str(prolific[k]) for k in ("completion_code", "failed_check_code")}
+
+
+def main(argv: Sequence[str] | None = None) -> int:
+    parser = argparse.ArgumentParser(prog="b2f study prolific", description=__doc__.splitlines()[0])
+    parser.add_argument("package")
+    parser.add_argument("--url", required=True, help="public base URL of the study server")
+    args = parser.parse_args(argv)
+    found = codes(args.package)
+    print(f"Study URL (paste into Prolific, 'I'll use URL parameters'):\n  {study_url(args.url)}")
+    print(f"Completion code (completed):          {found['completion_code']}")
+    print(f"Completion code (failed attention):   {found['failed_check_code']}")
+    print("Set Prolific's completion option to 'redirect'; the server sends participants there.")
+    return 0

@@ -1,0 +1,94 @@
+"""Least-filled assignment under a burst of simultaneous starts, on SQLite and PostgreSQL, and the
+export of what the server holds (``b2f study export``)."""
+
+from __future__ import annotations
+
+import csv
+import threading
+from collections import Counter
+from datetime import timedelta
+
+from server_support import MTURK_QS, Walker, passing_catches
+from sqlalchemy import select
+from sqlalchemy.orm import Session
+
+from study.export import COLUMNS, worker_hash
+from study.export import main as export_main
+from study.server.models import Participant
+
+pytest_plugins = ("server_fixtures",)
+
+
+def test_burst_of_starts_stays_balanced(app):
+    n = 24
+    barrier = threading.Barrier(n)
+    errors: list[BaseException] = []
+
+    def enter(i: int) -> None:
+        try:
+            client = app.test_client()
+            barrier.wait()
+            resp = client.get("/", query_string={**MTURK_QS, "workerId": f"W{i}", "assignmentId": f"A{i}"})
+            assert resp.status_code == 302, resp.get_data(as_text=True)
+        except BaseException as exc:  # noqa: BLE001 - reported below
+            errors.append(exc)
+
+    threads = [threading.Thread(target=enter, args=(i,)) for i in range(n)]
+    for t in threads:
+        t.start()
+    for t in threads:
+        t.join(60)
+    assert not errors, errors[:3]
+    with Session(app.extensions["b2f_study_db.engine"]) as s:
+        counts = Counter(s.scalars(select(Participant.experiment)))
+    assert counts == {"static": n // 2, "misaligned": n // 2}
+
+
+def test_abandoned_sessions_stop_filling_after_the_timeout(app):
+    Walker(app.test_client(), {**MTURK_QS, "workerId": "W1", "assignmentId": "A1"}).enter()  # -> static
+    with Session(app.extensions["b2f_study_db.engine"]) as s:  # W1 abandoned two hours ago
+        p = s.scalars(select(Participant)).one()
+        p.started_at = p.started_at - timedelta(hours=2)
+        s.commit()
+    Walker(app.test_client(), {**MTURK_QS, "workerId": "W2", "assignmentId": "A2"}).enter()
+    with Session(app.extensions["b2f_study_db.engine"]) as s:
+        got = dict(s.execute(select(Participant.assignment_id, Participant.experiment)).all())
+    # W1 no longer fills 'static' (START_TIMEOUT_S = 1 h), so the tie goes to the first experiment
+    assert got == {"A1": "static", "A2": "static"}
+
+
+def test_export_holds_exactly_the_answers(app, db_url, tmp_path):
+    done = Walker(app.test_client())
+    done.enter()
+    done.to_trials()
+    given = passing_catches(app, done.token, main="slightly_b")
+    done.answer_all(given)
+    done.post("complete")
+    half = Walker(app.test_client(), {**MTURK_QS, "workerId": "W2", "assignmentId": "A2"})
+    half.enter()
+    half.to_trials()
+    half.answer_all("no_difference", upto=2)
+    out = tmp_path / "responses.csv"
+    assert export_main(["--db", db_url, "--out", str(out)]) == 0
+    with out.open() as fh:
+        reader = csv.DictReader(fh)
+        rows = list(reader)
+    assert tuple(reader.fieldnames) == COLUMNS
+    assert len(rows) == 30 + 6
+    mine = [r for r in rows if r["completed"] == "true"]
+    assert len(mine) == 30 and {r["completed"] for r in rows} == {"true", "false"}
+    assert all(r["response"] == given(int(r["trial"])) for r in mine)
+    assert len({(r["participant"], r["trial"], r["question"]) for r in rows}) == len(rows)
+    assert {r["kind"] for r in mine} == {"main", "catch"} and {r["platform"] for r in rows} == {"mturk"}
+    with Session(app.extensions["b2f_study_db.engine"]) as s:
+        from study.server.db import worker_hash_salt
+
+        salt = worker_hash_salt(s)
+    assert {r["worker_hash"] for r in mine} == {worker_hash(salt, "mturk", "WORKER1")}
+    assert not any("WORKER1" in v for r in rows for v in r.values())
+    plan = {t["position"]: t for t in __import__("server_support").plan_of(app, done.token)}
+    for r in mine:
+        t = plan[int(r["trial"])]
+        assert (r["stimulus"], r["clip"], r["method_side"], r["baseline"]) == (
+            t["stimulus"], t["clip"], t["method_side"], t["baseline"])
+        assert r["plays"] == "1" and r["answered_at"].endswith("+00:00")

@@ -1,0 +1,163 @@
+"""MTurk and Prolific commands, with botocore's Stubber (no network) and a real SQLite database."""
+
+from __future__ import annotations
+
+from datetime import datetime, timezone
+
+import pytest
+from botocore.stub import ANY, Stubber
+from server_support import MTURK_QS, Walker, passing_catches
+
+from study import mturk, prolific
+from study.server.lifecycle import Status
+from study.server.models import Participant
+
+pytest_plugins = ("server_fixtures",)
+
+
+@pytest.fixture
+def mt():
+    client = mturk.make_client(aws_access_key_id="testing", aws_secret_access_key="testing")
+    with Stubber(client) as stub:
+        yield client, stub
+        stub.assert_no_pending_responses()
+
+
+def test_sandbox_is_the_default():
+    c = mturk.make_client(aws_access_key_id="x", aws_secret_access_key="x")
+    assert c.meta.endpoint_url == mturk.SANDBOX_ENDPOINT
+    live = mturk.make_client(live=True, aws_access_key_id="x", aws_secret_access_key="x")
+    assert live.meta.endpoint_url == mturk.LIVE_ENDPOINT
+
+
+def test_external_question_and_qualifications():
+    xml = mturk.external_question_xml("https://study.example/?a=1&b=2")
+    assert "<ExternalURL>https://study.example/?a=1&amp;b=2</ExternalURL>" in xml
+    with pytest.raises(ValueError, match="https"):
+        mturk.external_question_xml("http://study.example/")
+    reqs = mturk.qualification_requirements({"approval_rate": 95, "number_approved": 100, "locale": ["US", "GB"]})
+    assert [r["QualificationTypeId"] for r in reqs] == [mturk.QUAL_APPROVAL_RATE, mturk.QUAL_NUMBER_APPROVED, mturk.QUAL_LOCALE]
+    assert reqs[2]["LocaleValues"] == [{"Country": "US"}, {"Country": "GB"}]
+    with pytest.raises(ValueError, match="unknown MTurk qualification"):
+        mturk.qualification_requirements({"age": 18})
+
+
+def test_create_hit(mt, package_dir):
+    from study.server.package import load_package
+
+    client, stub = mt
+    package = load_package(package_dir)
+    expected = {
+        "MaxAssignments": 20, "LifetimeInSeconds": 3600, "AssignmentDurationInSeconds": 1800,
+        "AutoApprovalDelayInSeconds": 3 * 24 * 3600, "Reward": "1.50",  # the factory's platforms.mturk.reward
+        "Title": package.title, "Keywords": ANY, "Description": ANY,
+        "Question": mturk.external_question_xml("https://study.example/"),
+        "QualificationRequirements": mturk.qualification_requirements(
+            {"approval_rate": 95, "number_approved": 100, "locale": ["US", "GB"]}),
+        "UniqueRequestToken": ANY, "RequesterAnnotation": "b2f-test",
+    }
+    stub.add_response("create_hit", {"HIT": {"HITId": "H1", "HITGroupId": "G1"}}, expected)
+    stub.add_response("create_hit", {"HIT": {"HITId": "H1", "HITGroupId": "G1"}}, expected)
+    spec = mturk.HitSpec(url="https://study.example/", max_assignments=20, lifetime_s=3600, duration_s=1800)
+    assert mturk.create_hit(client, package, spec)["HITId"] == "H1"
+    mturk.create_hit(client, package, spec)  # a retry (same token: see the next test)
+
+
+def test_create_hit_token_is_deterministic(package_dir):
+    from study.server.package import load_package
+
+    package = load_package(package_dir)
+    seen = []
+
+    class Recorder:
+        def create_hit(self, **kw):  # noqa: ANN003, ANN201
+            seen.append(kw["UniqueRequestToken"])
+            return {"HIT": {"HITId": "H"}}
+
+    spec = mturk.HitSpec(url="https://study.example/")
+    mturk.create_hit(Recorder(), package, spec)
+    mturk.create_hit(Recorder(), package, spec)
+    mturk.create_hit(Recorder(), package, mturk.HitSpec(url="https://study.example/", batch="2"))
+    assert seen[0] == seen[1] != seen[2] and len(seen[0]) <= 64
+    with pytest.raises(ValueError, match="amount"):
+        mturk.create_hit(Recorder(), package, mturk.HitSpec(url="https://study.example/", reward="1.505"))
+
+
+def _participants(app):  # noqa: ANN001, ANN202
+    """Three MTurk participants: completed (ASG1), unfinished (ASG2)."""
+    done = Walker(app.test_client())
+    done.enter()
+    done.to_trials()
+    done.answer_all(passing_catches(app, done.token))
+    done.post("complete")
+    half = Walker(app.test_client(), {**MTURK_QS, "workerId": "W2", "assignmentId": "ASG2"})
+    half.enter()
+    half.to_trials()
+    from sqlalchemy import select
+    from sqlalchemy.orm import Session
+
+    with Session(app.extensions["b2f_study_db.engine"]) as s:
+        return s.scalar(select(Participant.completion_code).where(Participant.assignment_id == "ASG1"))
+
+
+def _asg(aid: str, wid: str, code: str = "") -> dict:
+    answer = ('<QuestionFormAnswers><Answer><QuestionIdentifier>completion_code</QuestionIdentifier>'
+              f"<FreeText>{code}</FreeText></Answer></QuestionFormAnswers>")
+    return {"AssignmentId": aid, "WorkerId": wid, "HITId": "H1", "AssignmentStatus": "Submitted",
+            "Answer": answer, "SubmitTime": datetime(2026, 1, 1, tzinfo=timezone.utc)}
+
+
+def test_approve_bonus_first_and_flag_unknown(mt, app):
+    client, stub = mt
+    code = _participants(app)
+    assignments = [_asg("ASG1", "WORKER1", code), _asg("ASG2", "W2"), _asg("GHOST", "W3")]
+    stub.add_response("list_assignments_for_hit", {"Assignments": assignments, "NumResults": 3},
+                      {"HITId": "H1", "AssignmentStatuses": ["Submitted"], "MaxResults": 100})
+    # only the completed, known assignment is paid: the bonus strictly before the approval
+    stub.add_response("send_bonus", {}, {"WorkerId": "WORKER1", "AssignmentId": "ASG1", "BonusAmount": "0.50",
+                                         "Reason": "thanks", "UniqueRequestToken": "bonus-ASG1"})
+    stub.add_response("approve_assignment", {}, {"AssignmentId": "ASG1", "RequesterFeedback": ANY})
+    from sqlalchemy.orm import Session
+
+    with Session(app.extensions["b2f_study_db.engine"]) as session:
+        result = mturk.approve(client, session, "H1", bonus="0.50", reason="thanks")
+        flagged = {a["AssignmentId"]: why for a, why in result.flagged}
+        assert [a["AssignmentId"] for a in result.approvable] == ["ASG1"]
+        assert flagged == {"ASG2": "submitted without completing the study on the server",
+                           "GHOST": "unknown to the study database"}
+        statuses = {p.assignment_id: Status(p.status) for p in session.query(Participant)}
+        assert statuses == {"ASG1": Status.CREDITED, "ASG2": Status.STARTED}
+        assert session.query(Participant).filter_by(assignment_id="ASG2").one().flagged.startswith("submitted without")
+
+
+def test_reconcile_flags_a_wrong_code_and_never_rejects(mt, app):
+    client, stub = mt  # no reject_assignment response is queued: any call would fail the test
+    _participants(app)
+    from sqlalchemy.orm import Session
+
+    with Session(app.extensions["b2f_study_db.engine"]) as session:
+        result = mturk.reconcile(session, [_asg("ASG1", "WORKER1", "WRONG"), _asg("ASG1x", "WORKER1")])
+        assert [why for _, why in result.flagged] == ["completion code differs from the server's",
+                                                       "unknown to the study database"]
+        assert Status(session.query(Participant).filter_by(assignment_id="ASG1").one().status) == Status.SUBMITTED
+
+
+def test_bonus_status_expire(mt):
+    client, stub = mt
+    stub.add_response("send_bonus", {}, {"WorkerId": "W", "AssignmentId": "A", "BonusAmount": "1.00",
+                                         "Reason": "r", "UniqueRequestToken": "bonus-A"})
+    mturk.send_bonus(client, "W", "A", "1", "r")
+    stub.add_response("get_hit", {"HIT": {"HITId": "H1", "HITStatus": "Assignable", "MaxAssignments": 5}}, {"HITId": "H1"})
+    assert mturk.hit_status(client, "H1")["HITStatus"] == "Assignable"
+    stub.add_response("update_expiration_for_hit", {}, {"HITId": "H1", "ExpireAt": datetime(2015, 1, 1, tzinfo=timezone.utc)})
+    mturk.expire(client, "H1")
+    with pytest.raises(ValueError, match="positive"):
+        mturk.send_bonus(client, "W", "A", "-1", "r")
+
+
+def test_prolific_url_and_codes(package_dir, capsys):
+    assert prolific.study_url("https://s.example/") == (
+        "https://s.example/?PROLIFIC_PID={{%PROLIFIC_PID%}}&STUDY_ID={{%STUDY_ID%}}&SESSION_ID={{%SESSION_ID%}}")
+    assert prolific.main([str(package_dir), "--url", "https://s.example"]) == 0
+    out = capsys.readouterr().out
+    assert "C0MPLETE" in out and "FA1LED" in out and "{{%PROLIFIC_PID%}}" in out

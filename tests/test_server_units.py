@@ -1,0 +1,128 @@
+"""Pure parts of the HIT server, without Flask: lifecycle, least-filled assignment, the seeded plan,
+the package reader, and the import boundary (no torch / pyrender on the web side)."""
+
+from __future__ import annotations
+
+import json
+import subprocess
+import sys
+from collections import Counter
+from datetime import datetime, timedelta, timezone
+
+import pytest
+
+from study.server.assignment import counts_toward_fill, fill_counts, least_filled
+from study.server.lifecycle import Status, advance, is_finished
+from study.server.package import load_package
+from study.server.plan import make_plan, participant_seed
+
+NOW = datetime(2026, 1, 1, 12, tzinfo=timezone.utc)
+HOUR = timedelta(hours=1)
+
+pytest_plugins = ("server_fixtures",)  # fixtures: package_dir, db_url, app, client
+
+
+def test_lifecycle_is_ordered_and_forward_only():
+    assert Status.ALLOCATED < Status.STARTED < Status.COMPLETED < Status.SUBMITTED < Status.CREDITED
+    assert advance(Status.ALLOCATED, Status.CHECKED) == Status.CHECKED
+    assert advance(Status.CHECKED, Status.DECLINED) == Status.DECLINED
+    with pytest.raises(ValueError, match="cannot go back"):
+        advance(Status.COMPLETED, Status.STARTED)
+    with pytest.raises(ValueError, match="already ended"):
+        advance(Status.DECLINED, Status.CONSENTED)
+    with pytest.raises(ValueError, match="after the trials started"):
+        advance(Status.STARTED, Status.DECLINED)
+    assert is_finished(Status.SUBMITTED) and not is_finished(Status.STARTED)
+
+
+def test_fill_counts_completed_and_recent_only():
+    rows = [("static", Status.COMPLETED, NOW - 10 * HOUR),  # finished long ago: counts
+            ("static", Status.STARTED, NOW - 2 * HOUR),  # abandoned: beyond the timeout
+            ("misaligned", Status.STARTED, NOW - timedelta(minutes=5)),  # in progress: counts
+            ("misaligned", Status.DECLINED, NOW),  # declined: never counts
+            ("other", Status.COMPLETED, NOW)]  # not an experiment of this study
+    assert fill_counts(["static", "misaligned"], rows, NOW, HOUR) == {"static": 1, "misaligned": 1}
+    assert counts_toward_fill(Status.ALLOCATED, NOW - HOUR, NOW, HOUR)  # exactly at the timeout
+    assert not counts_toward_fill(Status.REFUSED, NOW, NOW, HOUR)
+
+
+def test_least_filled_ties_go_to_manifest_order():
+    assert least_filled(["static", "misaligned"], {"static": 3, "misaligned": 2}) == "misaligned"
+    assert least_filled(["static", "misaligned"], {"static": 2, "misaligned": 2}) == "static"
+    assert least_filled(["b", "a"], {}) == "b"
+    with pytest.raises(ValueError):
+        least_filled([], {})
+
+
+def test_plan_is_reproducible_from_the_seed(package_dir):
+    pkg = load_package(package_dir)
+    a = make_plan(pkg, "static", 42)
+    assert a == make_plan(pkg, "static", 42)
+    assert a != make_plan(pkg, "static", 43)
+    seed = participant_seed(1234, "abc")
+    assert seed == participant_seed(1234, "abc") and seed != participant_seed(1234, "abd")
+
+
+def test_plan_content(package_dir):
+    pkg = load_package(package_dir)
+    for seed in range(30):
+        plan = make_plan(pkg, "misaligned", seed)
+        assert [t.position for t in plan] == list(range(1, 11))  # 8 main + 2 catch (presentation)
+        mains = [t for t in plan if t.kind == "main"]
+        catches = [t for t in plan if t.kind != "main"]
+        assert len(mains) == 8 and len(catches) == 2 and plan[0].kind == "main"
+        assert len({t.pair for t in plan}) == 10  # no pair twice
+        assert all(pkg.stimuli[t.stimulus].experiment == "misaligned" for t in mains)
+        assert all(pkg.stimuli[t.stimulus].experiment is None for t in catches)
+        assert Counter(t.method_side for t in mains) == {"A": 4, "B": 4}  # balanced sides
+        for t in plan:  # the chosen stimulus really shows the method on the drawn side
+            assert pkg.stimuli[t.stimulus].method_side == t.method_side
+            assert pkg.stimuli[t.stimulus].pair == t.pair
+
+
+def test_plan_refuses_an_impossible_presentation(package_dir, tmp_path):
+    import shutil
+
+    shutil.copytree(package_dir, tmp_path / "p", ignore=shutil.ignore_patterns("instance"))
+    m = json.loads((tmp_path / "p" / "manifest.json").read_text())
+    m["study"]["presentation"]["main_trials"] = 9
+    (tmp_path / "p" / "manifest.json").write_text(json.dumps(m))
+    with pytest.raises(ValueError, match="8 main pairs, presentation asks for 9"):
+        make_plan(load_package(tmp_path / "p"), "static", 0)
+
+
+def test_package_reader_errors(package_dir, tmp_path):
+    import shutil
+
+    with pytest.raises(FileNotFoundError, match="no manifest.json"):
+        load_package(tmp_path)
+    shutil.copytree(package_dir, tmp_path / "p", ignore=shutil.ignore_patterns("instance"))
+    path = tmp_path / "p" / "manifest.json"
+    good = json.loads(path.read_text())
+    bad = json.loads(path.read_text())
+    bad["stimuli"] = [s for s in bad["stimuli"] if not (s["pair"] == "static:clip_0" and s["method_side"] == "B")]
+    path.write_text(json.dumps(bad))
+    with pytest.raises(ValueError, match="pair 'static:clip_0' lacks a side order"):
+        load_package(tmp_path / "p")
+    bad = dict(good, format=2)
+    path.write_text(json.dumps(bad))
+    with pytest.raises(ValueError, match="format 2"):
+        load_package(tmp_path / "p")
+    good["stimuli"][0]["file"] = "../etc/passwd"
+    path.write_text(json.dumps(good))
+    with pytest.raises(ValueError, match="is not videos/"):
+        load_package(tmp_path / "p")
+
+
+def test_web_side_never_imports_torch_or_pyrender(package_dir, tmp_path):
+    code = (
+        "import sys\n"
+        "from study.server import create_app\n"
+        "import study.export, study.mturk, study.prolific, study.simulate_client, study.server.cli\n"
+        f"app = create_app({{'PACKAGE_DIR': {str(package_dir)!r}, 'INSTANCE_PATH': {str(tmp_path)!r}}})\n"
+        "app.test_client().get('/?local=x')\n"
+        "bad = [m for m in ('torch', 'pyrender', 'OpenGL', 'trimesh') if m in sys.modules]\n"
+        "print(','.join(bad))\n"
+    )
+    out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, check=True)
+    assert out.stdout.strip() == "", out.stdout
