@@ -199,7 +199,8 @@ def methods_text(result: AnalysisResult) -> list[str]:
            else "") +
         "; exact p-values from the sign-flip permutation distribution of R+ given the "
         "observed ranks, midranks for ties, which equals scipy.stats.wilcoxon's exact method "
-        "without ties and its exhaustive permutation method with ties). A sign test (exact binomial, p = 0.5) was run on "
+        "without ties and its exhaustive permutation method with ties; above 200 "
+        "participants, scipy's tie-corrected normal approximation). A sign test (exact binomial, p = 0.5) was run on "
         "each participant's net sign (more answers for the method than for the baseline, or "
         "fewer; ties dropped). The effect size is the matched-pairs rank-biserial correlation "
         f"(Kerby, 2014) with a {level}% participant-bootstrap CI.",

@@ -207,7 +207,8 @@ def validate_responses(data: pd.DataFrame, *, source: str | None = None) -> pd.D
             rows = group.index.tolist()
             problems.append(Problem(
                 int(rows[1]), "participant/trial/question",
-                f"duplicate of row {rows[0]}: {tuple(group.iloc[0][key])}"))
+                f"duplicate of row {rows[0]}: "
+                f"{tuple(v.item() if hasattr(v, 'item') else v for v in group.iloc[0][key])}"))
 
     for column in _PER_PARTICIPANT:
         n_values = out.groupby("participant", dropna=True)[column].nunique(dropna=False)

@@ -29,6 +29,9 @@ from analysis.ordinal import fit_ordinal
 log = logging.getLogger(__name__)
 
 ZERO_METHODS = ("wilcox", "pratt", "zsplit")
+#: above this many non-zero values the Wilcoxon p-value uses scipy's tie-corrected normal
+#: approximation instead of the exact distribution
+EXACT_MAX = 200
 
 
 def participant_scores(data: pd.DataFrame, *, dv: str = "score", subject: str = "participant"
@@ -91,8 +94,9 @@ def signed_rank_test(x: np.ndarray, zero_method: str = "wilcox") -> tuple[float,
     """Two-sided Wilcoxon signed-rank test of ``x`` against 0 with an exact p-value.
 
     The p-value comes from the exact permutation (sign-flip) distribution of R+ given the
-    observed ranks, midranks for ties, computed by convolution (so it is exact for any n, with
-    or without ties): ``p = min(1, 2 * min(P(R+ <= r), P(R+ >= r)))``. Without ties or zeros it
+    observed ranks, midranks for ties, computed by convolution (exact with or without ties):
+    ``p = min(1, 2 * min(P(R+ <= r), P(R+ >= r)))``; above :data:`EXACT_MAX` non-zero values,
+    scipy's tie-corrected normal approximation. Without ties or zeros it
     equals ``scipy.stats.wilcoxon(x, method="exact")``; with ties it equals scipy's exhaustive
     ``PermutationMethod`` result.
 
@@ -110,13 +114,16 @@ def signed_rank_test(x: np.ndarray, zero_method: str = "wilcox") -> tuple[float,
     """
     if zero_method not in ZERO_METHODS:
         raise ValueError(f"zero_method must be one of {', '.join(ZERO_METHODS)}, got {zero_method!r}")
-    x = np.asarray(x, dtype=float)
+    given = x = np.asarray(x, dtype=float)
     if zero_method == "wilcox":
         x = x[x != 0]
     ranks = stats.rankdata(np.abs(x))
     nonzero = x != 0
     if not nonzero.any():
         return float("nan"), float("nan")
+    if nonzero.sum() > EXACT_MAX:  # the convolution costs O(n^3); the normal approximation
+        res = stats.wilcoxon(given, zero_method=zero_method, method="asymptotic")  # is good here
+        return float(res.statistic), float(res.pvalue)
     doubled = np.rint(2 * ranks[nonzero]).astype(int)  # midranks are multiples of 1/2
     positive = x[nonzero] > 0
     dist = np.zeros(int(doubled.sum()) + 1)

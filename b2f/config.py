@@ -35,6 +35,9 @@ class B2FConfig:
     style_groups: int = 12  # D
     style_classes: int = 16  # K
     style_hidden: int = 256
+    #: width of the second conv and the FFT block; 0 = D*K (the paper: the block outputs the
+    #: logits directly). Otherwise a Linear maps the pooled vector to D*K logits (tiny preset).
+    style_width: int = 0
     style_heads: int = 4
     style_conv_dropout: float = 0.2
     style_attn_dropout: float = 0.1
@@ -138,8 +141,9 @@ _FAITHFUL = dict(
 )
 
 _TINY = dict(
-    style_hidden=64, content_dim=64, content_layers=2, content_ff=128, face_content_width=56,
-    style_proj_dim=64, decoder_ff=128, pe_max_len=6000, bias_max_len=600,
+    style_hidden=64, style_width=64, content_dim=64, content_layers=2, content_ff=128,
+    face_content_width=32, body_content_width=64, style_proj_dim=32, decoder_ff=128,
+    pe_max_len=6000, bias_max_len=600,
 )
 
 #: Table 1 ablations -> config overrides ("none" = the full model)

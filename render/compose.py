@@ -128,7 +128,8 @@ class Compositor:
         return x0, y0, x0 + w, y0 + h
 
     def compose(self, left: tuple[np.ndarray, np.ndarray], right: tuple[np.ndarray, np.ndarray]) -> np.ndarray:
-        """``left`` and ``right`` are ``(main (H, W, 3), inset (S, S, 3))``; the returned array is
+        """``left`` and ``right`` are ``(main (H, W, 3|4), inset (S, S, 3|4))`` (RGB or RGBA); the
+        returned array is
         overwritten by the next call."""
         c = self.config
         out = self._out  # reused: callers copy or write it out before the next frame
@@ -138,9 +139,9 @@ class Compositor:
         for k, (main, inset) in enumerate((left, right)):
             ox = k * c.width
             side = out[:, ox : ox + c.width]
-            side[:] = main
+            side[:] = main[..., :3]
             side[y0:y1, x0:x1] = 245  # border
-            side[y0 + b : y1 - b, x0 + b : x1 - b] = inset[b : c.inset_size - b, b : c.inset_size - b]
+            side[y0 + b : y1 - b, x0 + b : x1 - b] = inset[b : c.inset_size - b, b : c.inset_size - b, :3]
             rgb, alpha = self.labels[k]
             region = side[ly0:ly1, lx0:lx1].astype(np.float32)
             side[ly0:ly1, lx0:lx1] = (region * (1 - alpha) + rgb * alpha + 0.5).astype(np.uint8)

@@ -44,9 +44,9 @@ class RenderConfig:
     trousers: RGB = (0.24, 0.26, 0.33)
     shoes: RGB = (0.16, 0.14, 0.13)
     hair: RGB = (0.28, 0.18, 0.11)
-    key_light: float = 0.62
-    fill_light: float = 0.22
-    ambient: float = 0.42
+    key_light: float = 0.55
+    fill_light: float = 0.25
+    ambient: float = 0.52
 
     # encoding (libx264)
     crf: int = 20
@@ -66,6 +66,22 @@ class RenderConfig:
             raise ValueError(f"RenderConfig.inset_size {self.inset_size} does not fit a {self.width}x{self.height} side")
         if self.fps <= 0:
             raise ValueError(f"RenderConfig.fps must be positive, got {self.fps}")
+
+    @classmethod
+    def for_size(cls, width: int, height: int, **overrides) -> RenderConfig:
+        """A config whose inset, margins and label scale with the side size (512 = defaults)."""
+        base = cls()
+        k = min(width, height) / min(base.width, base.height)
+        scaled = dict(
+            width=width, height=height,
+            inset_size=max(2, 2 * round(base.inset_size * k / 2)),
+            inset_margin=max(1, round(base.inset_margin * k)),
+            inset_border=max(1, round(base.inset_border * k)),
+            label_size=max(8, round(base.label_size * k)),
+            divider=max(2, 2 * round(base.divider * k / 2)),
+        )  # fmt: skip
+        scaled.update(overrides)
+        return cls(**scaled)
 
     @property
     def frame_size(self) -> tuple[int, int]:

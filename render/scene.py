@@ -232,7 +232,7 @@ class StageScene:
             mesh.mesh.is_visible = k == side
 
     def background(self, gl: OffscreenContext, main_pose: np.ndarray, root_xz: np.ndarray) -> np.ndarray:
-        """``(height, width, 3)`` backdrop of the main view: sky colour and the lit floor.
+        """``(height, width, 4)`` RGBA backdrop of the main view: sky colour and the floor.
 
         The main camera keeps a fixed height and pitch above the (uniform) floor, so the backdrop
         is the same in every frame; it is rendered once and the avatar is composited over it.
@@ -245,29 +245,32 @@ class StageScene:
         self.scene.set_pose(self.main_cameras[0], main_pose)
         self.scene.main_camera_node = self.main_cameras[0]
         self.scene.bg_color = np.array((*self.config.background, 1.0))
-        img = gl.render(self.scene, self.config.width, self.config.height)[..., :3].copy()
+        img = np.ascontiguousarray(gl.render(self.scene, self.config.width, self.config.height))
+        img[..., 3] = 255
         self.floor_node.mesh.is_visible = False
         return img
 
     def _render_over(self, gl: OffscreenContext, camera: pyrender.Node, backdrop: np.ndarray, size: tuple[int, int]) -> np.ndarray:
+        """The visible avatar rendered over ``backdrop`` (``(h, w, 4)`` uint8, alpha 255):
+        a per-pixel select on 32-bit RGBA words."""
         self.scene.main_camera_node = camera
         self.scene.bg_color = np.zeros(4)
-        rgba = gl.render(self.scene, *size, flat=True)
-        out = backdrop.copy()
-        np.copyto(out, rgba[..., :3], where=rgba[..., 3:4] > 0)
-        return out
+        rgba = np.ascontiguousarray(gl.render(self.scene, *size, flat=True))
+        fg = rgba.view(np.uint32)[..., 0]
+        out = np.where(rgba[..., 3] > 0, fg, backdrop.view(np.uint32)[..., 0])
+        return out.view(np.uint8).reshape(size[1], size[0], 4)
 
     def render_main(self, gl: OffscreenContext, side: int, backdrop: np.ndarray) -> np.ndarray:
-        """``(height, width, 3)`` full-body view of ``side`` over ``backdrop``."""
+        """``(height, width, 4)`` RGBA full-body view of ``side`` over ``backdrop``."""
         self._show(side)
         return self._render_over(gl, self.main_cameras[side], backdrop, (self.config.width, self.config.height))
 
     def render_inset(self, gl: OffscreenContext, side: int, size: int) -> np.ndarray:
-        """``(size, size, 3)`` face close-up of ``side`` on the inset background colour."""
+        """``(size, size, 4)`` RGBA face close-up of ``side`` on the inset background colour."""
         self._show(side)
         if self._inset_bg is None or self._inset_bg.shape[0] != size:
-            self._inset_bg = np.empty((size, size, 3), dtype=np.uint8)
-            self._inset_bg[:] = (np.asarray(self.config.inset_background) * 255 + 0.5).astype(np.uint8)
+            self._inset_bg = np.full((size, size, 4), 255, dtype=np.uint8)
+            self._inset_bg[..., :3] = (np.asarray(self.config.inset_background) * 255 + 0.5).astype(np.uint8)
         return self._render_over(gl, self.inset_cameras[side], self._inset_bg, (size, size))
 
 

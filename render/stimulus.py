@@ -24,7 +24,7 @@ from render.motion import BodyMotion, SideSpec
 logger = logging.getLogger(__name__)
 
 __all__ = [
-    "BodyMotion", "SideSpec", "StimulusInfo", "PairJob", "PairRenderer", "render_pair",
+    "BodyMotion", "SideSpec", "StimulusInfo", "PairJob", "PairRenderer", "gl_context", "render_pair",
     "render_pair_frames", "render_many", "render_expression_sheet",
 ]  # fmt: skip
 
@@ -122,7 +122,14 @@ class PairRenderer:
         return main_camera_pose(self.stage, self.motions[side].positions[i, 0], self.config)
 
     def head_center(self, side: int, i: int) -> np.ndarray:
+        """World head centre ``(3,)`` of ``side`` at frame ``i``."""
         return self.motions[side].head_center(i)
+
+    def face_box(self, side: int, i: int) -> tuple[int, int, int, int]:
+        """``(x0, y0, x1, y1)`` pixels of the head in ``side``'s main view at frame ``i``."""
+        from render.compose import head_box
+
+        return head_box(self.head_center(side, i), self.main_pose(side, i), self.config)
 
     def frames(self, gl) -> Iterator[np.ndarray]:
         """Yield ``(height, 2 * width, 3)`` uint8 frames."""
@@ -147,7 +154,8 @@ class PairRenderer:
             yield self.compositor.compose(images[0], images[1])
 
 
-def _context(config: RenderConfig):
+def gl_context(config: RenderConfig):
+    """An ``OffscreenContext`` large enough for ``config`` (needs a configured GL platform)."""
     from render.gl import require_configured
 
     require_configured()
@@ -160,7 +168,7 @@ def render_pair_frames(left: SideSpec, right: SideSpec, config: RenderConfig | N
     """All composed frames of a pair in memory: ``(T, height, 2 * width, 3)`` uint8."""
     config = config or RenderConfig()
     pair = PairRenderer(left, right, config)
-    with _context(config) as gl:
+    with gl_context(config) as gl:
         return np.stack([f.copy() for f in pair.frames(gl)])
 
 
@@ -194,7 +202,7 @@ def render_pair(
     mid = pair.n_frames // 2
     poster_frame = None
     render_s = 0.0
-    with _context(config) as gl, VideoWriter(out_mp4, width, height, config) as writer:
+    with gl_context(config) as gl, VideoWriter(out_mp4, width, height, config) as writer:
         frames = pair.frames(gl)
         for i in range(pair.n_frames):
             t0 = time.perf_counter()
@@ -294,7 +302,7 @@ def render_expression_sheet(
 
     m = pair.motions[0]
     tiles = []
-    with _context(config) as gl:
+    with gl_context(config) as gl:
         v, n = m.frame(0)
         scene = StageScene(config)
         scene.add_side(m.faces, m.colors, v, n)
@@ -303,7 +311,7 @@ def render_expression_sheet(
             v, n = m.frame(i)
             inset = inset_camera_pose(m.head_center(i), m.rotations[i, 0], config)
             scene.set_frame(gl, 0, v, n, pair.main_pose(0, i), inset)
-            tiles.append(scene.render_inset(gl, 0, tile))
+            tiles.append(scene.render_inset(gl, 0, tile)[..., :3].copy())
     label_h = max(18, tile // 7)
     sheet = Image.new("RGB", (tile * t, tile + label_h), (250, 250, 250))
     draw = ImageDraw.Draw(sheet)

@@ -118,6 +118,10 @@ class VideoWriter:
         except (OSError, ValueError):
             return ""
 
+    def _close_stderr(self) -> None:
+        if self._proc is not None and self._proc.stderr is not None:
+            self._proc.stderr.close()
+
     def __exit__(self, exc_type, exc, tb) -> None:
         assert self._proc is not None and self._thread is not None
         self._queue.put(None)
@@ -131,11 +135,13 @@ class VideoWriter:
         if exc_type is not None:
             self._proc.kill()
             self._proc.wait()
+            self._close_stderr()
             self._tmp.unlink(missing_ok=True)
             return
         rc = self._proc.wait()
         self.encode_s += time.perf_counter() - t0
         err = self._stderr()
+        self._close_stderr()
         if rc != 0 or self._error is not None or self.frames == 0:
             self._tmp.unlink(missing_ok=True)
             raise RuntimeError(f"ffmpeg failed for {self.path} (exit {rc}, {self.frames} frames): {err}")

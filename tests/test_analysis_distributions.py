@@ -126,3 +126,61 @@ def test_clip_table():
     # clip_2: p1 -2, p2 +2, p3 +2 -> net 33.3; clip_4: p1 0, p2 -1, p3 0 -> net -33.3
     assert nat.loc["clip_2", "net"] == pytest.approx(100 / 3)
     assert nat.loc["clip_4", "net"] == pytest.approx(-100 / 3)
+
+
+# The paper's reported percentages (Perceptual Study section), 30 retained participants x 8 main
+# trials = 240 answers per question. Counts that reproduce them: 40/240 = 16.7 %, 60/240 = 25.0 %
+# etc. Categories the paper does not report are filled in arbitrarily (marked "free") so each
+# row sums to 240.
+PAPER = {
+    # experiment, question: (strongly_m, slightly_m, no_diff, slightly_b, strongly_b)
+    ("static", "expressiveness"): (40, 60, 100, 30, 10),   # 16.7 % strongly, 25.0 % slightly
+    ("static", "engagement"): (27, 40, 124, 39, 10),       # 67 -> 27.9 % for B2F, 124 -> 51.7 %
+    ("static", "naturalness"): (24, 40, 111, 45, 20),      # 64 -> 26.7 % (paper 26.6), 65 -> 27.1 %
+    ("misaligned", "expressiveness"): (61, 59, 79, 31, 10),  # 25.4 %, 24.6 %, 41 -> 17.1 %
+    ("misaligned", "engagement"): (53, 56, 91, 30, 10),    # 22.1 %, 23.3 % (rest free)
+    ("misaligned", "naturalness"): (61, 52, 87, 30, 10),   # 25.4 %, 21.7 % (rest free)
+}
+# inverse of the re-mapping, written out by hand: category -> A/B button on each side
+TO_AB = {"A": {"strongly_method": "strongly_a", "slightly_method": "slightly_a",
+               "no_difference": "no_difference", "slightly_baseline": "slightly_b",
+               "strongly_baseline": "strongly_b"},
+         "B": {"strongly_method": "strongly_b", "slightly_method": "slightly_b",
+               "no_difference": "no_difference", "slightly_baseline": "slightly_a",
+               "strongly_baseline": "strongly_a"}}
+
+
+def test_paper_percentages_are_reproduced():
+    cats = ["strongly_method", "slightly_method", "no_difference", "slightly_baseline",
+            "strongly_baseline"]
+    rows = []
+    for (experiment, question), counts in PAPER.items():
+        answers = [c for c, n in zip(cats, counts, strict=True) for _ in range(n)]
+        assert len(answers) == 240
+        for i, category in enumerate(answers):
+            pid, trial = f"{experiment}-{i // 8}", i % 8 + 1
+            side = "A" if (i + i // 8) % 2 else "B"  # both sides used for every category
+            rows.append({"experiment": experiment, "participant": pid, "trial": trial,
+                         "question": question, "method_side": side,
+                         "response": TO_AB[side][category], "clip": f"clip_{trial}"})
+    prefs = preference_table(validate_responses(build_responses(rows)))
+    pct = prefs.set_index(["experiment", "question", "category"])["percent"].round(1)
+    assert pct["static", "expressiveness", "strongly_method"] == 16.7
+    assert pct["static", "expressiveness", "slightly_method"] == 25.0
+    assert pct["static", "engagement", "no_difference"] == 51.7
+    assert (pct["static", "engagement", "strongly_method"]
+            + pct["static", "engagement", "slightly_method"]).round(1) == 27.9
+    assert round(100 * 65 / 240, 1) == 27.1 == (pct["static", "naturalness", "slightly_baseline"]
+                                                + pct["static", "naturalness",
+                                                      "strongly_baseline"]).round(1)
+    assert pct["misaligned", "expressiveness", "strongly_method"] == 25.4
+    assert pct["misaligned", "expressiveness", "slightly_method"] == 24.6
+    assert pct["misaligned", "engagement", "strongly_method"] == 22.1
+    assert pct["misaligned", "engagement", "slightly_method"] == 23.3
+    assert pct["misaligned", "naturalness", "strongly_method"] == 25.4
+    assert pct["misaligned", "naturalness", "slightly_method"] == 21.7
+    assert round(100 * 41 / 240, 1) == 17.1 == (
+        pct["misaligned", "expressiveness", "slightly_baseline"]
+        + pct["misaligned", "expressiveness", "strongly_baseline"]).round(1)
+    n = prefs.groupby(["experiment", "question"])["count"].sum()
+    assert (n == 240).all()

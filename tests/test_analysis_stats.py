@@ -223,3 +223,19 @@ def test_vectorized_rank_biserial_matches_the_plain_one(zero_method):
     x = rng.integers(-2, 3, size=(30, 9)) / 4  # many zeros and ties
     plain = np.array([rank_biserial(row, zero_method) for row in x])
     assert _rank_biserial_rows(x, zero_method) == pytest.approx(plain, nan_ok=True)
+
+
+def test_signed_rank_large_n_uses_the_normal_approximation():
+    from analysis.stats import EXACT_MAX
+
+    rng = np.random.default_rng(0)
+    # no zeros, many ties, a small effect: p-values in the body of the distribution
+    x = rng.integers(1, 5, size=EXACT_MAX + 20) * rng.choice([-1, 1], p=[0.45, 0.55],
+                                                              size=EXACT_MAX + 20) / 4
+    direct = stats.wilcoxon(x, method="asymptotic")
+    assert signed_rank_test(x) == pytest.approx((direct.statistic, direct.pvalue))
+    # just below the limit the exact p is close to the (accurate at this n) approximation
+    y = x[:EXACT_MAX]
+    assert 0.001 < signed_rank_test(y)[1] < 0.5
+    assert signed_rank_test(y)[1] == pytest.approx(
+        stats.wilcoxon(y, method="asymptotic").pvalue, rel=0.05)

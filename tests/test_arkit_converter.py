@@ -139,3 +139,24 @@ def test_mlp_baseline_similar_size_and_shapes():
     assert mlp.eval()(x).shape == (5, 51)
     with pytest.raises(ValueError, match="arch"):
         ConverterConfig(arch="transformer")
+
+
+def test_safe_reader_does_not_execute_a_hostile_pickle(tmp_path):
+    import os
+    import pickle
+    import zipfile
+
+    marker = tmp_path / "was_run"
+
+    class Hostile:
+        def __reduce__(self):
+            return (os.system, (f"touch {marker}",))
+
+    path = tmp_path / "evil.pt"
+    with zipfile.ZipFile(path, "w") as zf:
+        zf.writestr("evil/data.pkl", pickle.dumps(Hostile(), protocol=2))
+        zf.writestr("evil/byteorder", "little")
+    assert is_module_pickle(path)
+    with pytest.raises(ValueError, match="evil.pt"):
+        load_official_converter(path)
+    assert not marker.exists()

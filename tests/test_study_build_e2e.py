@@ -226,11 +226,14 @@ def test_step_holds_each_pose_for_30_frames(built):
     step_side = frames[:, :, : SIDE - 2]  # side A
     d = np.abs(np.diff(step_side, axis=0)).mean(axis=(1, 2, 3))  # d[t-1]: frame t vs t-1
     within = np.delete(d, [29])  # every change except frame 30 (hold 30 frames, then jump)
-    assert within.max() < 1.0, within
-    assert d[29] > 5 * max(within.max(), 0.3), (d[29], within.max())
-    # the animated side moves within the holds
-    anim = np.abs(np.diff(frames[:, :, SIDE + 2 :], axis=0)).mean(axis=(1, 2, 3))
-    assert np.median(anim) > within.max()
+    assert within.max() < 0.5, within  # H.264 noise only: the pose is held
+    assert d[29] > 4 * within.max(), (d[29], within.max())
+    # the jump shows the pose of frame 30: about as far from frame 0 as the animated side moved
+    anim = frames[:, :, SIDE + 2 :]
+    assert d[29] > 0.5 * np.abs(anim[30] - anim[0]).mean(), (d[29], np.abs(anim[30] - anim[0]).mean())
+    # while the animated side moves within the holds
+    anim_d = np.abs(np.diff(anim, axis=0)).mean(axis=(1, 2, 3))
+    assert np.median(anim_d) > within.max()
 
 
 def test_instructed_catch_carries_the_instruction_and_expected_answer(built):

@@ -181,7 +181,8 @@ def read_module_state_dict(path: str | Path) -> dict[str, torch.Tensor]:
             if _byteorder(archive, root) != "little" or np.little_endian is False:
                 raise ValueError(f"{path}: only little-endian archives on little-endian hosts are supported")
             obj = _RestrictedUnpickler(archive.read(f"{root}/data.pkl"), archive, root).load()
-    except (zipfile.BadZipFile, pickle.UnpicklingError, EOFError) as exc:
+    except (zipfile.BadZipFile, pickle.UnpicklingError, EOFError, KeyError, RuntimeError, TypeError, AttributeError, IndexError) as exc:
+        # a damaged or hostile file ends here: nothing it names was imported or run
         raise ValueError(f"{path}: cannot read the module pickle ({exc.__class__.__name__}: {exc})") from None
     if not isinstance(obj, Stub) or "_modules" not in obj.__dict__:
         raise ValueError(f"{path}: the pickle holds no nn.Module tree")

@@ -106,14 +106,15 @@ class StyleEncoder(nn.Module):
     def __init__(self, cfg: B2FConfig) -> None:
         super().__init__()
         self.cfg = cfg
-        width = cfg.style_dim
+        width = cfg.style_width or cfg.style_dim
         self.block1 = ConvNormBlock(cfg.face_dim, cfg.style_hidden, cfg.style_conv_dropout)
         self.block2 = ConvNormBlock(cfg.style_hidden, width, cfg.style_conv_dropout)
         self.positions = SinusoidalPositions(width, cfg.pe_max_len)
         self.fft = FFTBlock(width, cfg.style_heads, cfg.style_attn_dropout)
+        self.to_logits = nn.Linear(width, cfg.style_dim) if width != cfg.style_dim else None
         if cfg.style_kind == "vae":
-            self.mu = nn.Linear(width, width)
-            self.logvar = nn.Linear(width, width)
+            self.mu = nn.Linear(cfg.style_dim, cfg.style_dim)
+            self.logvar = nn.Linear(cfg.style_dim, cfg.style_dim)
         elif cfg.style_kind == "vq":
             self.codebook = nn.Parameter(torch.randn(cfg.vq_codes, cfg.style_classes) * 0.5)
 
@@ -121,7 +122,8 @@ class StyleEncoder(nn.Module):
         """Backbone and time mean: ``(B, U, 53)`` -> ``(B, D*K)``."""
         h = self.block2(self.block1(style))  # (B, U, D*K)
         h = h + self.positions.table(h.shape[1])
-        return self.fft(h).mean(dim=1)
+        pooled = self.fft(h).mean(dim=1)
+        return self.to_logits(pooled) if self.to_logits is not None else pooled
 
     def forward(self, style: torch.Tensor, *, mode: str | None = None, tau: float | None = None,
                 noise: torch.Tensor | None = None, hard: bool = False) -> StyleOutput:

@@ -205,6 +205,19 @@ class FaceRig:
         self._unit_nose = nose.vertices.astype(np.float64)
         self._unit_nostril = _unit_sphere(6, 8)
 
+    def piece(self, name: str) -> slice:
+        """Slice of :meth:`vertices` holding one rig piece: ``eye1``/``eye-1`` (left/right),
+        ``lid_upper1``, ``lid_lower1``, ``lash1``, ``brow1``, ``furrow1``, ``sneer1``, ``fold1``
+        (and their ``-1`` twins), ``forehead0``, ``forehead1``, ``nose``, ``nostril1``,
+        ``inside``, ``teeth_up``, ``teeth_low``, ``lip_up``, ``lip_low``, or ``skin``."""
+        if name == "skin":
+            return self._slices[0]
+        if name not in self._dyn:
+            raise ValueError(f"face rig has no piece {name!r}")
+        base = self._slices[2].start
+        sl = self._dyn[name]
+        return slice(base + sl.start, base + sl.stop)
+
     def _lid_color(self) -> tuple[float, float, float]:
         return tuple(0.94 * c for c in self.skin_color)  # type: ignore[return-value]
 

@@ -1,0 +1,42 @@
+"""Benchmark: time to write a synthetic world (issue 2 target: 500 clips x 10 s well under 60 s).
+
+Run: ``.venv/bin/python bench/bench_synth.py [--clips 500] [--duration 10]``. Prints the total
+wall time and the median per-clip generation time (without file writing). Numbers on a shared
+machine are inflated by other load; the script prints the load average next to them.
+"""
+
+from __future__ import annotations
+
+import argparse
+import os
+import statistics
+import tempfile
+import time
+
+from b2f.synth import generate_world, synth_clip
+
+
+def main() -> None:
+    p = argparse.ArgumentParser(description=__doc__)
+    p.add_argument("--clips", type=int, default=500)
+    p.add_argument("--duration", type=float, default=10.0)
+    args = p.parse_args()
+    per_clip = []
+    for s in range(20):
+        t = time.perf_counter()
+        synth_clip(s, args.duration)
+        per_clip.append(time.perf_counter() - t)
+    with tempfile.TemporaryDirectory() as tmp:
+        t = time.perf_counter()
+        generate_world(tmp, args.clips, seed=0, duration_s=args.duration, progress=False)
+        total = time.perf_counter() - t
+    print(
+        f"synth_clip median {1000 * statistics.median(per_clip):.1f} ms per {args.duration:g}-s clip"
+    )
+    print(
+        f"generate_world {args.clips} clips: {total:.1f} s (load average {os.getloadavg()[0]:.1f})"
+    )
+
+
+if __name__ == "__main__":
+    main()
