@@ -164,6 +164,8 @@ class Exclusions:
     flow : the participant-flow table, see :func:`flow_table`.
     overlap : one row per combination of failed rules: ``rules, n``.
     rules : the rule specs in their declared order.
+    flow_by_experiment : :func:`flow_table` per experiment (participants with a main answer in
+        it), with an ``experiment`` column first.
     """
 
     retained: pd.DataFrame
@@ -172,6 +174,7 @@ class Exclusions:
     flow: pd.DataFrame
     overlap: pd.DataFrame
     rules: tuple[str, ...]
+    flow_by_experiment: pd.DataFrame
 
 
 def flow_table(failures: pd.DataFrame) -> pd.DataFrame:
@@ -233,5 +236,15 @@ def apply_exclusions(data: pd.DataFrame, rules: Sequence[str] = DEFAULT_RULES) -
     patterns = pd.Series(["+".join(f) or "(none)" for f in failed_rules.values()], dtype=object)
     overlap = patterns.value_counts(sort=True).rename_axis("rules").reset_index(name="n")
     retained = data[~data["participant"].isin(exclusions["participant"])].reset_index(drop=True)
+    main = data[data["kind"] == "main"]
+    by_experiment = [
+        flow_table(failures.loc[pd.Index(group["participant"].unique())]).assign(
+            experiment=experiment)
+        for experiment, group in main.groupby("experiment", sort=False)]
+    flow_by_experiment = (pd.concat(by_experiment, ignore_index=True) if by_experiment
+                          else flow_table(failures.iloc[:0]).assign(experiment=None))
+    flow_by_experiment = flow_by_experiment[["experiment", "step", "failed", "excluded",
+                                             "remaining"]]
     return Exclusions(retained=retained, exclusions=exclusions, failures=failures,
-                      flow=flow_table(failures), overlap=overlap, rules=tuple(rules))
+                      flow=flow_table(failures), overlap=overlap, rules=tuple(rules),
+                      flow_by_experiment=flow_by_experiment)

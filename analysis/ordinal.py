@@ -22,6 +22,8 @@ from analysis.schema import RESPONSES
 
 log = logging.getLogger(__name__)
 
+#: below this many participants the model is not fitted (sandwich SEs need many clusters)
+MIN_CLUSTERS = 10
 #: response order of the model, lowest (favours B most) to highest (favours A most)
 ORDER: tuple[str, ...] = tuple(reversed(RESPONSES))
 
@@ -37,19 +39,29 @@ def fit_ordinal(data: pd.DataFrame, *, subject: str = "participant", ci: float =
     Returns
     -------
     dict with ``beta`` (log cumulative odds towards the method side), ``se`` (cluster-robust),
-    ``ci_low``, ``ci_high``, ``z``, ``p``, ``odds_ratio`` (``exp(beta)``), ``thresholds`` (4,),
-    ``n_clusters``, ``converged``. NaNs when the model cannot be estimated (fewer than 2
-    clusters, one side only, or fewer than 2 response categories used).
+    ``ci_low``, ``ci_high``, ``z``, ``p``, ``odds_ratio`` (``exp(beta)``), ``thresholds`` (4,)
+    (fewer if a response category was never used),
+    ``n_clusters``, ``converged``, ``note``. NaNs (and the reason in ``note``) when the model
+    cannot be estimated soundly: fewer than :data:`MIN_CLUSTERS` participants, one side or one
+    answer only, or separation (the answers with the method on A and on B do not overlap).
     """
     from statsmodels.miscmodels.ordinal_model import OrderedModel
 
     nan = {"beta": np.nan, "se": np.nan, "ci_low": np.nan, "ci_high": np.nan, "z": np.nan,
            "p": np.nan, "odds_ratio": np.nan, "thresholds": np.full(4, np.nan),
-           "n_clusters": int(data[subject].nunique()), "converged": False}
+           "n_clusters": int(data[subject].nunique()), "converged": False, "note": ""}
     y = pd.Categorical(data["response"], categories=list(ORDER), ordered=True)
     x = data["method_side"].map({"A": 1.0, "B": -1.0}).to_numpy()
-    if nan["n_clusters"] < 2 or len(np.unique(x)) < 2 or len(np.unique(y.codes)) < 2:
-        return nan
+    if nan["n_clusters"] < MIN_CLUSTERS:
+        return {**nan, "note": f"fewer than {MIN_CLUSTERS} participants: the cluster-robust "
+                               "SE is unreliable"}
+    if len(np.unique(x)) < 2 or len(np.unique(y.codes)) < 2:
+        return {**nan, "note": "one side or one answer only"}
+    on_a, on_b = y.codes[x > 0], y.codes[x < 0]
+    if on_b.max() <= on_a.min() or on_a.max() <= on_b.min():
+        # (quasi-)complete separation: the answers with the method on A and on B do not
+        # overlap, so the likelihood grows without bound in beta
+        return {**nan, "note": "separation: beta is not finite"}
     # OrderedModel needs every category observed; drop empty ones (thresholds merge).
     y = y.remove_unused_categories()
     groups = pd.factorize(data[subject])[0]
@@ -66,4 +78,5 @@ def fit_ordinal(data: pd.DataFrame, *, subject: str = "participant", ci: float =
     return {"beta": beta, "se": se, "ci_low": beta - zcrit * se, "ci_high": beta + zcrit * se,
             "z": beta / se, "p": float(2 * stats.norm.sf(abs(beta / se))),
             "odds_ratio": float(np.exp(beta)), "thresholds": np.asarray(thresholds),
-            "n_clusters": nan["n_clusters"], "converged": converged}
+            "n_clusters": nan["n_clusters"], "converged": converged,
+            "note": "" if converged else "did not converge"}

@@ -22,6 +22,8 @@ PALETTE: dict[str, str] = {
     "strongly_method": "#5e3c99", "slightly_method": "#b2abd2", "no_difference": "#d9d9d9",
     "slightly_baseline": "#fdb863", "strongly_baseline": "#e66101",
 }
+#: Okabe-Ito colours (colour-blind safe) for categorical series
+OKABE_ITO: tuple[str, ...] = ("#0072b2", "#e69f00", "#009e73", "#cc79a7", "#56b4e9", "#d55e00")
 #: segments narrower than this (percent) get no label
 MIN_LABEL = 5.0
 
@@ -135,7 +137,7 @@ def plot_clips(clips: pd.DataFrame, experiment: str, *, ax: Axes | None = None) 
     questions = list(dict.fromkeys(sub["question"]))
     ax = ax if ax is not None else _new_ax((7, 1.2 + 0.5 * len(names)))
     height = 0.8 / len(questions)
-    colours = ["#1b9e77", "#d95f02", "#7570b3", "#e7298a", "#66a61e"]
+    colours = OKABE_ITO
     y = np.arange(len(names))[::-1]
     for j, question in enumerate(questions):
         q = sub[sub["question"] == question].set_index("clip").reindex(names)
@@ -145,8 +147,11 @@ def plot_clips(clips: pd.DataFrame, experiment: str, *, ax: Axes | None = None) 
     ax.set_yticks(y, names)
     ax.set_xlim(-100, 100)
     ax.set_xlabel("net preference for the method (percentage points)")
-    ax.set_title(f"{experiment}: per clip")
-    ax.legend(fontsize=7, frameon=False, loc="lower right")
+    n = sub["n_answers"]
+    each = f"{n.min()}" if n.min() == n.max() else f"{n.min()}-{n.max()}"
+    ax.set_title(f"{experiment}: per clip ({each} answers per clip and question)")
+    ax.legend(fontsize=7, frameon=False, loc="upper center", bbox_to_anchor=(0.5, -0.1),
+              ncols=len(questions))
     return ax
 
 

@@ -81,6 +81,10 @@ def simulate_power(n_participants: int, n_trials: int, effect: float, *,
         raise ValueError(f"test must be one of {', '.join(TESTS)}, got {test!r}")
     if n_participants < 2 or n_trials < 1 or n_sims < 1:
         raise ValueError("need n_participants >= 2, n_trials >= 1 and n_sims >= 1")
+    from analysis.ordinal import MIN_CLUSTERS
+
+    if test == "ordinal" and n_participants < MIN_CLUSTERS:
+        raise ValueError(f"the ordinal model needs at least {MIN_CLUSTERS} participants")
     rng = np.random.default_rng(seed)
     hits, nets = 0, []
     for _ in tqdm(range(n_sims), desc=f"power ({test})", disable=not progress):

@@ -1,7 +1,7 @@
 """The whole analysis in one call, and the report written to a folder.
 
 ``write_report(source, out_dir)`` writes ``preferences.csv``, ``stats.csv``, ``exclusions.csv``,
-``flow.csv``, ``overlap.csv``, ``side_bias.csv``, ``clips.csv``, ``participants.csv``,
+``flow.csv``, ``flow_by_experiment.csv``, ``overlap.csv``, ``side_bias.csv``, ``clips.csv``, ``participants.csv``,
 ``figures/*.png|svg``, ``report.md`` and a self-contained ``report.html``.
 """
 
@@ -133,6 +133,11 @@ def _fmt_p(p: float) -> str:
     return "< 0.001" if p < 0.001 else f"{p:.3f}"
 
 
+def _p_eq(p: float) -> str:
+    text = _fmt_p(p)
+    return f"p {text}" if text.startswith("<") else f"p = {text}"
+
+
 def _ci(lo: float, hi: float, digits: int = 1) -> str:
     return "–" if pd.isna(lo) else f"[{lo:.{digits}f}, {hi:.{digits}f}]"
 
@@ -157,9 +162,20 @@ def summary_table(stats: pd.DataFrame) -> pd.DataFrame:
         if "model_beta" in r:
             row["ordinal β [95% CI], p (Holm)"] = (
                 f"{r['model_beta']:+.2f} {_ci(r['model_ci_low'], r['model_ci_high'], 2)}, "
-                f"{_fmt_p(r['model_p'])} ({_fmt_p(r['model_p_holm'])})")
+                f"{_fmt_p(r['model_p'])} ({_fmt_p(r['model_p_holm'])})"
+                if pd.notna(r["model_beta"]) else f"– ({r['model_note']})")
         rows.append(row)
     return pd.DataFrame(rows)
+
+
+def _flow_wide(flow: pd.DataFrame) -> pd.DataFrame:
+    """Per-experiment flow as one row per step and ``remaining`` (``excluded``) per experiment."""
+    cell = flow["remaining"].astype(str) + flow["excluded"].map(
+        lambda v: "" if pd.isna(v) else f" (−{v})")
+    wide = flow.assign(cell=cell).pivot(index="step", columns="experiment", values="cell")
+    order = list(dict.fromkeys(flow["step"]))
+    return wide.reindex(index=order, columns=list(dict.fromkeys(flow["experiment"]))
+                        ).rename_axis(columns=None).reset_index()
 
 
 def _md_table(df: pd.DataFrame) -> str:
@@ -213,7 +229,8 @@ def methods_text(result: AnalysisResult) -> list[str]:
             "latent preference towards the method (exp(β) a cumulative odds ratio). Standard "
             "errors are cluster-robust (sandwich) with participants as clusters, so repeated "
             "answers of one participant are not treated as independent. Clips (few) are not "
-            "used as clusters; per-clip results are shown in the figures.")
+            "used as clusters; per-clip results are shown in the figures. The model is not "
+            "reported with fewer than 10 participants or under separation.")
     paras.append(
         f"**Multiplicity.** p-values were Holm-adjusted (Holm's step-down method, "
         f"statsmodels.stats.multitest.multipletests with method='holm') across {holm_scope}, "
@@ -223,6 +240,27 @@ def methods_text(result: AnalysisResult) -> list[str]:
         f"with an exact binomial test against 0.5 and a {level}% Clopper–Pearson CI (answers "
         "treated as independent; the method's side was randomized).")
     return paras
+
+
+def results_text(result: AnalysisResult) -> list[str]:
+    """One sentence per experiment x question with the numbers a results section reports."""
+    label = result.settings.method_label
+    level = int(round(100 * result.settings.ci))
+    out = []
+    for r in result.stats.to_dict("records"):
+        text = (f"**{r['experiment']} – {r['question']}** ({r['n_participants']} participants, "
+                f"{r['n_answers']} answers): {r['pct_method']:.1f}% of answers favoured "
+                f"{label}, {r['pct_baseline']:.1f}% the {r['experiment']} baseline and "
+                f"{r['pct_no_difference']:.1f}% reported no difference (net {r['net']:+.1f} "
+                f"points, {level}% CI {_ci(r['net_ci_low'], r['net_ci_high'])}); Wilcoxon "
+                f"W = {r['wilcoxon_W']:g}, {_p_eq(r['wilcoxon_p'])} (Holm "
+                f"{_fmt_p(r['wilcoxon_p_holm'])}), r_rb = {r['rank_biserial']:+.2f} "
+                f"{_ci(r['rb_ci_low'], r['rb_ci_high'], 2)}")
+        if "model_beta" in r and pd.notna(r["model_beta"]):
+            text += (f"; ordinal model β = {r['model_beta']:+.2f} "
+                     f"{_ci(r['model_ci_low'], r['model_ci_high'], 2)}")
+        out.append(text + ".")
+    return out
 
 
 def _caption(result: AnalysisResult) -> str:
@@ -239,10 +277,13 @@ def render_markdown(result: AnalysisResult, figure_dir: str = "figures") -> str:
     lines = ["# Perceptual study: analysis report", ""]
     lines += ["## Participant flow", "", _md_table(result.exclusions.flow), "",
               "Overlap of the exclusion rules (participants per combination of failed rules):",
-              "", _md_table(result.exclusions.overlap), ""]
+              "", _md_table(result.exclusions.overlap), "",
+              "Per experiment (participants with main answers in it):", "",
+              _md_table(_flow_wide(result.exclusions.flow_by_experiment)), ""]
     lines += ["## Preferences per question", "", _md_table(summary_table(result.stats)), "",
               "Net = % method − % baseline (percentage points). r_rb = matched-pairs "
               "rank-biserial correlation. Holm-adjusted p in parentheses.", ""]
+    lines += ["## Results", ""] + [p + "\n" for p in results_text(result)]
     lines += ["## Figures", "", f"![preferences]({figure_dir}/preferences.png)", "",
               f"*{_caption(result)}*", ""]
     for name in result.figures:
@@ -262,7 +303,8 @@ def _md_inline(text: str) -> str:
 def render_html(result: AnalysisResult, pngs: dict[str, bytes]) -> str:
     """Self-contained ``report.html`` (figures embedded as base64 PNG)."""
     def table(df: pd.DataFrame) -> str:
-        return df.to_html(index=False, na_rep="", border=0, classes="t")
+        shown = df.astype(object).where(df.notna(), "")  # na_rep misses pd.NA of Int64
+        return shown.to_html(index=False, border=0, classes="t")
 
     def img(name: str) -> str:
         data = base64.b64encode(pngs[name]).decode()
@@ -270,10 +312,14 @@ def render_html(result: AnalysisResult, pngs: dict[str, bytes]) -> str:
 
     body = ["<h1>Perceptual study: analysis report</h1>", "<h2>Participant flow</h2>",
             table(result.exclusions.flow), "<p>Overlap of the exclusion rules:</p>",
-            table(result.exclusions.overlap), "<h2>Preferences per question</h2>",
+            table(result.exclusions.overlap),
+            "<p>Per experiment (participants with main answers in it):</p>",
+            table(_flow_wide(result.exclusions.flow_by_experiment)),
+            "<h2>Preferences per question</h2>",
             table(summary_table(result.stats)),
             "<p>Net = % method − % baseline (percentage points). r_rb = matched-pairs "
             "rank-biserial correlation. Holm-adjusted p in parentheses.</p>",
+            "<h2>Results</h2>", *[f"<p>{_md_inline(p)}</p>" for p in results_text(result)],
             "<h2>Figures</h2>", f"<figure>{img('preferences')}<figcaption>"
             f"{html.escape(_caption(result))}</figcaption></figure>"]
     body += [f"<figure>{img(n)}</figure>" for n in pngs if n != "preferences"]
@@ -313,6 +359,7 @@ def write_report(source: Source | pd.DataFrame, out_dir: str | os.PathLike,
     _write_csv(result.exclusions.exclusions, out / "exclusions.csv")
     _write_csv(result.exclusions.flow, out / "flow.csv")
     _write_csv(result.exclusions.overlap, out / "overlap.csv")
+    _write_csv(result.exclusions.flow_by_experiment, out / "flow_by_experiment.csv")
     _write_csv(result.side_bias, out / "side_bias.csv")
     _write_csv(result.clips, out / "clips.csv")
     _write_csv(result.participants, out / "participants.csv")

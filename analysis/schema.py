@@ -134,6 +134,13 @@ def _boolean(df: pd.DataFrame, column: str, problems: list[Problem]) -> pd.Serie
 
 
 def _timestamp(df: pd.DataFrame, column: str, problems: list[Problem]) -> pd.Series:
+    raw = df[column]
+    try:  # fast path: every value parses (strings with mixed offsets, or datetimes)
+        fast = pd.to_datetime(raw, utc=True, format="ISO8601", errors="raise")
+        if not fast.isna().any():
+            return fast
+    except (ValueError, TypeError):
+        pass
     out = []
     for row, value in enumerate(df[column].tolist()):
         try:

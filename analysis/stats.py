@@ -196,7 +196,7 @@ def ordinal_model(data: pd.DataFrame, *, subject: str = "participant") -> pd.Dat
     """:func:`analysis.ordinal.fit_ordinal` per experiment x question of the main answers.
 
     Returns ``experiment, question, model_beta, model_se, model_ci_low, model_ci_high, model_z,
-    model_p, model_odds_ratio, model_converged``.
+    model_p, model_odds_ratio, model_converged, model_note``.
     """
     main = main_answers(data)
     rows = []
@@ -204,7 +204,8 @@ def ordinal_model(data: pd.DataFrame, *, subject: str = "participant") -> pd.Dat
         fit = fit_ordinal(group, subject=subject)
         rows.append({"experiment": experiment, "question": question,
                      **{f"model_{k}": fit[k] for k in
-                        ("beta", "se", "ci_low", "ci_high", "z", "p", "odds_ratio", "converged")}})
+                        ("beta", "se", "ci_low", "ci_high", "z", "p", "odds_ratio", "converged",
+                         "note")}})
     return pd.DataFrame(rows)
 
 

@@ -119,10 +119,11 @@ class Batch:
 
 
 def collate(seg: Segments, indices: np.ndarray, rng: np.random.Generator, t_min: int = 60,
-            t_max: int = 90) -> Batch:
-    """One T ~ U{t_min..t_max} for the batch, one start per sample; S, F, B the same slice."""
+            t_max: int = 90, t: int | None = None) -> Batch:
+    """One T ~ U{t_min..t_max} (or the given ``t``) for the batch, one start per sample;
+    S, F, B the same slice."""
     seg_len = seg.body.shape[1]
-    t = int(rng.integers(t_min, t_max + 1))
+    t = int(rng.integers(t_min, t_max + 1)) if t is None else t
     starts = rng.integers(0, seg_len - t + 1, size=len(indices))
     rows = torch.as_tensor(indices)[:, None]
     cols = torch.as_tensor(starts)[:, None] + torch.arange(t)[None]
@@ -154,10 +155,12 @@ class PairSampler:
         return perm[lo:lo + self.batch_size]
 
     def pair(self, step: int) -> tuple[Batch, Batch]:
-        """Batches A and B of optimiser step ``step`` (0-based)."""
+        """Batches A and B of optimiser step ``step`` (0-based); both use one length T, so the
+        crossed style reference has the content's length (U = T, as in the paper)."""
         epoch, i = divmod(step, self.steps_per_epoch)
+        t = int(np.random.default_rng([self.seed, step, 3]).integers(self.t_min, self.t_max + 1))
         out = []
         for which in (0, 1):
             rng = np.random.default_rng([self.seed, step, which, self.rank, 7])
-            out.append(collate(self.seg, self._indices(epoch, which, i), rng, self.t_min, self.t_max))
+            out.append(collate(self.seg, self._indices(epoch, which, i), rng, self.t_min, self.t_max, t))
         return out[0], out[1]

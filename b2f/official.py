@@ -23,6 +23,7 @@ plain containers are resolved, and the state dict is collected from the records'
 from __future__ import annotations
 
 import argparse
+import codecs
 import collections
 import logging
 import pickle
@@ -158,6 +159,10 @@ _ALLOWED = {
     ("torch", "float32"): torch.float32,
     ("builtins", "set"): set,
     ("builtins", "frozenset"): frozenset,
+    ("builtins", "dict"): dict,
+    ("collections", "defaultdict"): collections.defaultdict,
+    ("_codecs", "encode"): codecs.encode,
+    ("torch", "device"): torch.device,
     ("copyreg", "_reconstructor"): None,  # replaced below (must not call arbitrary __new__)
 }
 
@@ -170,6 +175,7 @@ def _reconstructor(cls, base, state):
 
 class _SafeUnpickler(pickle.Unpickler):
     def find_class(self, module: str, name: str):
+        module = {"__builtin__": "builtins"}.get(module, module)  # protocol-2 pickles
         if (module, name) == ("copyreg", "_reconstructor"):
             return _reconstructor
         if (module, name) in _ALLOWED:

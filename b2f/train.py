@@ -59,17 +59,26 @@ class TrainConfig:
     device: str = "cpu"
     overrides: dict = field(default_factory=dict)
     progress_bar: bool = True
+    #: stop after this many seconds (the final checkpoint records the steps done)
+    time_limit_s: float | None = None
 
 
 class Objective(nn.Module):
     """Wraps the network so one DDP forward computes a whole update's loss."""
 
-    def __init__(self, model: B2F) -> None:
+    def __init__(self, model: B2F, fuse: bool = True) -> None:
         super().__init__()
         self.model = model
+        self.fuse = fuse
 
     def forward(self, own: Batch, other_style: torch.Tensor, progress: float) -> LossTerms:
         m = self.model
+        cross = bool(m.cfg.w_cross_content or m.cfg.w_cross_style)
+        # the fixed variant is per-sample, so the own and crossed passes share one call per module;
+        # the faithful one mixes samples (batch-axis bugs) and must see each batch alone.
+        if (self.fuse and cross and m.cfg.decoder_axis == "time" and m.cfg.content_positions == "time"
+                and other_style.shape[1] == own.style.shape[1]):
+            return self._fused(own, other_style, progress)
         s_own = m.encode_style(own.style)
         content = m.encode_body(own.body)
         face_content = m.encode_face(own.face)
@@ -80,8 +89,31 @@ class Objective(nn.Module):
                              m.encode_face(gen.face), m.encode_style(gen.face))
 
         out_own = run(s_own)
-        crossed = run(m.encode_style(other_style)) if (m.cfg.w_cross_content or m.cfg.w_cross_style) else None
+        crossed = run(m.encode_style(other_style)) if cross else None
         return b2f_loss(m.cfg, own.face, out_own, crossed, progress)
+
+    def _fused(self, own: Batch, other_style: torch.Tensor, progress: float) -> LossTerms:
+        m = self.model
+        n = own.body.shape[0]
+        styles = m.encode_style(torch.cat([own.style, other_style]))  # (2B, ...)
+        content = m.encode_body(own.body)
+        gen = m.generator(torch.cat([content, content]), styles.embedding)
+        faces = gen.face  # (2B, T, 53): own style, then the other batch's
+        fc = m.encode_face(torch.cat([own.face, faces]))  # (3B, T, C)
+        out_styles = m.encode_style(faces)
+
+        def part(s, i):
+            sl = slice(i * n, (i + 1) * n)
+            return type(s)(**{k: (v[sl] if isinstance(v, torch.Tensor) and v.dim() else v)
+                              for k, v in s.__dict__.items()})
+
+        outs = []
+        for i in (0, 1):
+            sl = slice(i * n, (i + 1) * n)
+            g = type(gen)(faces[sl], gen.tgt[sl], gen.memory[sl], gen.hidden[sl])
+            outs.append(B2FOutput(faces[sl], part(styles, i), styles.embedding[sl], content, g, fc[:n],
+                                  fc[(i + 1) * n:(i + 2) * n], part(out_styles, i)))
+        return b2f_loss(m.cfg, own.face, outs[0], outs[1], progress)
 
 
 def lr_factor(cfg: B2FConfig, progress: float) -> float:
@@ -166,6 +198,7 @@ def train(tc: TrainConfig) -> Path:
         if new:
             writer.writeheader()
     model.train()
+    done = start
     t0 = time.perf_counter()
     bar = tqdm(range(start, total), initial=start, total=total, desc="train", disable=rank != 0 or not tc.progress_bar)
     try:
@@ -185,6 +218,7 @@ def train(tc: TrainConfig) -> Path:
                     row.update(step=step + 1, update="AB"[update], epoch=step // sampler.steps_per_epoch,
                                lr=opt.param_groups[0]["lr"], seconds=round(time.perf_counter() - t0, 3))
                     writer.writerow(row)
+            done = step + 1
             if not math.isfinite(float(terms.total)):
                 raise FloatingPointError(f"loss became {float(terms.total)} at step {step + 1}")
             if rank == 0:
@@ -192,13 +226,23 @@ def train(tc: TrainConfig) -> Path:
                 if (step + 1) % tc.ckpt_every == 0 and step + 1 < total:
                     save(out / f"step_{step + 1:06d}.pt", step + 1)
                     save(out / "last.pt", step + 1)
+            stop = tc.time_limit_s is not None and time.perf_counter() - t0 > tc.time_limit_s
+            if world > 1:
+                flag = torch.tensor([float(stop)])
+                dist.broadcast(flag, 0)
+                stop = bool(flag.item())
+            if stop:
+                log.info("time limit reached after %d of %d steps", done, total)
+                break
     finally:
         if writer is not None:
             fh.close()
     final = out / "final.pt"
+    extra["steps_done"] = done
+    extra["train_seconds"] = round(time.perf_counter() - t0, 1)
     if rank == 0:
-        save(out / "last.pt", total)
-        save(final, total, with_optimizer=False)
+        save(out / "last.pt", done)
+        save(final, done, with_optimizer=False)
     if world > 1:
         dist.barrier()
     return final

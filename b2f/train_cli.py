@@ -29,12 +29,14 @@ def main(argv: list[str] | None = None) -> int:
     p.add_argument("--ckpt-every", type=int, default=500)
     p.add_argument("--device", default="cuda" if torch.cuda.is_available() else "cpu")
     p.add_argument("--threads", type=int, help="torch CPU threads")
+    p.add_argument("--time-limit", type=float, help="stop after this many seconds")
     a = p.parse_args(argv)
     if a.threads:
         torch.set_num_threads(a.threads)
     overrides = {"batch_size": a.batch_size} if a.batch_size else {}
     final = train(TrainConfig(a.data, a.out, a.preset, a.variant, a.ablation, a.steps, a.epochs, a.resume,
-                              a.seed, a.holdout, a.ckpt_every, a.device, overrides))
+                              a.seed, a.holdout, a.ckpt_every, a.device, overrides,
+                              time_limit_s=a.time_limit))
     logging.getLogger(__name__).info("final checkpoint %s", final)
     print(final)
     return 0

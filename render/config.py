@@ -33,13 +33,13 @@ class RenderConfig:
     camera_lateral: float = 0.22  # body shown left of centre, clear of the inset
     # face close-up: in front of the face along the body's smoothed heading
     inset_yfov_deg: float = 22.0
-    inset_distance: float = 0.75
+    inset_distance: float = 0.85
 
     # look
     background: RGB = (0.83, 0.86, 0.90)
     floor: RGB = (0.70, 0.72, 0.75)
     inset_background: RGB = (0.74, 0.79, 0.86)
-    skin: RGB = (0.90, 0.66, 0.52)
+    skin: RGB = (0.95, 0.74, 0.62)
     shirt: RGB = (0.22, 0.44, 0.70)
     trousers: RGB = (0.24, 0.26, 0.33)
     shoes: RGB = (0.16, 0.14, 0.13)

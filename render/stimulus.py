@@ -316,7 +316,7 @@ def render_expression_sheet(
     sheet = Image.new("RGB", (tile * t, tile + label_h), (250, 250, 250))
     draw = ImageDraw.Draw(sheet)
     font = ImageFont.load_default(size=int(label_h * 0.7))
-    for k, (name, img) in enumerate(zip(names, tiles)):
+    for k, (name, img) in enumerate(zip(names, tiles, strict=False)):
         sheet.paste(Image.fromarray(img), (k * tile, 0))
         draw.text((k * tile + tile / 2, tile + label_h / 2), name, fill=(20, 20, 20), font=font, anchor="mm")
     return write_png(np.asarray(sheet), out_png)

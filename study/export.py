@@ -53,7 +53,7 @@ def export_rows(session: Session, study: str | None = None) -> list[dict[str, ob
         rows.append({
             "study": part.study, "experiment": part.experiment, "participant": part.id,
             "platform": part.platform, "worker_hash": worker_hash(salt, worker.platform, worker.worker_id),
-            "trial": answer.trial, "kind": "main" if trial["kind"] == "main" else "catch",
+            "trial": answer.trial, "kind": trial["kind"],
             "stimulus": trial["stimulus"], "clip": trial["clip"], "method_side": trial["method_side"],
             "baseline": trial["baseline"], "question": answer.question, "response": answer.response,
             "rt_ms": answer.rt_ms, "plays": answer.plays,

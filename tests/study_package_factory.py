@@ -30,8 +30,8 @@ def _encode(ffmpeg: str, out_dir: Path, count: int, duration_s: float, size: str
     """Encode ``count`` test-pattern videos in one ffmpeg run (each output carries its own title
     metadata, so every file has its own content hash); returns ``[(sha256, bytes)]``, files named
     ``<sha>.mp4``."""
-    cmd = [ffmpeg, "-loglevel", "error", "-y", "-f", "lavfi", "-i", f"testsrc=size={size}:rate=30",
-           "-t", str(duration_s)]
+    cmd = [ffmpeg, "-loglevel", "error", "-y", "-f", "lavfi", "-i",
+           f"testsrc=size={size}:rate=30:duration={duration_s}"]
     tmps = [out_dir / f"tmp_{i}.mp4" for i in range(count)]
     for i, tmp in enumerate(tmps):
         cmd += ["-map", "0", "-c:v", "libx264", "-preset", "ultrafast", "-pix_fmt", "yuv420p",

@@ -139,3 +139,18 @@ def test_rule_specs():
         parse_rule("speeder:quick")
     with pytest.raises(ValueError, match=r"speeder fraction must be in \(0, 1\)"):
         apply_exclusions(_study(), ["speeder:2"])
+
+
+def test_flow_by_experiment():
+    data = _study()
+    # move ok1 and catchA into a second experiment
+    moved = data["participant"].isin(["ok1", "catchA"]) & (data["kind"] == "main")
+    data.loc[moved, "experiment"] = "misaligned"
+    flow = apply_exclusions(data).flow_by_experiment
+    mis = flow[flow["experiment"] == "misaligned"].set_index("step")
+    assert mis.loc["recruited", "remaining"] == 2
+    assert mis.loc["catch", ["failed", "excluded", "remaining"]].tolist() == [1, 1, 1]
+    static = flow[flow["experiment"] == "static"].set_index("step")
+    # the other six: inc (incomplete), catchB (catch), dup1 (duplicate) -> 3 retained
+    assert static.loc["recruited", "remaining"] == 6
+    assert static.loc["retained", ["excluded", "remaining"]].tolist() == [3, 3]

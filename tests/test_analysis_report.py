@@ -62,6 +62,10 @@ def test_report_files_and_numbers(report, responses_csv):
     assert (st["net_ci_low"] <= st["net"]).all() and (st["net"] <= st["net_ci_high"]).all()
     assert (st["wilcoxon_p_holm"] >= st["wilcoxon_p"] - 1e-12).all()
 
+    by_exp = pd.read_csv(out / "flow_by_experiment.csv")
+    assert set(by_exp["experiment"]) == {"static", "misaligned"}
+    assert by_exp.loc[by_exp["step"] == "retained", "remaining"].sum() == \
+        retained["participant"].nunique()
     excl = pd.read_csv(out / "exclusions.csv")
     assert list(excl.columns) == ["participant", "rule", "all_rules"]
     flow = pd.read_csv(out / "flow.csv")
@@ -78,8 +82,12 @@ def test_report_documents(report):
     md = (out / "report.md").read_text()
     for needle in ("## Participant flow", "## Preferences per question", "## Methods",
                    "figures/preferences.png", "method='holm'", "cluster bootstrap",
-                   "zero method 'wilcox'", "cluster-robust"):
+                   "zero method 'wilcox'", "cluster-robust", "## Results"):
         assert needle in md, needle
+    # the results sentences carry the numbers of stats.csv
+    st = result.stats.iloc[0]
+    assert (f"{st['pct_method']:.1f}% of answers favoured B2F" in md
+            and f"net {st['net']:+.1f} points" in md)
     html = (out / "report.html").read_text()
     images = re.findall(r'src="data:image/png;base64,([^"]+)"', html)
     assert len(images) == len(result.figures) == 6  # preferences, 2 clips, 2 participants, bias
@@ -146,3 +154,9 @@ def test_cli_bad_input(tmp_path):
         main([str(good), "--out", str(tmp_path / "o"), "--exclusions", "x"])
     with pytest.raises(ValueError, match="no main-trial answers left"):
         write_report(simulate_responses(n_participants=3, p_catch_fail=1.0), tmp_path / "o")
+
+
+def test_html_tables_show_no_missing_markers(report):
+    out, _ = report
+    html = (out / "report.html").read_text()
+    assert "&lt;NA&gt;" not in html and "<NA>" not in html and ">nan<" not in html

@@ -132,3 +132,26 @@ def test_analysis_never_imports_torch_or_pyrender():
             "print(bad); sys.exit(1 if bad else 0)")
     done = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True)
     assert done.returncode == 0, done.stdout + done.stderr
+
+
+@pytest.mark.requires_postgres
+def test_load_postgres_typed_table():
+    from conftest import require
+    from pg_cluster import can_start, create_database, throwaway_cluster
+
+    ok, why = can_start()
+    require(ok, why)
+    typed = validate_responses(_rows())
+    with throwaway_cluster() as admin:
+        url = create_database(admin, "analysis_load")
+        engine = sa.create_engine(url)
+        try:
+            # real column types: BIGINT trial/plays, DOUBLE rt_ms, BOOLEAN, TIMESTAMPTZ
+            typed[list(COLUMNS)].to_sql("responses", engine, index=False)
+            out = load_responses(url)
+        finally:
+            engine.dispose()
+    assert out["answered_at"].tolist() == typed["answered_at"].tolist()
+    assert out["completed"].tolist() == typed["completed"].tolist()
+    assert out["trial"].tolist() == [1, 1, 2, 1] and out["rt_ms"].isna().tolist()[3]
+    assert out.loc[2, "experiment"] is None

@@ -212,7 +212,14 @@ def test_ordinal_degenerate_inputs_give_nan():
     rows = [{"participant": "p1", "trial": t, "method_side": "A", "response": "strongly_a",
              "question": "naturalness"} for t in (1, 2)]
     fit = fit_ordinal(validate_responses(build_responses(rows)))
-    assert np.isnan(fit["beta"]) and not fit["converged"]
+    assert np.isnan(fit["beta"]) and not fit["converged"] and "fewer than 10" in fit["note"]
+    # 12 participants who always favour the method: with the method on A they answer A, on B
+    # they answer B -> the two sides' answers do not overlap (separation, beta infinite)
+    rows = [{"participant": f"p{i}", "trial": t, "method_side": side, "question": "naturalness",
+             "response": {"A": "slightly_a", "B": "strongly_b"}[side]}
+            for i in range(12) for t, side in ((1, "A"), (2, "B"))]
+    fit = fit_ordinal(validate_responses(build_responses(rows)))
+    assert np.isnan(fit["beta"]) and fit["note"].startswith("separation")
 
 
 @pytest.mark.parametrize("zero_method", ["wilcox", "pratt", "zsplit"])

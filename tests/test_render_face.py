@@ -3,6 +3,10 @@ the six reference expressions render distinguishably (contact sheet through real
 
 from __future__ import annotations
 
+import os
+import shutil
+from pathlib import Path
+
 import numpy as np
 import pytest
 
@@ -155,3 +159,41 @@ def test_expression_sheet_tiles_differ_from_neutral(tmp_path):
     for k in range(1, 6):
         changed = (np.abs(tiles[k] - tiles[0]).sum(-1) > 40).mean()
         assert changed > 0.01, f"{list(EXPRESSIONS)[k]} looks like neutral"
+
+
+GOLDEN = Path(__file__).parent / "golden" / "render_expressions_64.png"
+
+
+@pytest.mark.requires_gl
+def test_expression_sheet_matches_the_golden_image(tmp_path):
+    """A small golden contact sheet (64 px tiles) with a tolerance, as aitviewer's tests do; on
+    failure the actual image and the difference are written to ``tmp_path``. Regenerate with
+    ``B2F_UPDATE_GOLDEN=1`` after an intended change of the avatar's look."""
+    pytest.importorskip("pyrender")
+    try:
+        from render.scene import OffscreenContext
+
+        with OffscreenContext(8, 8):
+            ok = True
+    except Exception:  # noqa: BLE001
+        ok = False
+    require(ok, "no headless OpenGL context (OSMesa/EGL)")
+    from PIL import Image
+
+    from render.stimulus import render_expression_sheet
+
+    actual_path = render_expression_sheet(tmp_path / "actual.png", RenderConfig(), tile=64)
+    with Image.open(actual_path) as im:
+        actual = np.asarray(im.convert("RGB")).astype(np.int16)
+    if os.environ.get("B2F_UPDATE_GOLDEN") == "1":
+        GOLDEN.parent.mkdir(exist_ok=True)
+        shutil.copyfile(actual_path, GOLDEN)
+    require(GOLDEN.is_file(), f"golden image {GOLDEN} is missing")
+    with Image.open(GOLDEN) as im:
+        golden = np.asarray(im.convert("RGB")).astype(np.int16)
+    assert actual.shape == golden.shape
+    diff = np.abs(actual - golden).max(axis=-1)
+    if diff.mean() > 1.5 or np.mean(diff > 48) > 0.01:
+        Image.fromarray(np.clip(diff * 4, 0, 255).astype(np.uint8)).save(tmp_path / "diff.png")
+        pytest.fail(f"contact sheet differs from {GOLDEN.name}: mean {diff.mean():.2f}, "
+                    f"{100 * np.mean(diff > 48):.2f}% pixels off; see {tmp_path}")  # fmt: skip

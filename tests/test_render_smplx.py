@@ -27,7 +27,7 @@ N_SHAPE, N_EXPR = 300, 100
 def _rest_joints() -> np.ndarray:
     base = default_skeleton()
     rest = np.zeros((55, 3))
-    for j, name in enumerate(base.names[:25]):
+    for j, _name in enumerate(base.names[:25]):
         rest[j] = base.rest_joints[j]
     for j in range(25, 55):  # fingers: a short chain beyond the wrist
         rest[j] = rest[SMPLX_PARENTS[j]] + (0.02 if j < 40 else -0.02, 0.0, 0.0)

@@ -35,12 +35,11 @@ def test_mp4_is_h264_yuv420p_faststart(tmp_path, ffmpeg_exe):
                      "fps": 30.0, "faststart": True}  # fmt: skip
     assert [p.name for p in tmp_path.iterdir()] == ["clip.mp4"]  # no temp file left
 
-    import imageio_ffmpeg
+    import subprocess
 
-    reader = imageio_ffmpeg.read_frames(str(out))
-    meta = next(reader)
-    decoded = [np.frombuffer(b, np.uint8).reshape(meta["size"][1], meta["size"][0], 3) for b in reader]
-    reader.close()
+    raw = subprocess.run([ffmpeg_exe, "-v", "error", "-i", str(out), "-f", "rawvideo", "-pix_fmt", "rgb24", "-"],
+                         check=True, capture_output=True).stdout  # fmt: skip
+    decoded = np.frombuffer(raw, np.uint8).reshape(-1, 48, 64, 3)
     assert len(decoded) == 12
     # yuv420p + crf 20 is lossy: levels within a few units
     for i, f in enumerate(decoded):

@@ -79,7 +79,7 @@ def test_export_holds_exactly_the_answers(app, db_url, tmp_path):
     assert len(mine) == 30 and {r["completed"] for r in rows} == {"true", "false"}
     assert all(r["response"] == given(int(r["trial"])) for r in mine)
     assert len({(r["participant"], r["trial"], r["question"]) for r in rows}) == len(rows)
-    assert {r["kind"] for r in mine} == {"main", "catch"} and {r["platform"] for r in rows} == {"mturk"}
+    assert {"main", "catch"} <= {r["kind"] for r in mine} <= {"main", "catch", "instructed"} and {r["platform"] for r in rows} == {"mturk"}
     with Session(app.extensions["b2f_study_db.engine"]) as s:
         from study.server.db import worker_hash_salt
 

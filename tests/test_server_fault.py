@@ -39,9 +39,9 @@ def _serve(package_dir: Path, db_url: str, port: int, instance: Path) -> subproc
     deadline = time.monotonic() + 30
     while time.monotonic() < deadline:
         try:
-            requests.get(f"http://127.0.0.1:{port}/local", timeout=1, allow_redirects=False)
+            requests.get(f"http://127.0.0.1:{port}/local", timeout=5, allow_redirects=False)
             return proc
-        except requests.ConnectionError:
+        except requests.RequestException:
             time.sleep(0.1)
     proc.kill()
     raise RuntimeError("the study server did not start")

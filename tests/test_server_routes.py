@@ -266,3 +266,13 @@ def test_lifecycle_status_values_in_db(app, client):
 
     with Session(app.extensions["b2f_study_db.engine"]) as s:
         assert s.scalar(select(Participant.status)) == Status.STARTED
+
+
+def test_replays_are_counted_by_the_server(app, client):
+    w = Walker(client)
+    w.enter()
+    w.to_trials()
+    w.view(1)  # one play + a full viewing
+    w.post("events", {"trial": 1, "type": "play", "key": "replay-0001", "data": {"n": 2}})  # a replay
+    resp = w.answer(1, "naturalness", "slightly_a")
+    assert resp.status_code == 201 and resp.get_json()["plays"] == 2

@@ -20,7 +20,12 @@ def test_changed_worker_id_for_the_same_assignment(app, client):
     started(client)
     resp = client.get("/", query_string={**MTURK_QS, "workerId": "SOMEONE_ELSE"})
     assert resp.status_code == 409 and b"ids cannot change mid-session" in resp.data
-    assert count(app, Participant) == 1 and count(app, Worker) == 1
+    prolific = {"PROLIFIC_PID": "P1", "STUDY_ID": "S1", "SESSION_ID": "X1"}
+    assert app.test_client().get("/", query_string=prolific).status_code == 302
+    for changed in ({"PROLIFIC_PID": "P2"}, {"STUDY_ID": "S2"}):  # same session, other ids
+        resp = app.test_client().get("/", query_string={**prolific, **changed})
+        assert resp.status_code == 409 and b"ids cannot change mid-session" in resp.data
+    assert count(app, Participant) == 2 and count(app, Worker) == 2
 
 
 def test_ids_changing_mid_session_in_the_same_browser(app, client):

@@ -126,3 +126,20 @@ def test_web_side_never_imports_torch_or_pyrender(package_dir, tmp_path):
     )
     out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, check=True)
     assert out.stdout.strip() == "", out.stdout
+
+
+def test_commands_refuse_bad_input(tmp_path):
+    from study.export import main as export_main
+    from study.server.cli import main as serve_main
+    from study.server.initdb import main as initdb_main
+
+    with pytest.raises(FileNotFoundError, match="not a study package"):
+        serve_main([str(tmp_path)])
+    with pytest.raises(FileNotFoundError, match="no study database"):
+        export_main([str(tmp_path), "--out", str(tmp_path / "r.csv")])
+    with pytest.raises(SystemExit):
+        export_main(["--out", str(tmp_path / "r.csv")])
+    db = f"sqlite:///{tmp_path / 'x.sqlite3'}"
+    assert initdb_main(["--db", db]) == 0 and initdb_main(["--db", db]) == 0  # idempotent
+    assert export_main(["--db", db, "--out", str(tmp_path / "r.csv")]) == 0
+    assert (tmp_path / "r.csv").read_text().startswith("study,experiment,participant,platform,worker_hash,")

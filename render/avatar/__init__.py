@@ -44,17 +44,24 @@ class Avatar:
         self.faces = np.concatenate([self.body.part.faces, self.face.faces + nb]).astype(np.int32)
         self.colors = np.concatenate([self.body.part.colors, self.face.colors]).astype(np.float32)
         self.n_vertices = nb + self.face.n_vertices
-        self._normals = NormalSolver(self.faces, self.n_vertices)
-        self._face_key: bytes | None = None
-        self._face_cache = np.zeros((0, 3))
+        # rigid body pieces: rest normals rotate with their joint; the face's are recomputed
+        # only when its weights change
+        self._body_normals = NormalSolver(self.body.part.faces, nb)(self.body.part.vertices).astype(np.float64)
+        self._face_normals = NormalSolver(self.face.faces, self.face.n_vertices)
+        self._face_cache: dict[bytes, tuple[np.ndarray, np.ndarray]] = {}
 
-    def _face_local(self, arkit: np.ndarray) -> np.ndarray:
-        """Scaled head-frame face vertices, cached for a repeated weight vector (static faces)."""
+    def _face_local(self, arkit: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        """Scaled head-frame face vertices and normals, cached per weight vector (a static face
+        is built once)."""
         key = np.asarray(arkit, dtype=np.float32).tobytes()
-        if key != self._face_key:
-            self._face_cache = HEAD_SCALE * self.face.vertices(arkit).astype(np.float64)
-            self._face_key = key
-        return self._face_cache
+        hit = self._face_cache.get(key)
+        if hit is None:
+            v = HEAD_SCALE * self.face.vertices(arkit).astype(np.float64)
+            hit = (v, self._face_normals(v).astype(np.float64))
+            if len(self._face_cache) >= 4:  # both sides of a pair alternate through one avatar
+                self._face_cache.pop(next(iter(self._face_cache)))
+            self._face_cache[key] = hit
+        return hit
 
     @staticmethod
     def _head_offset(skeleton: Skeleton) -> np.ndarray:
@@ -82,12 +89,17 @@ class Avatar:
         rotations : ``(J, 3, 3)`` joint world rotations.
         arkit : ``(51,)`` ARKit weights in ``ARKIT_NAMES`` order.
         """
-        out = np.empty((self.n_vertices, 3), dtype=np.float64)
-        out[: self.n_body_vertices] = self.body.pose(positions, rotations)
+        nb = self.n_body_vertices
+        verts = np.empty((self.n_vertices, 3), dtype=np.float32)
+        normals = np.empty((self.n_vertices, 3), dtype=np.float32)
+        rot = rotations[self.body.joint_of_vertex]  # (Nb, 3, 3)
+        verts[:nb] = np.einsum("nab,nb->na", rot, self.body.local) + positions[self.body.joint_of_vertex]
+        normals[:nb] = np.einsum("nab,nb->na", rot, self._body_normals)
         r, c = self.head_transform(positions, rotations)
-        out[self.n_body_vertices :] = self._face_local(arkit) @ r.T + c
-        out32 = out.astype(np.float32)
-        return out32, self._normals(out32)
+        fv, fn = self._face_local(arkit)
+        verts[nb:] = fv @ r.T + c
+        normals[nb:] = fn @ r.T
+        return verts, normals
 
 
 @dataclass

@@ -65,7 +65,7 @@ def build_body(skeleton: Skeleton, config: RenderConfig) -> BodyMesh:
     add("pelvis", limb(p("left_hip"), p("right_hip"), 0.085, 0.085, trousers))
     # a flattened, tapered torso in two overlapping pieces so it bends at the spine
     add("spine1", limb(p("pelvis") + (0, 0.02, 0), p("spine2") + (0, 0.03, 0.01), 0.135, 0.140, shirt, 16, 4, 4, depth=0.72))
-    add("spine3", limb(p("spine2") + (0, -0.02, 0.01), p("spine3") + (0, 0.03, 0.0), 0.145, 0.165, shirt, 16, 4, 5, depth=0.68, cap_b=0.55))
+    add("spine3", limb(p("spine2") + (0, -0.02, 0.01), p("spine3") + (0, 0.055, 0.0), 0.145, 0.165, shirt, 16, 4, 5, depth=0.68, cap_b=0.55))
     add("neck", limb(p("neck") + (0, -0.02, 0), p("head") + (0, 0.02, 0.0), 0.050, 0.045, skin))
     for side in ("left", "right"):
         sgn = 1.0 if side == "left" else -1.0
@@ -89,7 +89,7 @@ def build_body(skeleton: Skeleton, config: RenderConfig) -> BodyMesh:
 
     merged, slices = merge([part for _, part in pieces])
     joint_of_vertex = np.empty(merged.n_vertices, dtype=np.int64)
-    for (joint, _), sl in zip(pieces, slices):
+    for (joint, _), sl in zip(pieces, slices, strict=False):
         joint_of_vertex[sl] = skeleton.index(joint)
     local = merged.vertices.astype(np.float64) - rest[joint_of_vertex]
     return BodyMesh(part=merged, joint_of_vertex=joint_of_vertex, local=local)

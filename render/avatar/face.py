@@ -24,12 +24,20 @@ Weight -> feature map (L/R independent; "left" is the character's left, +x):
 
 from __future__ import annotations
 
-from dataclasses import dataclass
+import functools
 
 import numpy as np
 
 from b2f.arkit.names import ARKIT_INDEX, N_ARKIT
-from render.avatar.geometry import Part, ellipsoid, grid_faces, merge, rgba, tube_faces, tube_vertices
+from render.avatar.geometry import (
+    Part,
+    ellipsoid,
+    grid_faces,
+    merge,
+    rgba,
+    tube_faces,
+    tube_vertices,
+)
 
 # head shape (half extents of the skull ellipsoid) and feature anchors, metres
 HEAD_RADII = (0.098, 0.118, 0.104)
@@ -57,9 +65,21 @@ _LID_POLAR = 7  # rows of a lid shell
 _LID_AZ = 13  # columns of a lid shell
 
 
+@functools.lru_cache(maxsize=64)
 def _taper(n: int, power: float = 0.6, floor: float = 0.15) -> np.ndarray:
+    """A ``(n,)`` radius profile: 1 in the middle, ``floor`` at the ends (cached, read-only)."""
     s = np.linspace(-1.0, 1.0, n)
-    return floor + (1.0 - floor) * (1.0 - np.abs(s) ** 2) ** power
+    out = floor + (1.0 - floor) * (1.0 - np.abs(s) ** 2) ** power
+    out.flags.writeable = False
+    return out
+
+
+@functools.lru_cache(maxsize=64)
+def _lin(a: float, b: float, n: int) -> np.ndarray:
+    """Cached read-only ``np.linspace(a, b, n)``."""
+    out = np.linspace(a, b, n)
+    out.flags.writeable = False
+    return out
 
 
 def _smoothstep(x: np.ndarray) -> np.ndarray:
@@ -98,14 +118,6 @@ def _chin_taper(y: np.ndarray) -> np.ndarray:
 
 def _face_flatten(y: np.ndarray) -> np.ndarray:
     return 1.0 - 0.06 * _smoothstep(-np.asarray(y) / HEAD_RADII[1] * 1.5)
-
-
-@dataclass
-class _Layout:
-    """Vertex slices of the dynamic mesh."""
-
-    skin: slice
-    dynamic: slice
 
 
 class FaceRig:
@@ -200,7 +212,7 @@ class FaceRig:
             pieces.append((which, Part(np.zeros((tube_n(_N_LIP), 3), np.float32), tube_faces(_N_LIP, _N_RING), rgba(LIP, tube_n(_N_LIP)))))
         merged, slices = merge([p for _, p in pieces])
         self._dyn_template = merged
-        self._dyn = {name: sl for (name, _), sl in zip(pieces, slices)}
+        self._dyn = {name: sl for (name, _), sl in zip(pieces, slices, strict=False)}
         self._eye_rest = self._eyeball().vertices.astype(np.float64)
         self._unit_nose = nose.vertices.astype(np.float64)
         self._unit_nostril = _unit_sphere(6, 8)
@@ -272,13 +284,13 @@ class FaceRig:
             # lid edges as polar angles from +y (degrees): the iris spans about 56..124
             upper = 60.0 - 24.0 * wide + 10.0 * squint + 38.0 * blink
             upper += 10.0 * w.side("browDown", sgn)
-            lower = 122.0 - 16.0 * squint - 24.0 * blink + 4.0 * wide
+            lower = 117.0 - 14.0 * squint - 19.0 * blink + 5.0 * wide
             upper = min(upper, 101.0)
             lower = max(lower, upper + 0.8)
             r = EYE_RADIUS * 1.12
-            out[d[f"lid_upper{sgn}"]] = _lid_shell(center, r, 0.0, upper, sgn)
-            out[d[f"lid_lower{sgn}"]] = _lid_shell(center, r, lower, 172.0, sgn)
-            edge = _lid_shell(center, r * 1.03, upper, upper, sgn, rows=1)
+            out[d[f"lid_upper{sgn}"]] = _lid_shell(center, r, 0.0, upper)
+            out[d[f"lid_lower{sgn}"]] = _lid_shell(center, r, lower, 172.0)
+            edge = _lid_shell(center, r * 1.03, 0.0, upper, rows=1)
             thick = np.full(_LID_AZ, 0.0016) * _taper(_LID_AZ, 0.5, 0.35)
             out[d[f"lash{sgn}"]] = tube_vertices(edge, thick, thick, _N_RING)
         # ---- brows
@@ -290,7 +302,7 @@ class FaceRig:
             xo = sgn * 0.062
             yi = EYE_Y + 0.031 + 0.016 * inner_up - 0.012 * down
             yo = EYE_Y + 0.030 + 0.014 * outer_up - 0.005 * down
-            s = np.linspace(0.0, 1.0, _N_BROW)
+            s = _lin(0.0, 1.0, _N_BROW)
             xs = xi + (xo - xi) * s
             arch = 0.006 * np.sin(np.pi * np.clip(s * 1.15, 0, 1)) * (1.0 - 0.5 * down)
             ys = yi + (yo - yi) * s + arch
@@ -300,11 +312,11 @@ class FaceRig:
         # ---- creases
         furrow = max(w["browDownLeft"], w["browDownRight"])
         for sgn in (1, -1):
-            ys = np.linspace(EYE_Y + 0.022, EYE_Y + 0.040, 5)
-            xs = np.full(5, sgn * 0.006) + sgn * 0.002 * np.linspace(0, 1, 5)
+            ys = _lin(EYE_Y + 0.022, EYE_Y + 0.040, 5)
+            xs = sgn * (0.006 + 0.002 * _lin(0.0, 1.0, 5))
             r = 0.0014 * furrow * _taper(5, 0.5, 0.2)
             out[d[f"furrow{sgn}"]] = tube_vertices(_on_surface(xs, ys, -0.0003), r, r * 0.6, _N_RING)
-            t = np.linspace(0, 1, 5)
+            t = _lin(0.0, 1.0, 5)
             xs = sgn * (0.010 + 0.006 * t)
             ys = NOSE_Y + 0.020 + 0.008 * t
             r = 0.0013 * sneer[sgn] * _taper(5, 0.5, 0.2)
@@ -317,7 +329,7 @@ class FaceRig:
             out[d[f"fold{sgn}"]] = tube_vertices(_on_surface(xs, ys, -0.0003), r, r * 0.6, _N_RING)
         lift = min(1.0, 0.5 * w["browInnerUp"] + 0.25 * (w["browOuterUpLeft"] + w["browOuterUpRight"]))
         for k in (0, 1):
-            xs = np.linspace(-0.035, 0.035, 9)
+            xs = _lin(-0.035, 0.035, 9)
             ys = EYE_Y + 0.058 + 0.011 * k + 0.003 * np.cos(xs / 0.035 * np.pi / 2)
             r = 0.0011 * lift * _taper(9, 0.5, 0.1)
             out[d[f"forehead{k}"]] = tube_vertices(_on_surface(xs, ys, -0.0003), r, r * 0.6, _N_RING)
@@ -350,7 +362,7 @@ class FaceRig:
             corner_x[sgn] = sgn * width + shift
             corner_y[sgn] = 0.014 * smile - 0.013 * frown - 0.005 * stretch + 0.002 * dimple
             corner_z[sgn] = -0.005 * smile - 0.003 * dimple - 0.002 * stretch
-        s = np.linspace(-1.0, 1.0, _N_LIP)
+        s = _lin(-1.0, 1.0, _N_LIP)
         left = s > 0
         xs = 0.5 * (corner_x[1] - corner_x[-1]) * s + 0.5 * (corner_x[1] + corner_x[-1])
         cy = np.where(left, corner_y[1], corner_y[-1])
@@ -360,7 +372,7 @@ class FaceRig:
         open_shape = np.maximum(bell, 0.0) ** roundness
         up = {sgn: w.side("mouthUpperUp", sgn) + 0.7 * sneer[sgn] for sgn in (1, -1)}
         low = {sgn: w.side("mouthLowerDown", sgn) for sgn in (1, -1)}
-        up_s = np.where(left, up[1], up[-1]) * (0.4 + 0.6 * _smoothstep((1 - np.abs(s)) * 2.0) + 0.0)
+        up_s = np.where(left, up[1], up[-1]) * (0.4 + 0.6 * _smoothstep((1 - np.abs(s)) * 2.0))
         low_s = np.where(left, low[1], low[-1])
         drop = 0.030 * jaw * (1.0 - 0.85 * close)
         y_up = line + (0.0006 + 0.0065 * np.minimum(up_s, 1.0) + 0.0045 * funnel + 0.0015 * pucker) * open_shape
@@ -377,12 +389,12 @@ class FaceRig:
         out[d["lip_up"]] = tube_vertices(up_c, t_up * taper, depth * taper, _N_RING)
         out[d["lip_low"]] = tube_vertices(low_c, t_low * taper, depth * taper, _N_RING)
         # mouth interior: a strip between the two lip lines, set back
-        rows = np.linspace(0.0, 1.0, 3)[:, None]
+        rows = _lin(0.0, 1.0, 3)[:, None]
         ys = y_up[None, :] * (1 - rows) + y_low[None, :] * rows
         out[d["inside"]] = _on_surface(np.tile(xs, 3), ys.ravel(), -0.001 + np.tile(protrude, 3) * 0.5)
         # teeth: upper row hangs from the upper lip; the lower row rides on the jaw
         gap = y_up - y_low
-        upper_bottom = y_up - np.minimum(0.0085, 0.55 * gap + 0.0) * (1 - 0.0 * s)
+        upper_bottom = y_up - np.minimum(0.0085, 0.55 * gap)
         lower_top = np.maximum(y_low, np.minimum(upper_bottom, line - 0.0015 - drop * 0.85))
         lower_bottom = np.maximum(y_low, lower_top - 0.007)
         teeth_w = (np.abs(s) < 0.82).astype(float)
@@ -413,12 +425,27 @@ def _rot_y(a: float) -> np.ndarray:
     return np.array([[c, 0, s], [0, 1, 0], [-s, 0, c]])
 
 
-def _lid_shell(center: np.ndarray, r: float, polar0: float, polar1: float, sgn: int, rows: int = _LID_POLAR) -> np.ndarray:
+def _lid_shell(center: np.ndarray, r: float, polar0: float, polar1: float, rows: int = _LID_POLAR) -> np.ndarray:
     """Rows of a spherical shell around an eye between two polar angles (degrees from +y),
-    covering the front of the eye; ``(rows * _LID_AZ, 3)``."""
-    pol = np.radians(np.linspace(polar0, polar1, rows))
-    az = np.radians(np.linspace(-100.0, 100.0, _LID_AZ))
-    p, a = np.meshgrid(pol, az, indexing="ij")
-    # a slight almond shape: the lid edge is lower at the outer corner
+    covering the front of the eye; ``(rows * _LID_AZ, 3)``.
+
+    The lid edge (``polar1`` of an upper lid, ``polar0`` of a lower one) is arched: it runs
+    towards the eye's equator at the corners, which gives the almond outline.
+    """
+    az = np.radians(_lin(-78.0, 78.0, _LID_AZ))
+    arch = (np.abs(az) / np.radians(78.0)) ** 2  # 0 at the centre, 1 at the corners
+    upper = polar0 < 1.0
+    if upper:
+        edge = polar1 + (96.0 - polar1) * 0.45 * arch
+        start = np.full_like(az, polar0)
+        pol = start[None] + (edge - start)[None] * _lin(0.0, 1.0, rows)[:, None]
+    else:
+        edge = polar0 - (polar0 - 96.0) * 0.45 * arch
+        end = np.full_like(az, polar1)
+        pol = edge[None] + (end - edge)[None] * _lin(0.0, 1.0, rows)[:, None]
+    if rows == 1:  # the lash line along the edge
+        pol = edge[None]
+    p = np.radians(pol)
+    a = np.broadcast_to(az[None], p.shape)
     v = np.stack([np.sin(p) * np.sin(a), np.cos(p), np.sin(p) * np.cos(a)], -1).reshape(-1, 3)
     return v * r + center

@@ -8,6 +8,7 @@ vertex normals with one sparse product.
 
 from __future__ import annotations
 
+import functools
 from dataclasses import dataclass
 
 import numpy as np
@@ -149,19 +150,25 @@ def tube_vertices(points: np.ndarray, r_up: np.ndarray, r_out: np.ndarray, n_rin
     -------
     ``(N * n_ring, 3)`` float64 vertices, ring-major (matching :func:`tube_faces`).
     """
-    tangent = np.gradient(points, axis=0)
-    tangent /= np.maximum(np.linalg.norm(tangent, axis=1, keepdims=True), 1e-12)
-    out = np.array([0.0, 0.0, 1.0])
-    up = np.cross(out, tangent)
-    up /= np.maximum(np.linalg.norm(up, axis=1, keepdims=True), 1e-12)
-    phi = np.linspace(0.0, 2 * np.pi, n_ring, endpoint=False)
-    cu, co = np.cos(phi), np.sin(phi)
-    v = (
-        points[:, None, :]
-        + (r_up[:, None] * cu[None, :])[..., None] * up[:, None, :]
-        + (r_out[:, None] * co[None, :])[..., None] * out[None, None, :]
-    )
+    d = np.empty_like(points)
+    d[1:-1] = points[2:] - points[:-2]
+    d[0], d[-1] = points[1] - points[0], points[-1] - points[-2]
+    # in-plane normal: +z x tangent (the tangent's x-y part turned by 90 degrees)
+    norm = np.maximum(np.hypot(d[:, 0], d[:, 1]), 1e-12)
+    ux, uy = -d[:, 1] / norm, d[:, 0] / norm
+    cu, co = _ring(n_ring)
+    ru = r_up[:, None] * cu[None, :]  # (N, R)
+    v = np.empty((len(points), n_ring, 3))
+    v[..., 0] = points[:, 0:1] + ru * ux[:, None]
+    v[..., 1] = points[:, 1:2] + ru * uy[:, None]
+    v[..., 2] = points[:, 2:3] + r_out[:, None] * co[None, :]
     return v.reshape(-1, 3)
+
+
+@functools.lru_cache(maxsize=8)
+def _ring(n_ring: int) -> tuple[np.ndarray, np.ndarray]:
+    phi = np.linspace(0.0, 2 * np.pi, n_ring, endpoint=False)
+    return np.cos(phi), np.sin(phi)
 
 
 class NormalSolver:

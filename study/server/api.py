@@ -11,7 +11,7 @@ from flask import Blueprint, current_app, jsonify, request, url_for
 from . import context
 from .db import get_session
 from .errors import StudyError
-from .lifecycle import Status, advance
+from .lifecycle import NEXT_PAGE, Status, advance
 from .models import Participant, utcnow
 from .responses import answered, complete, next_trial, record_answer, record_event
 from .tokens import check_csrf, csrf_token
@@ -36,8 +36,6 @@ def _post(token: str) -> tuple[Participant, dict[str, Any]]:
 
 
 def _page(token: str, participant: Participant) -> str:
-    from .lifecycle import NEXT_PAGE
-
     return url_for("participant.page", token=token, name=NEXT_PAGE[Status(participant.status)])
 
 

@@ -9,10 +9,11 @@ from __future__ import annotations
 
 import logging
 import secrets
+import time
 
 from flask import Flask, current_app, g
 from sqlalchemy import Engine, create_engine, event, select
-from sqlalchemy.exc import IntegrityError
+from sqlalchemy.exc import IntegrityError, OperationalError, ProgrammingError
 from sqlalchemy.orm import Session, sessionmaker
 
 from .models import Base, Setting
@@ -66,7 +67,12 @@ def init_app(app: Flask) -> None:
     app.extensions[EXTENSION] = sessionmaker(engine, expire_on_commit=False)
     app.extensions[EXTENSION + ".engine"] = engine
     if app.config.get("CREATE_TABLES", True):
-        init_db(engine)
+        try:
+            init_db(engine)
+        except (IntegrityError, ProgrammingError, OperationalError):
+            # several gunicorn workers creating the tables at once: one wins, the rest retry
+            time.sleep(0.5)
+            init_db(engine)
     app.teardown_appcontext(close_session)
 
 

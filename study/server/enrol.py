@@ -88,7 +88,7 @@ def _refusal_for_existing(session: Session, package: Package, ids: EntryIds) -> 
     existing = session.scalar(select(Participant).where(
         Participant.platform == ids.platform, Participant.assignment_id == ids.assignment_id))
     if existing is not None:
-        if existing.worker.worker_id != ids.worker_id or existing.study != package.study_id:
+        if (existing.worker.worker_id, existing.hit_id, existing.study) != (ids.worker_id, ids.hit_id, package.study_id):
             raise StudyError("ids_changed", "These ids do not match the ones this session started "
                              "with; ids cannot change mid-session.", 409)
         return existing

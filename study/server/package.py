@@ -174,9 +174,13 @@ def load_package(package_dir: str | Path) -> Package:
         if stim.method_side not in ("A", "B"):
             raise ValueError(f"{path}: stimuli[{i}].method_side {stim.method_side!r}")
         stimuli[stim.id] = stim
-    if "practice" not in raw:
-        raise ValueError(f"{path}: practice stimulus is missing")
-    practice = _stimulus(raw["practice"], f"{path}: practice")
+    if raw.get("practice"):
+        practice = _stimulus(raw["practice"], f"{path}: practice")
+    elif stimuli:  # no practice video built: practise on a main stimulus (its answers are not kept)
+        practice = min((s for s in stimuli.values() if s.kind == "main"), key=lambda s: s.id,
+                       default=next(iter(stimuli.values())))
+    else:
+        raise ValueError(f"{path}: no stimuli")
     names = {e.name for e in experiments}
     sides: dict[str, set[str]] = {}
     for stim in stimuli.values():

@@ -58,7 +58,9 @@ def entry():  # noqa: ANN201 - Flask response
     participant, _created = enrol(get_session(), context.package(), ids, timeout=context.start_timeout())
     token = participant_token(participant.id)
     resp = redirect(url_for("participant.step", token=token))
-    resp.set_cookie(COOKIE, token, httponly=True, samesite="Lax", secure=request.is_secure)
+    # MTurk frames the study cross-site: over HTTPS the cookie must be SameSite=None to be sent
+    resp.set_cookie(COOKIE, token, httponly=True, secure=request.is_secure,
+                    samesite="None" if request.is_secure else "Lax")
     return resp
 
 

@@ -105,7 +105,10 @@
     };
     video.oncanplaythrough = ready;
     video.onwaiting = () => { if (plays) event(trial, "stall", { t: video.currentTime }); };
-    video.onerror = () => event(trial, "error", { code: video.error ? video.error.code : 0 });
+    video.onerror = () => {  // e.g. offline: log it and load again until it works
+      event(trial, "error", { code: video.error ? video.error.code : 0 });
+      if (!plays) setTimeout(() => { if (currentTrial === trial && !plays) { video.src = spec.video; video.load(); } }, 1500);
+    };
     video.onseeking = () => {
       if (Math.abs(video.currentTime - lastT) > 0.3 && !video.ended) video.currentTime = lastT;
     };

@@ -1,0 +1,111 @@
+"""Benchmark: a 10 s side-by-side stimulus (2 x 512x512 + face insets) on this machine.
+
+Reports, as medians over ``--repeats`` runs:
+
+* render: composed frames per second of FK + meshes + OSMesa/EGL + composition (no encoding);
+* encode: frames per second of libx264 on those frames through the ffmpeg pipe;
+* pipelined: seconds per 10 s stimulus with ``render_pair`` (rendering and encoding overlap);
+* pool: seconds per stimulus with ``render_many(..., workers=N)`` over several stimuli.
+
+Target: >= 30 composed frames/s (faster than real time); floor 10.
+
+    .venv/bin/python bench/bench_render.py [--seconds 10] [--repeats 3] [--workers 2]
+"""
+
+from __future__ import annotations
+
+import argparse
+import os
+import resource
+import statistics
+import tempfile
+import time
+from pathlib import Path
+
+
+def main(argv: list[str] | None = None) -> int:
+    p = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    p.add_argument("--seconds", type=float, default=10.0)
+    p.add_argument("--repeats", type=int, default=3)
+    p.add_argument("--workers", type=int, default=2, help="process-pool size for the pool figure (0: skip)")
+    p.add_argument("--size", type=int, default=512)
+    args = p.parse_args(argv)
+
+    from render.gl import configure
+
+    platform = configure()  # entry point: before pyrender is imported
+    import numpy as np
+
+    from render.avatar.expressions import expression_weights
+    from render.conditions import condition_side
+    from render.config import RenderConfig
+    from render.motion import demo_body
+    from render.stimulus import PairJob, PairRenderer, gl_context, render_many, render_pair
+    from render.video import VideoWriter
+
+    cfg = RenderConfig.for_size(args.size, args.size)
+    t = int(round(args.seconds * cfg.fps))
+    body = demo_body(t)
+    phase = np.sin(np.arange(t) / 9.0)[:, None]
+    face = (np.clip(phase, 0, 1) * expression_weights("happy") + np.clip(-phase, 0, 1) * expression_weights("surprised")).astype(np.float32)
+    left, right = condition_side("aligned", body, face), condition_side("static", body)
+
+    render_fps, encode_fps, pipelined = [], [], []
+    render_cpu, encode_cpu = [], []  # CPU seconds per frame (all threads; ffmpeg as a child)
+
+    def children_cpu() -> float:
+        r = resource.getrusage(resource.RUSAGE_CHILDREN)
+        return r.ru_utime + r.ru_stime
+
+    with tempfile.TemporaryDirectory() as tmp:
+        tmp = Path(tmp)
+        for _ in range(args.repeats):
+            pair = PairRenderer(left, right, cfg)
+            frames = []
+            with gl_context(cfg) as gl:
+                wall = cpu = 0.0
+                it = pair.frames(gl)
+                for _ in range(t):  # time the frame generator only, not the keeping of frames
+                    t0, c0 = time.perf_counter(), time.process_time()
+                    f = next(it)
+                    wall += time.perf_counter() - t0
+                    cpu += time.process_time() - c0
+                    frames.append(f.copy())
+                render_fps.append(t / wall)
+                render_cpu.append(cpu / t)
+            t0, c0, k0 = time.perf_counter(), time.process_time(), children_cpu()
+            with VideoWriter(tmp / "enc.mp4", *cfg.frame_size, cfg) as w:
+                for f in frames:
+                    w.write(f)
+            encode_fps.append(t / (time.perf_counter() - t0))
+            encode_cpu.append((time.process_time() - c0 + children_cpu() - k0) / t)
+            del frames
+            t0 = time.perf_counter()
+            render_pair(left, right, tmp / "pair.mp4", cfg)
+            pipelined.append(time.perf_counter() - t0)
+        pool_s = None
+        if args.workers > 0:
+            n_jobs = 2 * args.workers
+            jobs = [PairJob(left, right, tmp / f"job{k}.mp4", cfg) for k in range(n_jobs)]
+            t0 = time.perf_counter()
+            render_many(jobs, workers=args.workers)
+            pool_s = (time.perf_counter() - t0) / n_jobs
+
+    med = statistics.median
+    print(f"platform {platform}; {t} frames ({args.seconds:g} s) of {cfg.frame_size[0]}x{cfg.frame_size[1]}, "
+          f"inset {cfg.inset_size}px, median of {args.repeats}")
+    print(f"render    {med(render_fps):6.1f} composed frames/s   ({t / med(render_fps):5.2f} s per stimulus)")
+    print(f"encode    {med(encode_fps):6.1f} frames/s            ({t / med(encode_fps):5.2f} s per stimulus)")
+    print(f"pipelined {t / med(pipelined):6.1f} frames/s            ({med(pipelined):5.2f} s per stimulus, render_pair)")
+    if pool_s is not None:
+        print(f"pool      {t / pool_s:6.1f} frames/s            ({pool_s:5.2f} s per stimulus, {args.workers} workers)")
+    rc, ec = med(render_cpu), med(encode_cpu)
+    print(f"CPU time  render {1e3 * rc:5.1f} ms/frame, encode {1e3 * ec:5.1f} ms/frame (all threads); "
+          f"2 idle cores could sustain about {2 / (rc + ec):5.1f} composed+encoded frames/s")
+    print(f"load average during the run: {os.getloadavg()[0]:.1f} (wall-clock figures are inflated when > cores)")
+    print(f"target >= 30 composed frames/s, floor 10: render is {'above target' if med(render_fps) >= 30 else 'above floor' if med(render_fps) >= 10 else 'BELOW FLOOR'}")
+    return 0
+
+
+if __name__ == "__main__":
+    raise SystemExit(main())
