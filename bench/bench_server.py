@@ -12,6 +12,7 @@ from __future__ import annotations
 
 import argparse
 import importlib.util
+import json
 import os
 import shutil
 import socket
@@ -132,6 +133,7 @@ def main(argv: list[str] | None = None) -> int:
     parser.add_argument("--db", choices=["sqlite", "postgres", "both"], default="both")
     parser.add_argument("--duplicate-every", type=int, default=5, help="resend every n-th answer")
     parser.add_argument("--timeout-s", type=float, default=600)
+    parser.add_argument("--json", type=Path, default=None, help="also write the results here")
     args = parser.parse_args(argv)
     factory, pg = _load("study_package_factory"), _load("pg_cluster")
     ffmpeg = shutil.which("ffmpeg")
@@ -159,6 +161,9 @@ def main(argv: list[str] | None = None) -> int:
     for r in results:
         print(" ".join(f"{r[c]:>13.1f}" if isinstance(r[c], float) else f"{r[c]!s:>13}" for c in cols))
         print(f"{'':>13} balance {r['experiments']}  {r['first_error'][:200]}")
+    if args.json:
+        args.json.parent.mkdir(parents=True, exist_ok=True)
+        args.json.write_text(json.dumps({"args": vars(args) | {"json": str(args.json)}, "results": results}, indent=2, default=str))
     bad = [r for r in results if r["lost"] or r["duplicated"] or r["errors"] or r["completed"] != r["participants"]]
     return 1 if bad else 0
 

@@ -8,10 +8,12 @@ machine are inflated by other load; the script prints the load average next to t
 from __future__ import annotations
 
 import argparse
+import json
 import os
 import statistics
 import tempfile
 import time
+from pathlib import Path
 
 from b2f.synth import generate_world, synth_clip
 
@@ -20,6 +22,7 @@ def main() -> None:
     p = argparse.ArgumentParser(description=__doc__)
     p.add_argument("--clips", type=int, default=500)
     p.add_argument("--duration", type=float, default=10.0)
+    p.add_argument("--json", type=Path, default=None, help="also write the results here")
     args = p.parse_args()
     per_clip = []
     for s in range(20):
@@ -36,6 +39,11 @@ def main() -> None:
     print(
         f"generate_world {args.clips} clips: {total:.1f} s (load average {os.getloadavg()[0]:.1f})"
     )
+    if args.json:
+        args.json.parent.mkdir(parents=True, exist_ok=True)
+        args.json.write_text(json.dumps({"clips": args.clips, "duration_s": args.duration,
+                                         "total_s": total, "per_clip_ms": 1000 * statistics.median(per_clip),
+                                         "load_average": os.getloadavg()[0]}, indent=2))
 
 
 if __name__ == "__main__":

@@ -61,16 +61,33 @@ def test_pairs_follow_the_map(pairs):
     assert np.all(train.flame[:, 50:100] == 0)  # B2F layout: only 50 expression coefficients
 
 
-@pytest.mark.parametrize("arch", ["moe", "mlp"])
-def test_training_reduces_round_trip_error(pairs, arch):
+@pytest.fixture(scope="module")
+def trained(pairs):
+    """Both architectures after the same 150 steps (seed 0), with their untrained errors."""
     train, val = pairs
-    torch.manual_seed(0)
-    before = evaluate(build_converter(ConverterConfig(arch=arch)).eval(), val)
-    res = train_converter(train, ConverterConfig(arch=arch), TrainSettings(steps=150, batch_size=128), val=val, progress=False)
+    out = {}
+    for arch in ("moe", "mlp"):
+        torch.manual_seed(0)
+        before = evaluate(build_converter(ConverterConfig(arch=arch)).eval(), val)
+        res = train_converter(train, ConverterConfig(arch=arch), TrainSettings(steps=150, batch_size=128), val=val, progress=False)
+        out[arch] = (before, res)
+    return out
+
+
+@pytest.mark.parametrize("arch", ["moe", "mlp"])
+def test_training_reduces_round_trip_error(trained, arch):
+    before, res = trained[arch]
     # measured: untrained ~0.16 (about the all-zero predictor) -> ~0.09 after 150 steps on 720 frames
     assert res.val["rmse"] < 0.65 * before["rmse"], (before, res.val)
     assert res.history[-1]["loss"] < res.history[0]["loss"]
     assert not res.model.training
+
+
+def test_moe_not_worse_than_mlp_on_round_trip(trained):
+    # measured here (seeds 0/1/2, 1 or 2 threads, identical to 1e-5): MoE/MLP held-out RMSE
+    # 0.942 / 0.957 / 0.983; at 3000 steps on 102 clips (bench/bench_converter.py) 0.867 median
+    moe, mlp = trained["moe"][1].val["rmse"], trained["mlp"][1].val["rmse"]
+    assert moe < mlp, (moe, mlp)
 
 
 def test_cli_writes_loadable_checkpoint(tmp_path, world):
