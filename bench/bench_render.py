@@ -15,6 +15,7 @@ Target: >= 30 composed frames/s (faster than real time); floor 10.
 from __future__ import annotations
 
 import argparse
+import json
 import os
 import resource
 import statistics
@@ -29,6 +30,7 @@ def main(argv: list[str] | None = None) -> int:
     p.add_argument("--repeats", type=int, default=3)
     p.add_argument("--workers", type=int, default=2, help="process-pool size for the pool figure (0: skip)")
     p.add_argument("--size", type=int, default=512)
+    p.add_argument("--json", type=Path, default=None, help="also write the results here")
     args = p.parse_args(argv)
 
     from render.gl import configure
@@ -104,6 +106,15 @@ def main(argv: list[str] | None = None) -> int:
           f"2 idle cores could sustain about {2 / (rc + ec):5.1f} composed+encoded frames/s")
     print(f"load average during the run: {os.getloadavg()[0]:.1f} (wall-clock figures are inflated when > cores)")
     print(f"target >= 30 composed frames/s, floor 10: render is {'above target' if med(render_fps) >= 30 else 'above floor' if med(render_fps) >= 10 else 'BELOW FLOOR'}")
+    if args.json:
+        args.json.parent.mkdir(parents=True, exist_ok=True)
+        args.json.write_text(json.dumps({
+            "platform": platform, "frames": t, "size": args.size, "render_fps": med(render_fps),
+            "encode_fps": med(encode_fps), "pipelined_fps": t / med(pipelined),
+            "pipelined_s_per_stimulus": med(pipelined),
+            "pool_fps": (t / pool_s) if pool_s else None, "pool_s_per_stimulus": pool_s,
+            "workers": args.workers, "render_cpu_ms": 1e3 * rc, "encode_cpu_ms": 1e3 * ec,
+            "load_average": os.getloadavg()[0]}, indent=2))
     return 0
 
 
