@@ -140,10 +140,12 @@ _FAITHFUL = dict(
     batch_size=64,
 )
 
+#: tiny: a small network that learns the synthetic world in minutes on 2 CPU cores (lr 1e-3:
+#: the paper's 1e-4 is for its size and 300 epochs)
 _TINY = dict(
     style_hidden=64, style_width=64, content_dim=64, content_layers=2, content_ff=128,
     face_content_width=32, body_content_width=64, style_proj_dim=32, decoder_ff=128,
-    pe_max_len=6000, bias_max_len=600,
+    pe_max_len=6000, bias_max_len=600, lr=1e-3,
 )
 
 #: Table 1 ablations -> config overrides ("none" = the full model)

@@ -143,7 +143,7 @@ def train_models(cfg: DemoConfig, cache: StepCache, world: Path) -> tuple[Path, 
 
     world_stamp = cache.state.get("world", "")
     run_dir = cfg.out / "runs" / "b2f_tiny"
-    ckpt = run_dir / "last.ckpt"
+    ckpt = run_dir / "final.pt"
     stamp = cache.stamp("b2f", world_stamp, cfg.train_steps, cfg.seed)
     if not cache.fresh("b2f", stamp, ckpt):
         if run_dir.exists():
@@ -161,20 +161,26 @@ def train_models(cfg: DemoConfig, cache: StepCache, world: Path) -> tuple[Path, 
 
 def evaluate_model(cfg: DemoConfig, cache: StepCache, ckpt: Path, study_world: Path) -> Path:
     """The aligned / deranged / static table on the study world's clips (never trained on)."""
-    from b2f.evaluate import evaluate_checkpoints, format_table
+    import csv
+
+    from b2f.evaluate import EvalRow, evaluate, format_table
 
     out = cfg.out / "evaluation.csv"
     stamp = cache.stamp("evaluate", _file_sha(ckpt), cache.state.get("study_world", ""))
     if not cache.fresh("evaluate", stamp, out):
-        table = evaluate_checkpoints([ckpt], study_world, seed=cfg.seed)
+        rows = evaluate([ckpt], study_world, split="all", seed=cfg.seed)
         tmp = out.with_suffix(".tmp")
-        table.to_csv(tmp, index=False)
+        with open(tmp, "w", newline="") as fh:
+            writer = csv.DictWriter(fh, list(asdict(rows[0])))
+            writer.writeheader()
+            writer.writerows(asdict(r) for r in rows)
         os.replace(tmp, out)
         cache.done("evaluate", stamp)
-    import pandas as pd
-
-    print("\nB2F on held-out synthetic clips (lower is better):")
-    print(format_table(pd.read_csv(out)))
+    with open(out, newline="") as fh:
+        rows = [EvalRow(**{k: (v if k in ("checkpoint", "variant") else int(v) if k == "clips" else float(v))
+                           for k, v in r.items()}) for r in csv.DictReader(fh)]
+    print("\nB2F on held-out synthetic clips (expression l2 error and std-dev difference; lower is better):")
+    print(format_table(rows))
     return out
 
 
@@ -196,8 +202,14 @@ def _style_clip(study_world: Path, persona: str = "happy") -> Path:
 
 def write_study_toml(cfg: DemoConfig, study_world: Path, ckpt: Path, converter: Path) -> Path:
     """The demo's study file: both paper experiments, step catch trials, small videos."""
+    from render.config import RenderConfig
+
     clips_dir = study_world / "motion_data" / "smplx_322"
     style = _style_clip(study_world)
+    rc = RenderConfig.for_size(cfg.render_size, cfg.render_size)
+    render_table = "\n".join(f"{k} = {getattr(rc, k)}" for k in
+                              ("width", "height", "inset_size", "inset_margin", "inset_border",
+                               "label_size", "divider"))
     text = f"""# Written by `b2f demo`: the paper's two experiments on the demo's held-out synthetic clips.
 [study]
 id = "b2f-demo"
@@ -238,8 +250,7 @@ completion_code = "DEMO0OK"
 failed_check_code = "DEMO0NO"
 
 [render]
-width = {cfg.render_size}
-height = {cfg.render_size}
+{render_table}
 """
     path = cfg.out / "study.toml"
     path.write_text(text)

@@ -219,10 +219,10 @@ def train(tc: TrainConfig) -> Path:
                                lr=opt.param_groups[0]["lr"], seconds=round(time.perf_counter() - t0, 3))
                     writer.writerow(row)
             done = step + 1
-            if not math.isfinite(float(terms.total)):
-                raise FloatingPointError(f"loss became {float(terms.total)} at step {step + 1}")
+            if not math.isfinite(float(terms.total.detach())):
+                raise FloatingPointError(f"loss became {float(terms.total.detach())} at step {step + 1}")
             if rank == 0:
-                bar.set_postfix(loss=f"{float(terms.total):.3f}", recon=f"{float(terms.recon):.3f}")
+                bar.set_postfix(loss=f"{float(terms.total.detach()):.3f}", recon=f"{float(terms.recon.detach()):.3f}")
                 if (step + 1) % tc.ckpt_every == 0 and step + 1 < total:
                     save(out / f"step_{step + 1:06d}.pt", step + 1)
                     save(out / "last.pt", step + 1)

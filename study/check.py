@@ -10,37 +10,17 @@ exists. Exit code 0 when the package is sound, 1 when a problem was found.
 from __future__ import annotations
 
 import argparse
-import json
-import shutil
 import subprocess
 from collections.abc import Sequence
 from dataclasses import dataclass, field
 from pathlib import Path
 
 from study.manifest import Manifest, derangement_problem, load_manifest
+from study.media import VideoProbe, probe_video
+
+__all__ = ["CheckReport", "VideoProbe", "check_package", "format_table", "main", "probe_video"]
 
 DURATION_TOLERANCE_S = 0.05
-
-
-@dataclass
-class VideoProbe:
-    """What the decoder says about a video."""
-
-    frames: int
-    width: int
-    height: int
-    fps: float
-    codec: str | None = None
-    pix_fmt: str | None = None
-    faststart: bool | None = None
-
-
-def _faststart(path: Path) -> bool:
-    """Whether the ``moov`` atom comes before ``mdat`` (the video can start before it is loaded)."""
-    with open(path, "rb") as fh:
-        head = fh.read(1 << 16)
-    moov, mdat = head.find(b"moov"), head.find(b"mdat")
-    return moov != -1 and (mdat == -1 or moov < mdat)
 
 
 @dataclass
@@ -56,39 +36,6 @@ class CheckReport:
     @property
     def ok(self) -> bool:
         return not self.problems
-
-
-def probe_video(path: Path) -> VideoProbe:
-    """Decode ``path`` fully and count its frames (ffprobe if on PATH, else imageio-ffmpeg)."""
-    ffprobe = shutil.which("ffprobe")
-    if ffprobe:
-        out = subprocess.run(
-            [ffprobe, "-v", "error", "-select_streams", "v:0", "-count_frames", "-show_entries",
-             "stream=nb_read_frames,width,height,r_frame_rate,codec_name,pix_fmt", "-of", "json", str(path)],
-            capture_output=True, text=True, timeout=120,
-        )
-        if out.returncode != 0:
-            raise ValueError(f"{path}: ffprobe cannot read it ({out.stderr.strip()[:200]})")
-        streams = json.loads(out.stdout).get("streams") or []
-        if not streams:
-            raise ValueError(f"{path}: no video stream")
-        s = streams[0]
-        num, _, den = str(s.get("r_frame_rate", "0/1")).partition("/")
-        return VideoProbe(frames=int(s.get("nb_read_frames", 0)), width=int(s["width"]),
-                          height=int(s["height"]), fps=float(num) / float(den or 1),
-                          codec=s.get("codec_name"), pix_fmt=s.get("pix_fmt"), faststart=_faststart(path))
-    import imageio_ffmpeg
-
-    reader = imageio_ffmpeg.read_frames(str(path))
-    try:
-        meta = next(reader)
-        frames = sum(1 for _ in reader)
-    finally:
-        reader.close()
-    w, h = meta["size"]
-    codec = str(meta.get("codec", "")).split()[0] or None
-    return VideoProbe(frames=frames, width=int(w), height=int(h), fps=float(meta["fps"]), codec=codec,
-                      pix_fmt=str(meta.get("pix_fmt", "")).split("(")[0] or None, faststart=_faststart(path))
 
 
 def _check_file(report: CheckReport, root: Path, rel: str, size: int | None, sha: str | None,

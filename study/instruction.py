@@ -64,23 +64,19 @@ def burn_in_instruction(video: Path, poster: Path | None, text: str, config: Any
     ``config`` is the ``RenderConfig`` the video was rendered with (frame rate, crf, preset,
     ffmpeg binary); the re-encode uses ``render.video.VideoWriter`` like every other stimulus.
     """
-    import imageio_ffmpeg
-
     from render.video import VideoWriter
+    from study.media import decode_video
 
     video = Path(video)
-    reader = imageio_ffmpeg.read_frames(str(video))
-    meta = next(reader)
-    w, h = meta["size"]
+    frames = decode_video(video)  # (T, H, W, 3)
+    h, w = frames.shape[1:3]
     out = video.with_name(f"{video.stem}.instructed{video.suffix}")
     try:
         with VideoWriter(out, w, h, config) as writer:
-            for raw in reader:
-                frame = np.frombuffer(raw, dtype=np.uint8).reshape(h, w, 3)
+            for frame in frames:
                 writer.write(np.ascontiguousarray(draw_banner(frame, text)))
         os.replace(out, video)
     finally:
-        reader.close()
         out.unlink(missing_ok=True)
     if poster is not None and Path(poster).is_file():
         from PIL import Image

@@ -65,9 +65,9 @@ def test_schedule_weights_fixed_vs_faithful_slots():
 
 
 def test_total_is_the_weighted_sum():
+    from b2f.dataset import Batch
     from b2f.model import B2F
     from b2f.train import Objective
-    from b2f.dataset import Batch
 
     torch.manual_seed(0)
     m = B2F(make_config("tiny")).eval()

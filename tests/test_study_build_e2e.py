@@ -13,12 +13,14 @@ from pathlib import Path
 
 import numpy as np
 import pytest
-from conftest import REFERENCE_DIR, require
+from conftest import require
+from study_build_support import require_default_models
 
 from study.builder import build_study
 from study.check import check_package, probe_video
 from study.derangement import random_derangement
 from study.manifest import load_manifest
+from study.media import decode_video
 
 FPS = 30
 SIDE = 128  # [render] width = height
@@ -34,8 +36,8 @@ title = "End-to-end study"
 seed = 11
 
 [model]
-checkpoint = "{world / 'model.pt' if (world / 'model.pt').exists() else 'default'}"
-converter = "{world / 'converter.pt' if (world / 'converter.pt').exists() else 'default'}"
+checkpoint = "default"
+converter = "default"
 
 [clips]
 paths = ["{w}/clip_00001.npy", "{w}/clip_00002.npy", "{world}/legs.npy",
@@ -95,28 +97,6 @@ def _legs_only_clip(src: Path, dst: Path) -> None:
     save_clip(clip, dst)
 
 
-def _models(root: Path) -> None:
-    """Use the embedded defaults when the package ships them; otherwise a seeded tiny B2F
-    (random weights: the builder is under test here, not the model) and the authors' converter."""
-    from b2f.arkit.converter import default_checkpoint_path
-    from b2f.inference import DEFAULT_CHECKPOINT
-
-    if not DEFAULT_CHECKPOINT.is_file():
-        import torch
-
-        from b2f.checkpoint import save_checkpoint
-        from b2f.config import make_config
-        from b2f.model.network import B2F
-
-        torch.manual_seed(0)
-        cfg = make_config("tiny")
-        save_checkpoint(root / "model.pt", kind="b2f", model=B2F(cfg).state_dict(), model_config=cfg.to_dict())
-    if not default_checkpoint_path().is_file():
-        official = REFERENCE_DIR / "flame_to_arkit_official.pt"
-        require(official.is_file(), f"no default converter and no {official}")
-        shutil.copy(official, root / "converter.pt")
-
-
 @pytest.fixture(scope="module")
 def world(tmp_path_factory) -> Path:
     require(shutil.which("ffmpeg") is not None, "ffmpeg is not installed")
@@ -125,7 +105,7 @@ def world(tmp_path_factory) -> Path:
     root = tmp_path_factory.mktemp("world")
     generate_world(root, 6, seed=3, duration_s=2.5, progress=False)
     _legs_only_clip(root / "motion_data" / "smplx_322" / "synthetic" / "clip_00000.npy", root / "legs.npy")
-    _models(root)
+    require_default_models()
     return root
 
 
@@ -139,15 +119,8 @@ def built(world, tmp_path_factory):
 
 
 def frames_of(path: Path) -> np.ndarray:
-    """``(T, H, W, 3)`` uint8 decoded frames."""
-    import imageio_ffmpeg
-
-    reader = imageio_ffmpeg.read_frames(str(path))
-    try:
-        w, h = next(reader)["size"]
-        return np.stack([np.frombuffer(f, np.uint8).reshape(h, w, 3) for f in reader])
-    finally:
-        reader.close()
+    """``(T, H, W, 3)`` uint8 decoded frames (ffmpeg)."""
+    return decode_video(path)
 
 
 def test_manifest_matches_the_videos(built):

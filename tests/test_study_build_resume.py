@@ -9,9 +9,9 @@ import signal
 import subprocess
 import sys
 import time
-from pathlib import Path
 
 from conftest import REPO_ROOT, require
+from study_build_support import require_default_models
 
 from study.builder import build_study
 from study.check import check_package
@@ -22,8 +22,8 @@ TOML = """
 id = "resume"
 title = "Resume"
 [model]
-checkpoint = "{ckpt}"
-converter = "{conv}"
+checkpoint = "default"
+converter = "default"
 [clips]
 paths = ["{w}/clip_00000.npy", "{w}/clip_00001.npy", "{w}/clip_00002.npy", "{w}/clip_00003.npy"]
 main = 2
@@ -49,15 +49,12 @@ label_size = 12
 def test_killed_build_leaves_only_whole_files_and_resumes(tmp_path):
     require(shutil.which("ffmpeg") is not None, "ffmpeg is not installed")
     from b2f.synth.world import generate_world
-    from test_study_build_e2e import _models
 
     world = tmp_path / "world"
     generate_world(world, 4, seed=8, duration_s=1.5, progress=False)
-    _models(world)
-    ckpt = world / "model.pt" if (world / "model.pt").exists() else "default"
-    conv = world / "converter.pt" if (world / "converter.pt").exists() else "default"
+    require_default_models()
     toml = tmp_path / "study.toml"
-    toml.write_text(TOML.format(w=world / "motion_data" / "smplx_322" / "synthetic", ckpt=ckpt, conv=conv))
+    toml.write_text(TOML.format(w=world / "motion_data" / "smplx_322" / "synthetic"))
     pkg = tmp_path / "pkg"
 
     # a real `b2f study build` in its own process group, killed once the first video is in place
