@@ -45,7 +45,8 @@ class DemoConfig:
     seed: int = 0
     train_clips: int = 160
     clip_seconds: float = 10.0
-    train_steps: int = 1500
+    train_steps: int = 300
+    train_batch: int = 16
     arkit_steps: int = 1500
     study_clips: int = 4  # main clips per experiment
     stimulus_seconds: float = 4.0
@@ -144,12 +145,13 @@ def train_models(cfg: DemoConfig, cache: StepCache, world: Path) -> tuple[Path, 
     world_stamp = cache.state.get("world", "")
     run_dir = cfg.out / "runs" / "b2f_tiny"
     ckpt = run_dir / "final.pt"
-    stamp = cache.stamp("b2f", world_stamp, cfg.train_steps, cfg.seed)
+    stamp = cache.stamp("b2f", world_stamp, cfg.train_steps, cfg.train_batch, cfg.seed)
     if not cache.fresh("b2f", stamp, ckpt):
         if run_dir.exists():
             shutil.rmtree(run_dir)
         ckpt = Path(train(TrainConfig(data=world, out=run_dir, preset="tiny", steps=cfg.train_steps,
-                                      seed=cfg.seed, ckpt_every=max(cfg.train_steps, 1))))
+                                      seed=cfg.seed, ckpt_every=max(cfg.train_steps, 1), holdout=0.1,
+                                      overrides={"batch_size": cfg.train_batch})))
         cache.done("b2f", stamp)
     converter = cfg.out / "runs" / "arkit.ckpt"
     stamp = cache.stamp("arkit", world_stamp, cfg.arkit_steps, cfg.seed)
@@ -310,7 +312,7 @@ class RunningServer:
         self._log.close()
 
 
-def _stimulus_index(package: Path) -> dict[str, dict[str, Any]]:
+def stimulus_index(package: Path) -> dict[str, dict[str, Any]]:
     """Video file name -> manifest stimulus (what a simulated participant 'sees' in a video)."""
     manifest = json.loads((package / "manifest.json").read_text())
     return {Path(s["file"]).name: s for s in manifest["stimuli"]}
@@ -322,9 +324,6 @@ def make_policy(kind: str, stimuli: dict[str, dict[str, Any]]) -> Callable:
     ``mild``: prefers the side showing the aligned B2F face a little (catch trials: picks the
     animated side); ``catch_failer``: like ``mild`` but rates the step-motion side more natural.
     """
-    def side_of(value: str) -> str:
-        return "a" if value.endswith("_a") else "b"
-
     def policy(trial: dict[str, Any], question: str, scale: list[str], rng: random.Random) -> str:
         stim = stimuli[Path(str(trial["video"]).split("?")[0]).name]
         method = stim["method_side"].lower()
@@ -343,7 +342,6 @@ def make_policy(kind: str, stimuli: dict[str, dict[str, Any]]) -> Callable:
             return f"slightly_{other}"
         return f"strongly_{other}"
 
-    assert all(side_of(v) in "ab" for v in ("strongly_a", "slightly_b"))
     return policy
 
 
@@ -355,7 +353,7 @@ def simulate_participants(cfg: DemoConfig, package: Path) -> tuple[Path, dict[st
     db_path = cfg.out / "demo_study.sqlite3"
     db_path.unlink(missing_ok=True)  # a fresh simulated crowd on every run
     db_url = f"sqlite:///{db_path.resolve()}"
-    stimuli = _stimulus_index(package)
+    stimuli = stimulus_index(package)
     port = cfg.serve_port or free_port()
     n_exp = 2
     plan: list[tuple[str, dict[str, Any]]] = []

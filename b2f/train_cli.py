@@ -40,3 +40,7 @@ def main(argv: list[str] | None = None) -> int:
     logging.getLogger(__name__).info("final checkpoint %s", final)
     print(final)
     return 0
+
+
+if __name__ == "__main__":  # torchrun -m b2f.train_cli ...
+    raise SystemExit(main())

@@ -598,6 +598,12 @@ def build_study(study_toml_path: str | Path, out_dir: str | Path, workers: int =
     tmp_dir.mkdir(parents=True)
 
     faces = _Faces(inputs, out_dir)
+    from tqdm.auto import tqdm
+
+    needed = sorted({(side.face_clip, side.style) for job in [*jobs, practice]
+                     for side in (job.side_a, job.side_b) if side.face_clip is not None})
+    for clip_id, style in tqdm(needed, desc="generating faces", unit="face", disable=not progress):
+        faces.arkit(clip_id, style)
     from b2f import __version__
 
     render_key_base = dict(render=inputs.render_config, toolkit=__version__, build=BUILD_VERSION)

@@ -9,7 +9,7 @@ import numpy as np
 import pytest
 
 from render.gl import choose_platform, configure, gpu_present, require_configured
-from tests.conftest import require
+from conftest import require
 
 
 def test_platform_choice():

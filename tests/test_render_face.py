@@ -14,7 +14,7 @@ from b2f.arkit.names import ARKIT_INDEX, N_ARKIT
 from render.avatar.expressions import EXPRESSIONS, expression_weights
 from render.avatar.face import FaceRig
 from render.config import RenderConfig
-from tests.conftest import require
+from conftest import require
 
 C = RenderConfig()
 

@@ -12,7 +12,7 @@ from render.avatar.expressions import expression_weights
 from render.conditions import CONDITIONS, condition_side, fit_length, step_indices
 from render.config import RenderConfig
 from render.motion import demo_body
-from tests.conftest import require
+from conftest import require
 
 pytest.importorskip("pyrender")
 

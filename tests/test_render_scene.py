@@ -5,7 +5,7 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
-from tests.conftest import require
+from conftest import require
 
 pyrender = pytest.importorskip("pyrender")
 

@@ -111,7 +111,7 @@ def test_bad_model_files(tmp_path):
 
 @pytest.mark.requires_gl
 def test_render_pair_with_the_smplx_mesh(tmp_path):
-    from tests.conftest import require
+    from conftest import require
 
     pytest.importorskip("pyrender")
     try:

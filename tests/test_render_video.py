@@ -9,7 +9,7 @@ import pytest
 
 from render.config import RenderConfig
 from render.video import VideoWriter, probe, write_png
-from tests.conftest import require
+from conftest import require
 
 
 def _frames(n: int, h: int = 48, w: int = 64) -> list[np.ndarray]:
