@@ -17,13 +17,16 @@ import signal
 import subprocess
 import sys
 import time
-import tomllib
 from pathlib import Path
 
 import pytest
 import requests
-
 from conftest import REPO_ROOT, require
+
+try:
+    import tomllib
+except ModuleNotFoundError:  # Python 3.10
+    import tomli as tomllib
 
 README = REPO_ROOT / "README.md"
 BIN = Path(sys.executable).parent

@@ -7,9 +7,9 @@ import sys
 
 import numpy as np
 import pytest
+from conftest import require
 
 from render.gl import choose_platform, configure, gpu_present, require_configured
-from conftest import require
 
 
 def test_platform_choice():

@@ -9,12 +9,12 @@ from pathlib import Path
 
 import numpy as np
 import pytest
+from conftest import require
 
 from b2f.arkit.names import ARKIT_INDEX, N_ARKIT
 from render.avatar.expressions import EXPRESSIONS, expression_weights
 from render.avatar.face import FaceRig
 from render.config import RenderConfig
-from conftest import require
 
 C = RenderConfig()
 

@@ -7,12 +7,12 @@ import shutil
 
 import numpy as np
 import pytest
+from conftest import require
 
 from render.avatar.expressions import expression_weights
 from render.conditions import CONDITIONS, condition_side, fit_length, step_indices
 from render.config import RenderConfig
 from render.motion import demo_body
-from conftest import require
 
 pytest.importorskip("pyrender")
 

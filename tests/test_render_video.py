@@ -6,10 +6,10 @@ import shutil
 
 import numpy as np
 import pytest
+from conftest import require
 
 from render.config import RenderConfig
 from render.video import VideoWriter, probe, write_png
-from conftest import require
 
 
 def _frames(n: int, h: int = 48, w: int = 64) -> list[np.ndarray]:
