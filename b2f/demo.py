@@ -72,6 +72,8 @@ class DemoResult:
     report_dir: Path
     timings_s: dict[str, float] = field(default_factory=dict)
     simulation: dict[str, Any] = field(default_factory=dict)
+    checks: list[dict[str, Any]] = field(default_factory=list)
+    demo_report: Path | None = None
 
 
 # ------------------------------------------------------------------------------------------
@@ -362,7 +364,8 @@ def simulate_participants(cfg: DemoConfig, package: Path) -> tuple[Path, dict[st
         plan.append((kind, {}))
     plan.append(("quitter", {}))
     summary: dict[str, Any] = {"participants": 0, "completed": 0, "catch_failers": 0,
-                               "quitters": 0, "duplicate_refused": False}
+                               "quitters": 0, "duplicate_refused": False, "db_url": db_url,
+                               "planted": {}}
     with RunningServer(package, db_url, port, cfg.out / "demo_server.log") as server:
         for i, (kind, _) in enumerate(plan):
             pid = f"demo{i:03d}"
@@ -371,6 +374,7 @@ def simulate_participants(cfg: DemoConfig, package: Path) -> tuple[Path, dict[st
             participant = SimulatedParticipant(url, policy=policy, seed=cfg.seed * 1000 + i,
                                                stop_after=2 if kind == "quitter" else None)
             result = participant.run()
+            summary["planted"][pid] = kind
             summary["participants"] += 1
             summary["completed"] += int(result.completed)
             summary["catch_failers"] += int(kind == "catch_failer")
@@ -400,6 +404,84 @@ def analyze(cfg: DemoConfig, responses: Path) -> Path:
     return out
 
 
+def planted_checks(sim: dict[str, Any], responses: Path, report_dir: Path) -> list[dict[str, Any]]:
+    """Compare what the simulation planted with what the server and the analysis found.
+
+    Planted workers are matched to exported participants through the server's salted worker
+    hash (the same function the export uses), so nothing here trusts the analysis' own output.
+    """
+    import pandas as pd
+    from sqlalchemy.orm import Session
+
+    from study.export import worker_hash
+    from study.server.db import make_engine, worker_hash_salt
+
+    engine = make_engine(sim["db_url"])
+    try:
+        with Session(engine) as session:
+            salt = worker_hash_salt(session)
+    finally:
+        engine.dispose()
+    kind_of = {worker_hash(salt, "prolific", pid): kind for pid, kind in sim["planted"].items()}
+    data = pd.read_csv(responses, dtype=str)
+    parts = data.drop_duplicates("participant").set_index("participant")["worker_hash"]
+    rule = pd.read_csv(report_dir / "exclusions.csv", dtype=str).set_index("participant")["rule"]
+    groups: dict[str, list[str]] = {}
+    for participant, wh in parts.items():
+        groups.setdefault(kind_of.get(wh, "unknown"), []).append(str(rule.get(participant, "retained")))
+    expect = {"mild": "retained", "catch_failer": "catch", "quitter": "incomplete"}
+    checks = []
+    for kind, want in expect.items():
+        got = groups.get(kind, [])
+        n_planted = sum(1 for k in sim["planted"].values() if k == kind)
+        checks.append({"planted": kind, "n_planted": n_planted, "n_in_export": len(got),
+                       "outcome": ", ".join(f"{r} x{got.count(r)}" for r in sorted(set(got))) or "-",
+                       "expected": want, "ok": len(got) == n_planted and all(r == want for r in got)})
+    dup_rows = int(parts.value_counts().max()) if len(parts) else 0
+    checks.append({"planted": "second participation by demo000", "n_planted": 1, "n_in_export": dup_rows - 1,
+                   "outcome": "refused by the server" if sim.get("duplicate_refused") else "ACCEPTED",
+                   "expected": "refused by the server", "ok": bool(sim.get("duplicate_refused")) and dup_rows == 1})
+    checks.append({"planted": "unknown participants", "n_planted": 0, "n_in_export": len(groups.get("unknown", [])),
+                   "outcome": "-", "expected": "none", "ok": "unknown" not in groups})
+    return checks
+
+
+def write_demo_report(res: DemoResult, checks: list[dict[str, Any]]) -> Path:
+    """``DIR/demo_report.md``: what was simulated, what was found, and the evaluation table."""
+    import pandas as pd
+
+    stats = pd.read_csv(res.report_dir / "stats.csv")
+    flow = pd.read_csv(res.report_dir / "flow.csv", dtype="string").fillna("")
+    lines = ["# b2f demo report", "",
+             "Everything below was produced by `b2f demo` on the embedded default (synthetic world, "
+             "procedural avatar, a tiny B2F and a converter trained here).", "",
+             "## Simulated participants: planted vs found", "",
+             "| planted | n planted | n in export | outcome | expected | ok |", "|---|---:|---:|---|---|---|"]
+    lines += [f"| {c['planted']} | {c['n_planted']} | {c['n_in_export']} | {c['outcome']} | {c['expected']} | "
+              f"{'yes' if c['ok'] else '**NO**'} |" for c in checks]
+    lines += ["", "Simulated preference: on main trials, 22 % strongly and 28 % slightly for the aligned "
+              "face, 30 % no difference, 13 % slightly and 7 % strongly for the baseline "
+              "(expected net preference +30 points).", "",
+              "## Participant flow (analysis)", "", "| " + " | ".join(flow.columns) + " |",
+              "|" + "---|" * len(flow.columns)]
+    lines += ["| " + " | ".join(str(v).removesuffix(".0") for v in row) + " |" for row in flow.itertuples(index=False)]
+    lines += ["", "## Net preference for the aligned face (retained participants)", "",
+              "| experiment | question | answers | participants | net (95 % CI) | Wilcoxon p (Holm) |", "|---|---|---:|---:|---|---|"]
+    for r in stats.itertuples(index=False):
+        lines.append(f"| {r.experiment} | {r.question} | {r.n_answers} | {r.n_participants} | "
+                     f"{r.net:+.1f} ({r.net_ci_low:+.1f}, {r.net_ci_high:+.1f}) | {r.wilcoxon_p_holm:.3g} |")
+    ev = pd.read_csv(res.evaluation)
+    lines += ["", "## The model on held-out clips (`b2f evaluate`)", "",
+              "| " + " | ".join(ev.columns) + " |", "|" + "---|" * len(ev.columns)]
+    lines += ["| " + " | ".join(f"{v:.4f}" if isinstance(v, float) else str(v) for v in row) + " |"
+              for row in ev.itertuples(index=False)]
+    lines += ["", f"Full analysis report: [{res.report_dir / 'report.html'}]({res.report_dir / 'report.html'})",
+              f"Contact sheet: {res.package / 'contact_sheet.png'}", ""]
+    out = res.out / "demo_report.md"
+    out.write_text("\n".join(lines))
+    return out
+
+
 # ------------------------------------------------------------------------------------------
 
 
@@ -415,8 +497,11 @@ def run_demo(cfg: DemoConfig) -> DemoResult:
     package = _timed(t, "4 study build", lambda: build_package(cfg, toml))
     responses, sim = _timed(t, "5 simulated participants", lambda: simulate_participants(cfg, package))
     report_dir = _timed(t, "6 analysis", lambda: analyze(cfg, responses))
-    return DemoResult(cfg.out, world, study_world, ckpt, converter, evaluation, package, responses,
-                      report_dir, t, sim)
+    res = DemoResult(cfg.out, world, study_world, ckpt, converter, evaluation, package, responses,
+                     report_dir, t, sim)
+    res.checks = planted_checks(sim, responses, report_dir)
+    res.demo_report = write_demo_report(res, res.checks)
+    return res
 
 
 def print_summary(res: DemoResult) -> None:
@@ -429,7 +514,8 @@ def print_summary(res: DemoResult) -> None:
         ("study package (videos)", res.package / "videos"),
         ("contact sheet", res.package / "contact_sheet.png"),
         ("responses", res.responses),
-        ("report", res.report_dir / "report.html"),
+        ("demo report", res.demo_report),
+        ("analysis report", res.report_dir / "report.html"),
         ("figures", res.report_dir),
     ]
     width = max(len(k) for k, _ in rows)
@@ -437,7 +523,9 @@ def print_summary(res: DemoResult) -> None:
     for k, v in rows:
         print(f"  {k:<{width}}  {v}")
     print("\nTimings (s): " + ", ".join(f"{k}: {v}" for k, v in res.timings_s.items()))
-    print(f"Simulation: {json.dumps(res.simulation)}")
+    print("\nPlanted vs found:")
+    for c in res.checks:
+        print(f"  {'ok ' if c['ok'] else 'NO '} {c['planted']}: {c['outcome']} (expected {c['expected']})")
     print("\nTake the study yourself in a browser:")
     print(f"  .venv/bin/b2f study serve {res.package} --port 8000   # then open the local link it prints")
 
@@ -456,4 +544,4 @@ def main(argv: Sequence[str] | None = None) -> int:
     res = run_demo(cfg)
     res.timings_s["total"] = round(time.perf_counter() - t0, 1)
     print_summary(res)
-    return 0
+    return 0 if all(c["ok"] for c in res.checks) else 1

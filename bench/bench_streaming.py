@@ -18,8 +18,10 @@ Weights are random (timings do not depend on their values). Usage::
 from __future__ import annotations
 
 import argparse
+import json
 import resource
 import time
+from pathlib import Path
 
 import numpy as np
 import torch
@@ -87,7 +89,9 @@ def main(argv: list[str] | None = None) -> int:
     p.add_argument("--presets", nargs="+", default=["paper", "tiny"])
     p.add_argument("--variants", nargs="+", default=["fixed", "faithful"])
     p.add_argument("--windows", nargs="+", type=int, default=[50, 90])
+    p.add_argument("--json", type=Path, default=None, help="also write the results here")
     a = p.parse_args(argv)
+    results: list[dict] = []
     torch.set_num_threads(a.threads)
     print(f"torch {torch.__version__}, {a.threads} threads, {a.frames} timed frames")
     print(f"{'preset':6} {'variant':8} {'W':>3} {'mode':10} {'median ms':>9} {'p99 ms':>8} {'max|diff|':>10} {'peak RSS MB':>11}")
@@ -95,8 +99,12 @@ def main(argv: list[str] | None = None) -> int:
         for variant in a.variants:
             for w in a.windows:
                 for r in bench(preset, variant, w, a.frames, a.warmup):
+                    results.append(r)
                     print(f"{r['preset']:6} {r['variant']:8} {r['window']:>3} {r['mode']:10} {r['median_ms']:9.2f} "
                           f"{r['p99_ms']:8.2f} {r['max_abs_diff']:10.2e} {r['peak_rss_mb']:11.0f}")
+    if a.json:
+        a.json.parent.mkdir(parents=True, exist_ok=True)
+        a.json.write_text(json.dumps({"threads": a.threads, "results": results}, indent=2))
     return 0
 
 

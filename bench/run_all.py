@@ -1,0 +1,118 @@
+"""Run the benchmarks and print one table with the machine described (``bench/run``).
+
+Each benchmark script writes its figures to ``--json``; this collects them, puts each figure
+next to its anchor and prints a Markdown table (also written to ``bench/results/table.md``).
+Figures measured on a loaded machine are inflated; the load average is printed with them.
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import os
+import platform
+import subprocess
+import sys
+import time
+from datetime import date
+from pathlib import Path
+
+ROOT = Path(__file__).resolve().parents[1]
+RESULTS = ROOT / "bench" / "results"
+
+
+def machine() -> str:
+    cpu = "unknown CPU"
+    try:
+        for line in Path("/proc/cpuinfo").read_text().splitlines():
+            if line.startswith("model name"):
+                cpu = line.split(":", 1)[1].strip()
+                break
+    except OSError:
+        pass
+    import torch
+
+    mem = os.sysconf("SC_PAGE_SIZE") * os.sysconf("SC_PHYS_PAGES") / 2**30
+    return (f"{cpu}, {os.cpu_count()} cores, {mem:.0f} GiB; {platform.system()} {platform.release()}; "
+            f"Python {platform.python_version()}, torch {torch.__version__} (CPU); no GPU")
+
+
+def run(script: str, *args: str, timeout: float = 1800) -> dict:
+    out = RESULTS / f"{Path(script).stem}.json"
+    out.unlink(missing_ok=True)
+    cmd = [sys.executable, str(ROOT / "bench" / script), *args, "--json", str(out)]
+    print("$", " ".join(cmd[1:]), flush=True)
+    subprocess.run(cmd, check=False, timeout=timeout, cwd=ROOT)
+    return json.loads(out.read_text()) if out.is_file() else {}
+
+
+def pick(rows: list[dict], **match) -> dict:
+    for r in rows:
+        if all(r.get(k) == v for k, v in match.items()):
+            return r
+    return {}
+
+
+def main(argv: list[str] | None = None) -> int:
+    p = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    p.add_argument("--quick", action="store_true", help="fewer repeats and participants")
+    p.add_argument("--no-demo", action="store_true", help="skip the end-to-end demo timing")
+    p.add_argument("--no-server", action="store_true", help="skip the server load benchmark")
+    a = p.parse_args(argv)
+    RESULTS.mkdir(parents=True, exist_ok=True)
+    load0 = os.getloadavg()[0]
+    rows: list[tuple[str, str, str]] = []
+
+    st = run("bench_streaming.py", "--threads", "2", "--frames", "150" if a.quick else "300",
+             "--windows", "50", "90", "--variants", "fixed", "faithful").get("results", [])
+    for preset in ("paper", "tiny"):
+        for variant in ("fixed", "faithful"):
+            for w in (50, 90):
+                r = pick(st, preset=preset, variant=variant, window=w, mode="last")
+                if r:
+                    rows.append((f"B2F streaming, {preset}/{variant}, window {w}: ms/frame median / p99 (peak RSS)",
+                                 f"{r['median_ms']:.2f} / {r['p99_ms']:.2f} ms ({r['peak_rss_mb']:.0f} MB)",
+                                 "paper: 10.3-13.3 ms/frame on an RTX 4090; target here <= 2 / 5 ms"))
+    gen = run("bench_generate.py", "--threads", "2", "--frames", "5000").get("results", [])
+    for r in gen:
+        rows.append((f"offline generation, {r['preset']}/{r['variant']}, 5,000 frames",
+                     f"{r['frames_per_s']:.0f} frames/s", "real time = 30 frames/s"))
+    rd = run("bench_render.py", "--seconds", "10", "--repeats", "1" if a.quick else "3", "--workers", "2")
+    if rd:
+        rows.append(("render, 10 s side-by-side pair (2 x 512x512 + insets): render only",
+                     f"{rd['render_fps']:.1f} composed frames/s", "target >= 30 (real time), floor 10"))
+        rows.append(("  encode only (libx264 yuv420p)", f"{rd['encode_fps']:.1f} frames/s", "real time = 30"))
+        rows.append(("  render_pair, overlapped", f"{rd['pipelined_s_per_stimulus']:.1f} s per stimulus "
+                     f"({rd['pipelined_fps']:.1f} frames/s)", "10 s of video"))
+        if rd.get("pool_fps"):
+            rows.append(("  render_many, 2 processes", f"{rd['pool_s_per_stimulus']:.1f} s per stimulus "
+                         f"({rd['pool_fps']:.1f} frames/s)", "10 s of video"))
+    if not a.no_server:
+        sv = run("bench_server.py", "--participants", "50" if a.quick else "200", "--db", "both").get("results", [])
+        for r in sv:
+            rows.append((f"HIT server, {r['participants']} participants at once, gunicorn, {r['backend']}",
+                         f"{r['answers_per_s']:.0f} answers/s, p50 {r['p50_ms']:.0f} ms, p99 {r['p99_ms']:.0f} ms, "
+                         f"lost {r['lost']}, duplicated {r['duplicated']}",
+                         "zero lost / duplicated"))
+    if not a.no_demo:
+        import tempfile
+
+        with tempfile.TemporaryDirectory(prefix="b2f-bench-demo-") as tmp:
+            t0 = time.perf_counter()
+            proc = subprocess.run([sys.executable, "-m", "b2f.cli", "demo", "--out", tmp], cwd=ROOT,
+                                  capture_output=True, text=True, timeout=3600)
+            wall = time.perf_counter() - t0
+        rows.append(("`b2f demo` end to end (fresh folder)", f"{wall / 60:.1f} min"
+                     + ("" if proc.returncode == 0 else f" (FAILED, exit {proc.returncode})"), "<= 10 min on 2 cores"))
+
+    head = (f"Measured {date.today().isoformat()} on {machine()}. Load average {load0:.1f} at the start, "
+            f"{os.getloadavg()[0]:.1f} at the end.\n")
+    table = ["| figure | measured | anchor |", "|---|---|---|"] + [f"| {a_} | {b} | {c} |" for a_, b, c in rows]
+    text = head + "\n" + "\n".join(table) + "\n"
+    (RESULTS / "table.md").write_text(text)
+    print("\n" + text)
+    return 0
+
+
+if __name__ == "__main__":
+    raise SystemExit(main())
