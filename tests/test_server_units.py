@@ -87,7 +87,7 @@ def test_plan_refuses_an_impossible_presentation(package_dir, tmp_path):
     m = json.loads((tmp_path / "p" / "manifest.json").read_text())
     m["study"]["presentation"]["main_trials"] = 9
     (tmp_path / "p" / "manifest.json").write_text(json.dumps(m))
-    with pytest.raises(ValueError, match="8 main pairs, presentation asks for 9"):
+    with pytest.raises(ValueError, match="has 8 main pairs but a participant sees 9"):
         make_plan(load_package(tmp_path / "p"), "static", 0)
 
 
@@ -102,14 +102,20 @@ def test_package_reader_errors(package_dir, tmp_path):
     bad = json.loads(path.read_text())
     bad["stimuli"] = [s for s in bad["stimuli"] if not (s["pair"] == "static:clip_0" and s["method_side"] == "B")]
     path.write_text(json.dumps(bad))
-    with pytest.raises(ValueError, match="pair 'static:clip_0' lacks a side order"):
+    with pytest.raises(ValueError, match="static:clip_0"):
         load_package(tmp_path / "p")
     bad = dict(good, format=2)
     path.write_text(json.dumps(bad))
-    with pytest.raises(ValueError, match="format 2"):
+    with pytest.raises(ValueError, match="unsupported manifest format 2"):
         load_package(tmp_path / "p")
-    good["stimuli"][0]["file"] = "../etc/passwd"
-    path.write_text(json.dumps(good))
+    escape = json.loads(json.dumps(good))
+    escape["stimuli"][0]["file"] = "../etc/passwd"
+    path.write_text(json.dumps(escape))
+    with pytest.raises(ValueError, match="must be a relative path inside the package"):
+        load_package(tmp_path / "p")
+    elsewhere = json.loads(json.dumps(good))  # inside the package, but not a served folder
+    elsewhere["stimuli"][0]["file"] = "instance/study.sqlite3"
+    path.write_text(json.dumps(elsewhere))
     with pytest.raises(ValueError, match="is not videos/"):
         load_package(tmp_path / "p")
 
