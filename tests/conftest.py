@@ -36,6 +36,22 @@ def reference_dir() -> Path:
     return REFERENCE_DIR
 
 
+def _gl_context_works() -> bool:
+    try:
+        from render.scene import OffscreenContext
+
+        with OffscreenContext(8, 8):
+            return True
+    except Exception:  # noqa: BLE001 - any failure means "no GL"
+        return False
+
+
+@pytest.fixture(scope="session")
+def gl_ok() -> None:
+    """A headless OpenGL context (OSMesa, or EGL on a GPU machine) can be made."""
+    require(_gl_context_works(), "no headless OpenGL context (OSMesa/EGL)")
+
+
 @pytest.fixture(scope="session")
 def ffmpeg_exe() -> str:
     """Path of an ffmpeg binary (system or imageio-ffmpeg's)."""

@@ -7,7 +7,6 @@ import sys
 
 import numpy as np
 import pytest
-from conftest import require
 
 from render.gl import choose_platform, configure, gpu_present, require_configured
 
@@ -41,16 +40,7 @@ def test_imports_do_not_load_gl_or_flask():
 
 @pytest.mark.requires_gl
 @pytest.mark.requires_ffmpeg
-def test_render_many_in_a_process_pool(tmp_path, ffmpeg_exe):
-    pytest.importorskip("pyrender")
-    try:
-        from render.scene import OffscreenContext
-
-        with OffscreenContext(8, 8):
-            ok = True
-    except Exception:  # noqa: BLE001
-        ok = False
-    require(ok, "no headless OpenGL context (OSMesa/EGL)")
+def test_render_many_in_a_process_pool(tmp_path, ffmpeg_exe, gl_ok):
     from render.conditions import condition_side
     from render.config import RenderConfig
     from render.motion import demo_body

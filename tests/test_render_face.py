@@ -134,16 +134,7 @@ def test_reference_expressions_exist():
 
 
 @pytest.mark.requires_gl
-def test_expression_sheet_tiles_differ_from_neutral(tmp_path):
-    pytest.importorskip("pyrender")
-    try:
-        from render.scene import OffscreenContext
-
-        with OffscreenContext(8, 8):
-            ok = True
-    except Exception:  # noqa: BLE001
-        ok = False
-    require(ok, "no headless OpenGL context (OSMesa/EGL)")
+def test_expression_sheet_tiles_differ_from_neutral(tmp_path, gl_ok):
     from PIL import Image
 
     from render.stimulus import render_expression_sheet
@@ -165,19 +156,10 @@ GOLDEN = Path(__file__).parent / "golden" / "render_expressions_64.png"
 
 
 @pytest.mark.requires_gl
-def test_expression_sheet_matches_the_golden_image(tmp_path):
+def test_expression_sheet_matches_the_golden_image(tmp_path, gl_ok):
     """A small golden contact sheet (64 px tiles) with a tolerance, as aitviewer's tests do; on
     failure the actual image and the difference are written to ``tmp_path``. Regenerate with
     ``B2F_UPDATE_GOLDEN=1`` after an intended change of the avatar's look."""
-    pytest.importorskip("pyrender")
-    try:
-        from render.scene import OffscreenContext
-
-        with OffscreenContext(8, 8):
-            ok = True
-    except Exception:  # noqa: BLE001
-        ok = False
-    require(ok, "no headless OpenGL context (OSMesa/EGL)")
     from PIL import Image
 
     from render.stimulus import render_expression_sheet

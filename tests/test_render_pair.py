@@ -20,21 +20,6 @@ pytest.importorskip("pyrender")
 CFG = dict(width=160, height=160, inset_size=64, inset_margin=6, label_size=20)
 
 
-def _gl_available() -> bool:
-    try:
-        from render.scene import OffscreenContext
-
-        with OffscreenContext(8, 8):
-            return True
-    except Exception:  # noqa: BLE001 - any failure means "no GL"
-        return False
-
-
-@pytest.fixture(scope="module")
-def gl_ok():
-    require(_gl_available(), "no headless OpenGL context (OSMesa/EGL)")
-
-
 def _happy_track(t: int) -> np.ndarray:
     ramp = 0.6 + 0.4 * np.sin(np.arange(t) / 3.0)[:, None]
     return (expression_weights("happy")[None] * ramp).astype(np.float32)

@@ -4,24 +4,12 @@ from __future__ import annotations
 
 import numpy as np
 import pytest
-from conftest import require
 
 pyrender = pytest.importorskip("pyrender")
 
 
-def _gl_available() -> bool:
-    try:
-        from render.scene import OffscreenContext
-
-        with OffscreenContext(8, 8):
-            return True
-    except Exception:  # noqa: BLE001 - any failure means "no GL"
-        return False
-
-
 @pytest.fixture(scope="module")
-def gl():
-    require(_gl_available(), "no headless OpenGL context (OSMesa/EGL)")
+def gl(gl_ok):
     from render.scene import OffscreenContext
 
     with OffscreenContext(128, 96) as ctx:

@@ -110,18 +110,8 @@ def test_bad_model_files(tmp_path):
 
 
 @pytest.mark.requires_gl
-def test_render_pair_with_the_smplx_mesh(tmp_path):
-    from conftest import require
+def test_render_pair_with_the_smplx_mesh(tmp_path, gl_ok):
 
-    pytest.importorskip("pyrender")
-    try:
-        from render.scene import OffscreenContext
-
-        with OffscreenContext(8, 8):
-            ok = True
-    except Exception:  # noqa: BLE001
-        ok = False
-    require(ok, "no headless OpenGL context (OSMesa/EGL)")
     from render.config import RenderConfig
     from render.motion import SideSpec, demo_body
     from render.stimulus import render_pair_frames
