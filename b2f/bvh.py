@@ -16,13 +16,12 @@ Layout written:
 
 from __future__ import annotations
 
-import os
-import uuid
 from pathlib import Path
 
 import numpy as np
 from scipy.spatial.transform import Rotation
 
+from b2f.atomic import atomic_write_text
 from b2f.skeleton import BODY_JOINT_NAMES, Skeleton, default_skeleton
 
 CHANNELS_ROOT = "Xposition Yposition Zposition Zrotation Xrotation Yrotation"
@@ -120,13 +119,4 @@ def bvh_text(
 
 def write_bvh(path: str | Path, text: str) -> Path:
     """Write BVH text atomically (temporary file + rename; usual umask permissions)."""
-    path = Path(path)
-    tmp = path.with_name(f".{path.name}.{os.getpid()}.{uuid.uuid4().hex[:12]}.tmp")
-    try:
-        with open(tmp, "x", encoding="ascii") as fh:
-            fh.write(text)
-        os.replace(tmp, path)
-    except BaseException:
-        tmp.unlink(missing_ok=True)
-        raise
-    return path
+    return atomic_write_text(path, text, encoding="ascii")

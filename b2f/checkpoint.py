@@ -12,12 +12,12 @@ leaves a truncated checkpoint behind.
 
 from __future__ import annotations
 
-import os
-import tempfile
 from pathlib import Path
 from typing import Any
 
 import torch
+
+from b2f.atomic import atomic_open
 
 FORMAT_VERSION = 1
 
@@ -47,14 +47,8 @@ def save_checkpoint(
         "extra": dict(extra or {}),
         "toolkit_version": __version__,
     }
-    fd, tmp = tempfile.mkstemp(prefix=path.name + ".", suffix=".tmp", dir=path.parent)
-    os.close(fd)
-    try:
-        torch.save(payload, tmp)
-        os.replace(tmp, path)
-    except BaseException:
-        Path(tmp).unlink(missing_ok=True)
-        raise
+    with atomic_open(path) as fh:
+        torch.save(payload, fh)
     return path
 
 

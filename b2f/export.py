@@ -22,8 +22,6 @@ import argparse
 import io
 import json
 import logging
-import os
-import uuid
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
@@ -31,6 +29,7 @@ from typing import Any
 import numpy as np
 
 from b2f.arkit.names import ARKIT_NAMES, ARKIT_NAMES_52
+from b2f.atomic import atomic_write_bytes
 
 log = logging.getLogger(__name__)
 
@@ -102,18 +101,7 @@ def arkit52_from_raw(raw51: np.ndarray) -> np.ndarray:
 # Writers (each atomic)
 
 
-def _atomic_write(path: Path, data: bytes) -> Path:
-    # a unique temporary name opened with "xb" (not mkstemp), so the file gets the usual umask
-    # permissions (mkstemp would leave exports readable by their owner only)
-    tmp = path.with_name(f".{path.name}.{os.getpid()}.{uuid.uuid4().hex[:12]}.tmp")
-    try:
-        with open(tmp, "xb") as fh:
-            fh.write(data)
-        os.replace(tmp, path)
-    except BaseException:
-        Path(tmp).unlink(missing_ok=True)
-        raise
-    return path
+_atomic_write = atomic_write_bytes
 
 
 def write_arkit_csv(path: Path, arkit52: np.ndarray, fps: int = 30) -> Path:

@@ -8,13 +8,12 @@ from __future__ import annotations
 
 import argparse
 import json
-import os
-import tempfile
 from pathlib import Path
 
 import numpy as np
 import torch
 
+from b2f.atomic import atomic_open
 from b2f.dataset import body_input
 from b2f.face import split_face
 from b2f.features import face_features
@@ -30,14 +29,8 @@ def write_face_npz(path: str | Path, face: np.ndarray, meta: dict, fps: int = FP
     path = Path(path)
     path.parent.mkdir(parents=True, exist_ok=True)
     expr, jaw = split_face(np.asarray(face, np.float32))
-    fd, tmp = tempfile.mkstemp(prefix=path.name + ".", suffix=".tmp", dir=path.parent)
-    try:
-        with os.fdopen(fd, "wb") as fh:
-            np.savez(fh, expression=expr, jaw=jaw, fps=np.int64(fps), meta_json=json.dumps(meta))
-        os.replace(tmp, path)
-    except BaseException:
-        Path(tmp).unlink(missing_ok=True)
-        raise
+    with atomic_open(path) as fh:
+        np.savez(fh, expression=expr, jaw=jaw, fps=np.int64(fps), meta_json=json.dumps(meta))
     return path
 
 

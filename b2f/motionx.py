@@ -13,13 +13,13 @@ them instead.
 from __future__ import annotations
 
 import logging
-import os
-import tempfile
 import zipfile
 from dataclasses import dataclass, field
 from pathlib import Path
 
 import numpy as np
+
+from b2f.atomic import atomic_open
 
 logger = logging.getLogger(__name__)
 
@@ -170,17 +170,11 @@ def save_clip(clip: MotionXClip, path: str | Path) -> Path:
     suffix = path.suffix.lower()
     if suffix not in CLIP_SUFFIXES:
         raise ValueError(f"{path}: clip file must be .npy or .npz")
-    fd, tmp = tempfile.mkstemp(dir=path.parent, prefix=f".{path.stem}.", suffix=suffix)
-    try:
-        with os.fdopen(fd, "wb") as fh:
-            if suffix == ".npy":
-                np.save(fh, clip.to_array())
-            else:
-                np.savez(fh, **{n: getattr(clip, n).astype(np.float32) for n, _ in LAYOUT})
-        os.replace(tmp, path)
-    except BaseException:
-        Path(tmp).unlink(missing_ok=True)
-        raise
+    with atomic_open(path) as fh:
+        if suffix == ".npy":
+            np.save(fh, clip.to_array())
+        else:
+            np.savez(fh, **{n: getattr(clip, n).astype(np.float32) for n, _ in LAYOUT})
     return path
 
 

@@ -7,25 +7,19 @@ A style code is ``(D*K,)`` float32 (D=12 groups of K=16 for the categorical styl
 from __future__ import annotations
 
 import json
-import os
-import tempfile
 from pathlib import Path
 
 import numpy as np
+
+from b2f.atomic import atomic_open
 
 
 def save_embedding(path: str | Path, embedding: np.ndarray, meta: dict | None = None) -> Path:
     """Write a style code atomically as ``.npz`` (``embedding``, ``meta_json``)."""
     path = Path(path)
     path.parent.mkdir(parents=True, exist_ok=True)
-    fd, tmp = tempfile.mkstemp(prefix=path.name + ".", suffix=".tmp.npz", dir=path.parent)
-    os.close(fd)
-    try:
-        np.savez(tmp, embedding=np.asarray(embedding, np.float32), meta_json=json.dumps(meta or {}))
-        os.replace(tmp, path)
-    except BaseException:
-        Path(tmp).unlink(missing_ok=True)
-        raise
+    with atomic_open(path) as fh:
+        np.savez(fh, embedding=np.asarray(embedding, np.float32), meta_json=json.dumps(meta or {}))
     return path
 
 

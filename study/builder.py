@@ -34,6 +34,7 @@ from typing import Any
 
 import numpy as np
 
+from b2f.atomic import atomic_open
 from study.config import (
     ClipPlan,
     StudyConfig,
@@ -355,18 +356,8 @@ class _Faces:
 
 
 def _save_npz_atomic(path: Path, **arrays: Any) -> None:
-    import os
-    import tempfile
-
-    path.parent.mkdir(parents=True, exist_ok=True)
-    fd, tmp = tempfile.mkstemp(prefix=f".{path.stem}.", suffix=".npz", dir=path.parent)
-    try:
-        with os.fdopen(fd, "wb") as fh:
-            np.savez(fh, **arrays)
-        os.replace(tmp, path)
-    except BaseException:
-        Path(tmp).unlink(missing_ok=True)
-        raise
+    with atomic_open(path) as fh:
+        np.savez(fh, **arrays)
 
 
 def _fit_length(track: np.ndarray, n: int) -> np.ndarray:

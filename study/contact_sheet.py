@@ -6,10 +6,9 @@ captioned with the pair and the condition on each side; the practice trial comes
 
 from __future__ import annotations
 
-import os
-import tempfile
 from pathlib import Path
 
+from b2f.atomic import atomic_open
 from study.manifest import Manifest
 
 TILE_WIDTH = 360
@@ -55,12 +54,6 @@ def write_contact_sheet(manifest: Manifest, package_dir: Path, out_png: Path) ->
         draw.text((x, y + tile_h + 17), line2, fill=(70, 70, 70), font=font)
 
     out_png = Path(out_png)
-    fd, tmp = tempfile.mkstemp(prefix=".contact_sheet.", suffix=".png", dir=out_png.parent)
-    os.close(fd)
-    try:
-        sheet.save(tmp, format="PNG")
-        os.replace(tmp, out_png)
-    except BaseException:
-        Path(tmp).unlink(missing_ok=True)
-        raise
+    with atomic_open(out_png) as fh:
+        sheet.save(fh, format="PNG")
     return out_png

@@ -9,8 +9,6 @@ from __future__ import annotations
 import argparse
 import csv
 import hashlib
-import os
-import tempfile
 from collections.abc import Sequence
 from datetime import datetime, timezone
 from pathlib import Path
@@ -19,6 +17,7 @@ from typing import IO
 from sqlalchemy import select
 from sqlalchemy.orm import Session
 
+from b2f.atomic import atomic_open
 from study.server.db import make_engine, worker_hash_salt
 from study.server.lifecycle import Status
 from study.server.models import Answer, Participant, Worker
@@ -78,14 +77,8 @@ def export_responses(db_url: str, out: str | Path, study: str | None = None) -> 
     engine = make_engine(db_url)
     try:
         with Session(engine) as session:
-            fd, tmp = tempfile.mkstemp(dir=out.parent, prefix=f".{out.name}.", suffix=".tmp")
-            try:
-                with os.fdopen(fd, "w", newline="", encoding="utf-8") as fh:
-                    n = write_rows(session, fh, study)
-                os.replace(tmp, out)
-            except BaseException:
-                Path(tmp).unlink(missing_ok=True)
-                raise
+            with atomic_open(out, "w", encoding="utf-8", newline="") as fh:
+                n = write_rows(session, fh, study)
     finally:
         engine.dispose()
     return n

@@ -13,12 +13,12 @@ Only the standard library is imported here, so the web server can use it without
 from __future__ import annotations
 
 import json
-import os
-import tempfile
 from collections.abc import Iterable, Mapping
 from dataclasses import asdict, dataclass, field
 from pathlib import Path, PurePosixPath
 from typing import Any
+
+from b2f.atomic import atomic_open
 
 FORMAT_VERSION = 1
 MANIFEST_NAME = "manifest.json"
@@ -219,20 +219,10 @@ class Manifest:
 # --- writing -----------------------------------------------------------------------------------
 def write_json_atomic(data: Any, path: str | Path) -> Path:
     """Write ``data`` as indented UTF-8 JSON to ``path`` atomically (temp file + ``os.replace``)."""
-    path = Path(path)
-    path.parent.mkdir(parents=True, exist_ok=True)
-    fd, tmp = tempfile.mkstemp(prefix=f".{path.name}.", suffix=".tmp", dir=path.parent)
-    try:
-        with os.fdopen(fd, "w", encoding="utf-8") as fh:
-            json.dump(data, fh, indent=2, ensure_ascii=False)
-            fh.write("\n")
-            fh.flush()
-            os.fsync(fh.fileno())
-        os.replace(tmp, path)
-    except BaseException:
-        Path(tmp).unlink(missing_ok=True)
-        raise
-    return path
+    with atomic_open(path, "w", encoding="utf-8") as fh:
+        json.dump(data, fh, indent=2, ensure_ascii=False)
+        fh.write("\n")
+    return Path(path)
 
 
 def write_manifest(manifest: Manifest, package_dir: str | Path) -> Path:

@@ -9,8 +9,6 @@ from __future__ import annotations
 import hashlib
 import json
 import logging
-import os
-import tempfile
 import time
 from dataclasses import dataclass, field
 from pathlib import Path
@@ -20,6 +18,7 @@ from tqdm import tqdm
 
 from b2f import __version__
 from b2f.arkit.flame_map import arkit_to_flame, load_arkit_to_flame
+from b2f.atomic import atomic_open
 from b2f.motionx import FPS, MotionXClip, save_clip
 from b2f.synth.body import CAUSES, IMPULSE_CAUSES, synth_body
 from b2f.synth.face_rules import Persona, author_face, draw_persona
@@ -139,15 +138,8 @@ def synth_clip(
 
 
 def _atomic_write(path: Path, write) -> None:
-    path.parent.mkdir(parents=True, exist_ok=True)
-    fd, tmp = tempfile.mkstemp(dir=path.parent, prefix=f".{path.name}.")
-    try:
-        with os.fdopen(fd, "wb") as fh:
-            write(fh)
-        os.replace(tmp, path)
-    except BaseException:
-        Path(tmp).unlink(missing_ok=True)
-        raise
+    with atomic_open(path) as fh:
+        write(fh)
 
 
 def _write_json(path: Path, obj: dict) -> None:
