@@ -83,7 +83,7 @@
     const video = $("video"), play = $("play"), replay = $("replay"), form = $("questions");
     const sets = Array.from(form.querySelectorAll("fieldset.question"));
     const bin = 0.1, nbins = Math.max(1, Math.ceil(spec.duration_s / bin));
-    let covered = new Array(nbins).fill(false), lastT = 0, playStart = 0, unlockedAt = null, plays = 0;
+    let covered = new Array(nbins).fill(false), lastT = 0, lastWall = 0, playStart = 0, unlockedAt = null, plays = 0;
     const rt = {};
     form.reset();
     sets.forEach((f) => { f.disabled = true; });
@@ -113,12 +113,16 @@
       if (Math.abs(video.currentTime - lastT) > 0.3 && !video.ended) video.currentTime = lastT;
     };
     video.ontimeupdate = () => {
-      const t = video.currentTime;
-      if (t >= lastT && t - lastT < 1.0) for (let i = Math.floor(lastT / bin); i < Math.min(nbins, Math.ceil(t / bin)); i++) covered[i] = true;
-      lastT = t;
+      // Only progress that real playback can explain counts as viewed: a jump forward (a seek,
+      // even one the seeking handler has not undone yet) is undone here and covers nothing.
+      const t = video.currentTime, now = performance.now();
+      const possible = 1.5 * (now - lastWall) / 1000 + 0.1;
+      if (t > lastT + possible && !video.ended) { video.currentTime = lastT; return; }
+      if (t >= lastT) for (let i = Math.floor(lastT / bin); i < Math.min(nbins, Math.ceil(t / bin)); i++) covered[i] = true;
+      lastT = t; lastWall = now;
     };
     const start = () => {
-      covered = covered.map(() => false); lastT = 0; plays += 1;
+      covered = covered.map(() => false); lastT = 0; plays += 1; lastWall = performance.now();
       video.currentTime = 0;
       playStart = performance.now();
       event(trial, "play", { n: plays });
