@@ -17,7 +17,7 @@ from typing import Any
 
 import torch
 
-from b2f.atomic import atomic_open
+from b2f.files import atomic_open
 
 FORMAT_VERSION = 1
 

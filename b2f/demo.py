@@ -20,7 +20,6 @@ import argparse
 import hashlib
 import json
 import logging
-import os
 import random
 import shutil
 import socket
@@ -31,6 +30,8 @@ from collections.abc import Callable, Sequence
 from dataclasses import asdict, dataclass, field
 from pathlib import Path
 from typing import Any
+
+from b2f.files import atomic_write_text, sha256_file
 
 log = logging.getLogger(__name__)
 
@@ -97,17 +98,7 @@ class StepCache:
 
     def done(self, step: str, stamp: str) -> None:
         self.state[step] = stamp
-        tmp = self.path.with_suffix(".tmp")
-        tmp.write_text(json.dumps(self.state, indent=2))
-        os.replace(tmp, self.path)
-
-
-def _file_sha(path: Path) -> str:
-    h = hashlib.sha256()
-    with open(path, "rb") as fh:
-        for block in iter(lambda: fh.read(1 << 20), b""):
-            h.update(block)
-    return h.hexdigest()
+        atomic_write_text(self.path, json.dumps(self.state, indent=2))
 
 
 def _timed(timings: dict[str, float], name: str, fn: Callable[[], Any]) -> Any:
@@ -165,24 +156,14 @@ def train_models(cfg: DemoConfig, cache: StepCache, world: Path) -> tuple[Path, 
 
 def evaluate_model(cfg: DemoConfig, cache: StepCache, ckpt: Path, study_world: Path) -> Path:
     """The aligned / deranged / static table on the study world's clips (never trained on)."""
-    import csv
-
-    from b2f.evaluate import EvalRow, evaluate, format_table
+    from b2f.evaluate import evaluate, format_table, read_csv, write_csv
 
     out = cfg.out / "evaluation.csv"
-    stamp = cache.stamp("evaluate", _file_sha(ckpt), cache.state.get("study_world", ""))
+    stamp = cache.stamp("evaluate", sha256_file(ckpt), cache.state.get("study_world", ""))
     if not cache.fresh("evaluate", stamp, out):
-        rows = evaluate([ckpt], study_world, split="all", seed=cfg.seed)
-        tmp = out.with_suffix(".tmp")
-        with open(tmp, "w", newline="") as fh:
-            writer = csv.DictWriter(fh, list(asdict(rows[0])))
-            writer.writeheader()
-            writer.writerows(asdict(r) for r in rows)
-        os.replace(tmp, out)
+        write_csv(evaluate([ckpt], study_world, split="all", seed=cfg.seed), out)
         cache.done("evaluate", stamp)
-    with open(out, newline="") as fh:
-        rows = [EvalRow(**{k: (v if k in ("checkpoint", "variant") else int(v) if k == "clips" else float(v))
-                           for k, v in r.items()}) for r in csv.DictReader(fh)]
+    rows = read_csv(out)
     print("\nB2F on held-out synthetic clips (expression l2 error and std-dev difference; lower is better):")
     print(format_table(rows))
     return out

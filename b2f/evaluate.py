@@ -15,7 +15,7 @@ from __future__ import annotations
 
 import argparse
 import logging
-from dataclasses import asdict, dataclass
+from dataclasses import asdict, dataclass, fields
 from pathlib import Path
 
 import numpy as np
@@ -23,6 +23,7 @@ import torch
 
 from b2f.dataset import ClipSet, load_clip_set
 from b2f.face import EXPR_DIM
+from b2f.files import atomic_open
 from b2f.inference import FaceGenerator
 from b2f.metrics import l2_error, std_difference
 
@@ -173,6 +174,27 @@ def format_table(rows: list[EvalRow]) -> str:
     return "\n".join(lines)
 
 
+def write_csv(rows: list[EvalRow], path: str | Path) -> Path:
+    """Write the table as CSV (one row per checkpoint), atomically."""
+    import csv
+
+    with atomic_open(path, "w", encoding="utf-8", newline="") as fh:
+        w = csv.DictWriter(fh, [f.name for f in fields(EvalRow)])
+        w.writeheader()
+        w.writerows(asdict(r) for r in rows)
+    return Path(path)
+
+
+def read_csv(path: str | Path) -> list[EvalRow]:
+    """Read a table written by :func:`write_csv`."""
+    import csv
+
+    types = {f.name: f.type for f in fields(EvalRow)}
+    cast = {"str": str, "int": int, "float": float}
+    with open(path, newline="", encoding="utf-8") as fh:
+        return [EvalRow(**{k: cast[types[k]](v) for k, v in r.items()}) for r in csv.DictReader(fh)]
+
+
 def main(argv: list[str] | None = None) -> int:
     p = argparse.ArgumentParser(prog="b2f evaluate", description=__doc__.split("\n")[0])
     p.add_argument("--ckpt", action="append", type=Path, required=True, help="checkpoint (repeat to compare)")
@@ -185,11 +207,5 @@ def main(argv: list[str] | None = None) -> int:
     rows = evaluate(a.ckpt, a.data, a.split, a.seed, a.max_clips)
     print(format_table(rows))
     if a.csv:
-        import csv
-
-        a.csv.parent.mkdir(parents=True, exist_ok=True)
-        with open(a.csv, "w", newline="") as fh:
-            w = csv.DictWriter(fh, list(asdict(rows[0])))
-            w.writeheader()
-            w.writerows(asdict(r) for r in rows)
+        write_csv(rows, a.csv)
     return 0

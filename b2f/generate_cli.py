@@ -13,10 +13,10 @@ from pathlib import Path
 import numpy as np
 import torch
 
-from b2f.atomic import atomic_open
 from b2f.dataset import body_input
 from b2f.face import split_face
 from b2f.features import face_features
+from b2f.files import atomic_open
 from b2f.inference import DEFAULT_OVERLAP, DEFAULT_WINDOW, FaceGenerator
 from b2f.motionx import load_clip
 from b2f.style_tools import is_embedding_file, load_embedding

@@ -19,13 +19,13 @@ sampling). ``style_mode="sample"`` reproduces the authors' random draw at tau = 
 
 from __future__ import annotations
 
-import hashlib
 import logging
 from pathlib import Path
 
 import numpy as np
 import torch
 
+from b2f.files import sha256_file
 from b2f.model import B2F
 
 log = logging.getLogger(__name__)
@@ -114,14 +114,6 @@ def generate_sequence(model: B2F, body: np.ndarray, style_embedding: np.ndarray,
     return (acc / wsum[:, None]).astype(np.float32)
 
 
-def file_sha256(path: str | Path) -> str:
-    h = hashlib.sha256()
-    with open(path, "rb") as fh:
-        for block in iter(lambda: fh.read(1 << 20), b""):
-            h.update(block)
-    return h.hexdigest()
-
-
 class FaceGenerator:
     """What the stimulus builder and the demo call::
 
@@ -144,7 +136,7 @@ class FaceGenerator:
 
         path = DEFAULT_CHECKPOINT if path is None else Path(path)
         model, payload = model_from_checkpoint(path, device)
-        return cls(model, payload, file_sha256(path))
+        return cls(model, payload, sha256_file(path))
 
     @property
     def config(self):

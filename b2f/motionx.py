@@ -19,7 +19,7 @@ from pathlib import Path
 
 import numpy as np
 
-from b2f.atomic import atomic_open
+from b2f.files import atomic_open
 
 logger = logging.getLogger(__name__)
 

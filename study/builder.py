@@ -34,7 +34,7 @@ from typing import Any
 
 import numpy as np
 
-from b2f.atomic import atomic_open
+from b2f.files import atomic_open
 from study.config import (
     ClipPlan,
     StudyConfig,

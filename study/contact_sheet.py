@@ -8,7 +8,7 @@ from __future__ import annotations
 
 from pathlib import Path
 
-from b2f.atomic import atomic_open
+from b2f.files import atomic_open
 from study.manifest import Manifest
 
 TILE_WIDTH = 360

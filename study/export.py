@@ -17,7 +17,7 @@ from typing import IO
 from sqlalchemy import select
 from sqlalchemy.orm import Session
 
-from b2f.atomic import atomic_open
+from b2f.files import atomic_open
 from study.server.db import make_engine, worker_hash_salt
 from study.server.lifecycle import Status
 from study.server.models import Answer, Participant, Worker

@@ -17,18 +17,8 @@ from typing import Any
 
 import numpy as np
 
+from b2f.files import sha256_file
 from study.manifest import write_json_atomic
-
-_CHUNK = 1 << 20
-
-
-def sha256_file(path: str | Path) -> str:
-    """Hex SHA-256 of a file's bytes."""
-    h = hashlib.sha256()
-    with open(path, "rb") as fh:
-        while chunk := fh.read(_CHUNK):
-            h.update(chunk)
-    return h.hexdigest()
 
 
 def sha256_array(array: np.ndarray) -> str:

@@ -18,7 +18,7 @@ from dataclasses import asdict, dataclass, field
 from pathlib import Path, PurePosixPath
 from typing import Any
 
-from b2f.atomic import atomic_open
+from b2f.files import atomic_open
 
 FORMAT_VERSION = 1
 MANIFEST_NAME = "manifest.json"

@@ -18,7 +18,7 @@ from tqdm import tqdm
 
 from b2f import __version__
 from b2f.arkit.flame_map import arkit_to_flame, load_arkit_to_flame
-from b2f.atomic import atomic_open
+from b2f.files import atomic_open
 from b2f.motionx import FPS, MotionXClip, save_clip
 from b2f.synth.body import CAUSES, IMPULSE_CAUSES, synth_body
 from b2f.synth.face_rules import Persona, author_face, draw_persona

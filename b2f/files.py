@@ -1,12 +1,13 @@
-"""Atomic file writes: write a temporary file beside the target, then ``os.replace`` it.
+"""File helpers: atomic writes and content hashes.
 
-An interrupted write never leaves a half-written file under the target's name, and the file gets
+Atomic writes go to a temporary file beside the target, then ``os.replace`` it. An interrupted write never leaves a half-written file under the target's name, and the file gets
 the usual umask permissions (``tempfile.mkstemp`` would make it readable by its owner only).
 Standard library only, so ``study.manifest`` and the web side can use it.
 """
 
 from __future__ import annotations
 
+import hashlib
 import os
 import uuid
 from collections.abc import Iterator
@@ -50,3 +51,12 @@ def atomic_write_text(path: str | os.PathLike, text: str, encoding: str = "utf-8
     with atomic_open(path, "w", encoding=encoding, newline="") as fh:
         fh.write(text)
     return Path(path)
+
+
+def sha256_file(path: str | os.PathLike) -> str:
+    """Hex SHA-256 of a file's bytes (read in 1 MiB blocks)."""
+    h = hashlib.sha256()
+    with open(path, "rb") as fh:
+        while block := fh.read(1 << 20):
+            h.update(block)
+    return h.hexdigest()
