@@ -11,9 +11,9 @@ from __future__ import annotations
 import importlib
 
 _EXPORTS: dict[str, str] = {
-    "COLUMNS": "analysis.schema",
+    "COLUMNS": "contracts.responses",
     "RESPONSES": "analysis.schema",
-    "CATEGORIES": "analysis.schema",
+    "CATEGORIES": "contracts.responses",
     "ResponseSchemaError": "analysis.schema",
     "validate_responses": "analysis.schema",
     "load_responses": "analysis.load",

@@ -9,7 +9,7 @@ import numpy as np
 import pandas as pd
 
 from analysis.remap import remap_responses
-from analysis.schema import CATEGORIES
+from contracts.responses import CATEGORIES
 
 GROUP = ["experiment", "question"]
 

@@ -15,7 +15,7 @@ from matplotlib.axes import Axes
 from matplotlib.figure import Figure
 from matplotlib.patches import Patch
 
-from analysis.schema import CATEGORIES
+from contracts.responses import CATEGORIES
 
 #: colour-blind-safe diverging palette (ColorBrewer PuOr-5): purple = method, orange = baseline
 PALETTE: dict[str, str] = {

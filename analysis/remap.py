@@ -5,7 +5,8 @@ from __future__ import annotations
 
 import pandas as pd
 
-from analysis.schema import CATEGORIES, RESPONSES
+from analysis.schema import RESPONSES
+from contracts.responses import CATEGORIES
 
 #: score of each A/B response on the "favours A" scale (strongly_a = +2 ... strongly_b = -2)
 A_SCORE: dict[str, int] = dict(zip(RESPONSES, (2, 1, 0, -1, -2), strict=True))

@@ -13,28 +13,18 @@ from dataclasses import dataclass
 import numpy as np
 import pandas as pd
 
+from contracts.responses import (
+    COLUMNS,
+    KINDS,
+    PLATFORMS,
+    SCALE_VALUES,
+    SIDES,
+)
+
 log = logging.getLogger(__name__)
 
-#: the columns of ``responses.csv``, in this order
-COLUMNS: tuple[str, ...] = (
-    "study", "experiment", "participant", "platform", "worker_hash", "trial", "kind", "stimulus",
-    "clip", "method_side", "baseline", "question", "response", "rt_ms", "plays", "completed",
-    "answered_at",
-)
-#: optional columns understood when present (others are kept and ignored)
-OPTIONAL_COLUMNS: tuple[str, ...] = ("expected",)
-
-#: the A/B scale, from "A is much better" to "B is much better"
-RESPONSES: tuple[str, ...] = ("strongly_a", "slightly_a", "no_difference", "slightly_b", "strongly_b")
-#: the same scale re-mapped to the method's side (see :mod:`analysis.remap`)
-CATEGORIES: tuple[str, ...] = (
-    "strongly_method", "slightly_method", "no_difference", "slightly_baseline", "strongly_baseline",
-)
-PLATFORMS: tuple[str, ...] = ("mturk", "prolific", "local")
-KINDS: tuple[str, ...] = ("main", "catch", "instructed")
-SIDES: tuple[str, ...] = ("A", "B")
-#: the paper's three questions (others are allowed)
-PAPER_QUESTIONS: tuple[str, ...] = ("naturalness", "engagement", "expressiveness")
+#: the A/B scale (the manifest's scale values), from "A is much better" to "B is much better"
+RESPONSES: tuple[str, ...] = SCALE_VALUES
 
 _TRUE = {"true", "1", "yes", "t", "y"}
 _FALSE = {"false", "0", "no", "f", "n"}

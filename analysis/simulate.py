@@ -16,7 +16,8 @@ from dataclasses import dataclass, field, fields, replace
 import numpy as np
 import pandas as pd
 
-from analysis.schema import COLUMNS, PAPER_QUESTIONS, RESPONSES
+from analysis.schema import RESPONSES
+from contracts.responses import COLUMNS, PAPER_QUESTIONS
 
 #: default cut points of the latent A/B value (strongly_b | slightly_b | nd | slightly_a | strongly_a)
 THRESHOLDS: tuple[float, float, float, float] = (-2.5, -0.8, 0.8, 2.5)

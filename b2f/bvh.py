@@ -21,8 +21,8 @@ from pathlib import Path
 import numpy as np
 from scipy.spatial.transform import Rotation
 
-from b2f.files import atomic_write_text
 from b2f.skeleton import BODY_JOINT_NAMES, Skeleton, default_skeleton
+from contracts.files import atomic_write_text
 
 CHANNELS_ROOT = "Xposition Yposition Zposition Zrotation Xrotation Yrotation"
 CHANNELS_JOINT = "Zrotation Xrotation Yrotation"

@@ -7,17 +7,22 @@ Layout (a ``torch.save`` of plain containers, loadable with ``weights_only=True`
      "extra": dict (normalization stats, training info, ...), "toolkit_version": str}
 
 Never a pickled module. Writing is atomic (temporary file + rename), so an interrupted save never
-leaves a truncated checkpoint behind.
+leaves a truncated checkpoint behind. :func:`model_from_checkpoint` rebuilds a B2F network from a
+``kind="b2f"`` checkpoint (inference and evaluation load models through it, never through
+training code).
 """
 
 from __future__ import annotations
 
 from pathlib import Path
-from typing import Any
+from typing import TYPE_CHECKING, Any
 
 import torch
 
-from b2f.files import atomic_open
+from contracts.files import atomic_open
+
+if TYPE_CHECKING:
+    from b2f.model import B2F
 
 FORMAT_VERSION = 1
 
@@ -75,3 +80,21 @@ def load_checkpoint(path: str | Path, kind: str | None = None) -> dict[str, Any]
     if kind is not None and payload.get("kind") != kind:
         raise ValueError(f"{path}: checkpoint holds a {payload.get('kind')!r} model, expected {kind!r}")
     return payload
+
+
+def model_from_checkpoint(path: str | Path, device: str = "cpu") -> tuple[B2F, dict]:
+    """Rebuild a network from a ``kind="b2f"`` checkpoint; eval mode. Returns ``(model, payload)``."""
+    from b2f.config import B2FConfig
+    from b2f.model import B2F
+
+    ck = load_checkpoint(path, kind="b2f")
+    try:
+        cfg = B2FConfig(**ck["model_config"])
+    except TypeError as exc:
+        raise ValueError(f"{path}: model_config does not fit this toolkit ({exc})") from None
+    model = B2F(cfg)
+    try:
+        model.load_state_dict(ck["model"])
+    except RuntimeError as exc:
+        raise ValueError(f"{path}: weights do not fit the stored configuration ({str(exc)[:200]})") from None
+    return model.to(device).eval(), ck

@@ -17,7 +17,7 @@ from pathlib import Path
 import numpy as np
 import torch
 
-from b2f.features import clip_features
+from b2f.features import face_features, model_body
 from b2f.motionx import MotionXClip, load_directory
 from b2f.segments import HOP, SEGMENT_LEN, segment_starts
 
@@ -29,10 +29,7 @@ def body_input(clip: MotionXClip, kind: str = "features") -> tuple[np.ndarray, n
 
     ``kind="smpl_pose"`` (the Table 1 ablation) gives the raw SMPL-X root + body axis-angles.
     """
-    body, face = clip_features(clip)
-    if kind == "smpl_pose":
-        body = np.concatenate([clip.root_orient, clip.pose_body], axis=1).astype(np.float32)
-    return body, face
+    return model_body(clip, kind), face_features(clip)
 
 
 @dataclass
@@ -71,12 +68,19 @@ def load_clip_set(data_dir: str | Path, body_kind: str = "features", min_frames:
     return ClipSet(names, bodies, faces, paths)
 
 
-def split_clips(n: int, holdout: float, seed: int) -> tuple[list[int], list[int]]:
-    """Deterministic clip-level split -> ``(train indices, held-out indices)``."""
+def split_clips(n: int, holdout: float, seed: int, at_least_one: bool = False) -> tuple[list[int], list[int]]:
+    """Deterministic clip-level split of ``n`` clips -> ``(train indices, held-out indices)``.
+
+    ``round(holdout * n)`` clips are held out (a seeded permutation's first ones); with
+    ``at_least_one`` (the converter's validation split) at least one when ``n > 1``, none when
+    ``n <= 1``.
+    """
     if not 0.0 <= holdout < 1.0:
         raise ValueError(f"holdout fraction must be in [0, 1), got {holdout}")
     order = np.random.default_rng(seed).permutation(n)
     k = int(round(holdout * n))
+    if at_least_one:
+        k = max(1, k) if n > 1 else 0
     return sorted(order[k:].tolist()), sorted(order[:k].tolist())
 
 

@@ -23,9 +23,9 @@ import torch
 
 from b2f.dataset import ClipSet, load_clip_set
 from b2f.face import EXPR_DIM
-from b2f.files import atomic_open
 from b2f.inference import FaceGenerator
 from b2f.metrics import l2_error, std_difference
+from contracts.files import atomic_open
 
 log = logging.getLogger(__name__)
 
@@ -144,7 +144,7 @@ def evaluate(ckpts: list[str | Path | None], data_dir: str | Path, split: str = 
     for ck in ckpts:
         gen = FaceGenerator.from_checkpoint(ck)
         extra = gen.payload.get("extra", {})
-        kind = extra.get("body_kind", "features")
+        kind = gen.body_kind
         if kind not in cache:
             cache[kind] = load_clip_set(data_dir, kind)
         clips = cache[kind]

@@ -29,7 +29,7 @@ from typing import Any
 import numpy as np
 
 from b2f.arkit.names import ARKIT_NAMES, ARKIT_NAMES_52
-from b2f.files import atomic_write_bytes
+from contracts.files import atomic_write_bytes
 
 log = logging.getLogger(__name__)
 

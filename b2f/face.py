@@ -11,9 +11,8 @@ from typing import TypeVar
 
 import numpy as np
 
-EXPR_DIM = 50
-JAW_DIM = 3
-FACE_DIM = EXPR_DIM + JAW_DIM  # 53
+from contracts.face import EXPR_DIM, FACE_DIM, JAW_DIM, expression_of, jaw_of
+
 #: clip applied to the expression coefficients when reading data (official code, §1)
 EXPR_CLIP = 5.0
 
@@ -40,7 +39,7 @@ def _check_width(f, width: int, what: str) -> None:
 def split_face(f: ArrayT) -> tuple[ArrayT, ArrayT]:
     """Internal face ``(..., 53)`` -> ``(expression (..., 50), jaw (..., 3))``."""
     _check_width(f, FACE_DIM, "face vector")
-    return f[..., :EXPR_DIM], f[..., EXPR_DIM:]
+    return expression_of(f), jaw_of(f)
 
 
 def join_face(expr: ArrayT, jaw: ArrayT) -> ArrayT:

@@ -128,6 +128,20 @@ def body_features(clip: MotionXClip, skeleton: Skeleton | None = None) -> np.nda
     )
 
 
+#: the body inputs a model can take (``extra["body_kind"]`` of a checkpoint)
+BODY_KINDS: tuple[str, ...] = ("features", "smpl_pose")
+
+
+def model_body(clip: MotionXClip, kind: str = "features") -> np.ndarray:
+    """A model's body input for ``clip``: the content feature ``(T, 144)`` (``"features"``) or, for
+    the Table 1 ablation (``"smpl_pose"``), the raw SMPL-X root + body axis-angles ``(T, 66)``."""
+    if kind == "features":
+        return body_features(clip)
+    if kind == "smpl_pose":
+        return np.concatenate([clip.root_orient, clip.pose_body], axis=1).astype(np.float32)
+    raise ValueError(f"unknown body kind {kind!r} (known: {', '.join(BODY_KINDS)})")
+
+
 def face_features(clip: MotionXClip) -> np.ndarray:
     """``(T, 53)`` float32 face vector in internal order ``[expr 50 clipped to [-5, 5], jaw 3]``."""
     return join_face(clip_expression(clip.face_expr), clip.pose_jaw).astype(np.float32)

@@ -13,15 +13,13 @@ from pathlib import Path
 import numpy as np
 import torch
 
-from b2f.dataset import body_input
 from b2f.face import split_face
 from b2f.features import face_features
-from b2f.files import atomic_open
 from b2f.inference import DEFAULT_OVERLAP, DEFAULT_WINDOW, FaceGenerator
 from b2f.motionx import load_clip
 from b2f.style_tools import is_embedding_file, load_embedding
-
-FPS = 30
+from contracts.face import FPS
+from contracts.files import atomic_open
 
 
 def write_face_npz(path: str | Path, face: np.ndarray, meta: dict, fps: int = FPS) -> Path:
@@ -53,8 +51,7 @@ def generate_file(ckpt: str | Path | None, body: str | Path, style: str | Path, 
     torch.manual_seed(seed)
     gen = FaceGenerator.from_checkpoint(ckpt)
     gen.window, gen.overlap = window, overlap
-    body_kind = gen.payload.get("extra", {}).get("body_kind", "features")
-    b, _ = body_input(load_clip(body), body_kind)
+    b = gen.body_input(load_clip(body))
     code, style_kind = load_style(gen, style)
     face = gen.generate(b, code)
     meta = {"checkpoint": str(ckpt) if ckpt else "default", "checkpoint_sha256": gen.sha256,

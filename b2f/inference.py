@@ -21,12 +21,17 @@ from __future__ import annotations
 
 import logging
 from pathlib import Path
+from typing import TYPE_CHECKING
 
 import numpy as np
 import torch
 
-from b2f.files import sha256_file
+from b2f.features import model_body
 from b2f.model import B2F
+from contracts.files import sha256_file
+
+if TYPE_CHECKING:
+    from b2f.motionx import MotionXClip
 
 log = logging.getLogger(__name__)
 
@@ -115,10 +120,11 @@ def generate_sequence(model: B2F, body: np.ndarray, style_embedding: np.ndarray,
 
 
 class FaceGenerator:
-    """What the stimulus builder and the demo call::
+    """What the stimulus builder, ``b2f generate``, ``b2f evaluate`` and the demo call::
 
         gen = FaceGenerator.from_checkpoint(None)          # the embedded default
-        face = gen.generate(body_144, style_face_or_code)  # (T, 53) internal order
+        body = gen.body_input(clip)                        # (T, 144), or (T, 66) for smpl_pose
+        face = gen.generate(body, style_face_or_code)      # (T, 53) internal order
         code = gen.style_embedding(style_face)             # (D*K,)
     """
 
@@ -132,7 +138,7 @@ class FaceGenerator:
     @classmethod
     def from_checkpoint(cls, path: str | Path | None = None, device: str = "cpu") -> FaceGenerator:
         """Load a ``kind="b2f"`` checkpoint (``None`` = :data:`DEFAULT_CHECKPOINT`)."""
-        from b2f.train import model_from_checkpoint
+        from b2f.checkpoint import model_from_checkpoint
 
         path = DEFAULT_CHECKPOINT if path is None else Path(path)
         model, payload = model_from_checkpoint(path, device)
@@ -146,6 +152,16 @@ class FaceGenerator:
     def variant(self) -> str:
         return self.model.cfg.variant
 
+    @property
+    def body_kind(self) -> str:
+        """The body input the checkpoint was trained on: ``"features"`` (the 144-dim content
+        feature) or ``"smpl_pose"`` (the Table 1 ablation's raw SMPL-X axis-angles)."""
+        return str(self.payload.get("extra", {}).get("body_kind", "features"))
+
+    def body_input(self, clip: MotionXClip) -> np.ndarray:
+        """The model's body input for a Motion-X clip, honouring :attr:`body_kind`: ``(T, body_dim)``."""
+        return model_body(clip, self.body_kind)
+
     def style_embedding(self, style_face: np.ndarray, mode: str = "argmax") -> np.ndarray:
         """Style code ``(D*K,)`` of a reference face sequence ``(U, 53)``."""
         return encode_style(self.model, style_face, mode)
@@ -158,6 +174,6 @@ class FaceGenerator:
         return self.style_embedding(style)
 
     def generate(self, body: np.ndarray, style: np.ndarray) -> np.ndarray:
-        """Face ``(T, 53)`` for body features ``(T, 144)``; ``style`` is a reference face
+        """Face ``(T, 53)`` for the body input ``(T, body_dim)`` (:meth:`body_input`); ``style`` is a reference face
         ``(U, 53)``, a code ``(D*K,)`` or per-frame codes ``(T, D*K)``."""
         return generate_sequence(self.model, body, self._code(style), self.window, self.overlap)

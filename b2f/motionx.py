@@ -19,11 +19,13 @@ from pathlib import Path
 
 import numpy as np
 
-from b2f.files import atomic_open
+from contracts.face import FPS as CONTRACT_FPS
+from contracts.files import atomic_open
 
 logger = logging.getLogger(__name__)
 
-FPS = 30.0
+#: frames per second as a float (clips carry ``fps`` as float); the value is :data:`contracts.face.FPS`
+FPS = float(CONTRACT_FPS)
 #: (field name, width) in the order of the 322-dim frame
 LAYOUT: tuple[tuple[str, int], ...] = (
     ("root_orient", 3),

@@ -11,7 +11,7 @@ from pathlib import Path
 
 import numpy as np
 
-from b2f.files import atomic_open
+from contracts.files import atomic_open
 
 
 def save_embedding(path: str | Path, embedding: np.ndarray, meta: dict | None = None) -> Path:

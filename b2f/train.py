@@ -22,7 +22,6 @@ import time
 from dataclasses import dataclass, field
 from pathlib import Path
 
-import numpy as np
 import torch
 import torch.distributed as dist
 from torch import nn
@@ -30,7 +29,7 @@ from tqdm import tqdm
 
 from b2f.checkpoint import load_checkpoint, save_checkpoint
 from b2f.config import B2FConfig, make_config
-from b2f.dataset import Batch, PairSampler, load_clip_set, make_segments, split_clips
+from b2f.dataset import Batch, ClipSet, PairSampler, load_clip_set, make_segments, split_clips
 from b2f.losses import LossTerms, b2f_loss
 from b2f.model import B2F, B2FOutput
 
@@ -139,8 +138,41 @@ def build_model(cfg: B2FConfig, seed: int) -> B2F:
     return B2F(cfg)
 
 
-def train(tc: TrainConfig) -> Path:
-    """Train and return the path of ``final.pt``.
+def body_kind_of(cfg: B2FConfig) -> str:
+    """The body input a configuration trains on: ``"smpl_pose"`` for the Table 1 ablation, else
+    ``"features"`` (recorded in the checkpoint's ``extra["body_kind"]``)."""
+    return "smpl_pose" if cfg.ablation == "smpl_pose_input" else "features"
+
+
+@dataclass
+class TrainRun:
+    """Everything a training run holds between its stages (see :func:`train`)."""
+
+    tc: TrainConfig
+    out: Path
+    rank: int
+    world: int
+    device: torch.device
+    cfg: B2FConfig
+    clips: ClipSet
+    train_idx: list[int]
+    held_idx: list[int]
+    sampler: PairSampler
+    total: int
+    model: B2F
+    opt: torch.optim.Optimizer
+    face_mean: torch.Tensor
+    extra: dict = field(default_factory=dict)
+
+    def save(self, path: Path, step: int, with_optimizer: bool = True) -> Path:
+        """A checkpoint of the model (and optimizer) at ``step``."""
+        return save_checkpoint(path, kind="b2f", model=self.model.state_dict(), model_config=self.cfg.to_dict(),
+                               optimizer=self.opt.state_dict() if with_optimizer else None, step=step,
+                               extra=self.extra)
+
+
+def setup_run(tc: TrainConfig) -> TrainRun:
+    """Data, split, segments, sampler, the seeded model (with its body statistics) and the optimizer.
 
     Raises ``FileExistsError`` if ``out`` holds a run and ``resume`` is False.
     """
@@ -150,7 +182,7 @@ def train(tc: TrainConfig) -> Path:
     if (out / "last.pt").exists() and not tc.resume:
         raise FileExistsError(f"{out}: already holds a run (use resume)")
     cfg = make_config(tc.preset, tc.variant, tc.ablation, **tc.overrides)
-    clips = load_clip_set(tc.data, "smpl_pose" if cfg.ablation == "smpl_pose_input" else "features")
+    clips = load_clip_set(tc.data, body_kind_of(cfg))
     train_idx, held_idx = split_clips(len(clips), tc.holdout, tc.seed)
     seg = make_segments(clips.subset(train_idx))
     sampler = PairSampler(seg, cfg.batch_size, tc.seed, rank, world, cfg.t_min, cfg.t_max)
@@ -163,106 +195,135 @@ def train(tc: TrainConfig) -> Path:
     face_mean = seg.face.reshape(-1, seg.face.shape[-1]).mean(0)
     model.to(device)
     opt = torch.optim.AdamW(model.parameters(), lr=cfg.lr, weight_decay=cfg.weight_decay)
-    start = 0
-    if tc.resume and (out / "last.pt").exists():
-        ck = load_checkpoint(out / "last.pt", kind="b2f")
-        if ck["model_config"] != cfg.to_dict():
-            raise ValueError(f"{out / 'last.pt'}: was trained with another configuration")
-        model.load_state_dict(ck["model"])
-        opt.load_state_dict(ck["optimizer"])
-        start = int(ck["step"])
-        log.info("resuming %s at step %d", out, start)
-    objective: nn.Module = Objective(model)
-    if world > 1:
-        objective = nn.parallel.DistributedDataParallel(objective)
-    extra = {"body_kind": "smpl_pose" if cfg.ablation == "smpl_pose_input" else "features",
-             "face_mean": face_mean.tolist(), "train_clips": [clips.names[i] for i in train_idx],
-             "heldout_clips": [clips.names[i] for i in held_idx], "data": str(tc.data),
+    return TrainRun(tc, out, rank, world, device, cfg, clips, train_idx, held_idx, sampler, total, model,
+                    opt, face_mean)
+
+
+def resume_run(run: TrainRun) -> int:
+    """Load ``out/last.pt`` into the model and optimizer when resuming; returns the start step."""
+    tc, out = run.tc, run.out
+    if not (tc.resume and (out / "last.pt").exists()):
+        return 0
+    ck = load_checkpoint(out / "last.pt", kind="b2f")
+    if ck["model_config"] != run.cfg.to_dict():
+        raise ValueError(f"{out / 'last.pt'}: was trained with another configuration")
+    run.model.load_state_dict(ck["model"])
+    run.opt.load_state_dict(ck["optimizer"])
+    start = int(ck["step"])
+    log.info("resuming %s at step %d", out, start)
+    return start
+
+
+def _run_extra(run: TrainRun) -> dict:
+    """The checkpoint's ``extra``: body kind, face mean, the split, the training settings."""
+    tc, cfg, clips = run.tc, run.cfg, run.clips
+    extra = {"body_kind": body_kind_of(cfg),
+             "face_mean": run.face_mean.tolist(), "train_clips": [clips.names[i] for i in run.train_idx],
+             "heldout_clips": [clips.names[i] for i in run.held_idx], "data": str(tc.data),
              "train": {k: (str(v) if isinstance(v, Path) else v) for k, v in dataclasses.asdict(tc).items()},
-             "total_steps": total, "world_size": world}
+             "total_steps": run.total, "world_size": run.world}
     if cfg.normalize_body:
-        extra["body_mean"] = model.body_mean.tolist()
-        extra["body_std"] = model.body_std.tolist()
+        extra["body_mean"] = run.model.body_mean.tolist()
+        extra["body_std"] = run.model.body_std.tolist()
+    return extra
 
-    def save(path: Path, step: int, with_optimizer: bool = True) -> Path:
-        return save_checkpoint(path, kind="b2f", model=model.state_dict(), model_config=cfg.to_dict(),
-                               optimizer=opt.state_dict() if with_optimizer else None, step=step,
-                               extra=extra)
 
-    writer = None
-    if rank == 0:
-        out.mkdir(parents=True, exist_ok=True)
-        new = not (out / "log.csv").exists() or start == 0
-        fh = open(out / "log.csv", "w" if new else "a", newline="")
-        writer = csv.DictWriter(fh, LOG_FIELDS)
-        if new:
-            writer.writeheader()
-    model.train()
+def _open_log(run: TrainRun, start: int):
+    """``(file, csv writer)`` of ``out/log.csv`` on rank 0 (appended to when resuming), else ``(None, None)``."""
+    if run.rank != 0:
+        return None, None
+    run.out.mkdir(parents=True, exist_ok=True)
+    new = not (run.out / "log.csv").exists() or start == 0
+    fh = open(run.out / "log.csv", "w" if new else "a", newline="")  # noqa: SIM115 - closed by train_loop
+    writer = csv.DictWriter(fh, LOG_FIELDS)
+    if new:
+        writer.writeheader()
+    return fh, writer
+
+
+def _step(run: TrainRun, objective: nn.Module, step: int, writer, t0: float) -> LossTerms:
+    """One step: the A update (B's style crossed in), then the B update (A's style); rows logged."""
+    cfg, opt, sampler = run.cfg, run.opt, run.sampler
+    progress = step / run.total
+    for g in opt.param_groups:
+        g["lr"] = cfg.lr * lr_factor(cfg, progress)
+    a, b = (x.to(run.device) for x in sampler.pair(step))
+    for update, (own, other) in enumerate(((a, b), (b, a))):
+        terms = objective(own, other.style, progress)
+        opt.zero_grad(set_to_none=True)
+        terms.total.backward()
+        opt.step()
+        if writer is not None:
+            values = terms.as_floats()
+            row = {k: values[k] for k in LOG_FIELDS if k in values}
+            row.update(step=step + 1, update="AB"[update], epoch=step // sampler.steps_per_epoch,
+                       lr=opt.param_groups[0]["lr"], seconds=round(time.perf_counter() - t0, 3))
+            writer.writerow(row)
+    return terms
+
+
+def _time_is_up(run: TrainRun, t0: float) -> bool:
+    """Whether the time limit is reached (rank 0 decides for every process)."""
+    stop = run.tc.time_limit_s is not None and time.perf_counter() - t0 > run.tc.time_limit_s
+    if run.world > 1:
+        flag = torch.tensor([float(stop)])
+        dist.broadcast(flag, 0)
+        stop = bool(flag.item())
+    return stop
+
+
+def train_loop(run: TrainRun, objective: nn.Module, start: int) -> tuple[int, float]:
+    """Steps ``start .. total`` (periodic checkpoints on rank 0); returns ``(steps done, t0)``."""
+    tc, rank, total = run.tc, run.rank, run.total
+    fh, writer = _open_log(run, start)
+    run.model.train()
     done = start
     t0 = time.perf_counter()
     bar = tqdm(range(start, total), initial=start, total=total, desc="train", disable=rank != 0 or not tc.progress_bar)
     try:
         for step in bar:
-            progress = step / total
-            for g in opt.param_groups:
-                g["lr"] = cfg.lr * lr_factor(cfg, progress)
-            a, b = (x.to(device) for x in sampler.pair(step))
-            for update, (own, other) in enumerate(((a, b), (b, a))):
-                terms = objective(own, other.style, progress)
-                opt.zero_grad(set_to_none=True)
-                terms.total.backward()
-                opt.step()
-                if writer is not None:
-                    values = terms.as_floats()
-                    row = {k: values[k] for k in LOG_FIELDS if k in values}
-                    row.update(step=step + 1, update="AB"[update], epoch=step // sampler.steps_per_epoch,
-                               lr=opt.param_groups[0]["lr"], seconds=round(time.perf_counter() - t0, 3))
-                    writer.writerow(row)
+            terms = _step(run, objective, step, writer, t0)
             done = step + 1
             if not math.isfinite(float(terms.total.detach())):
                 raise FloatingPointError(f"loss became {float(terms.total.detach())} at step {step + 1}")
             if rank == 0:
                 bar.set_postfix(loss=f"{float(terms.total.detach()):.3f}", recon=f"{float(terms.recon.detach()):.3f}")
                 if (step + 1) % tc.ckpt_every == 0 and step + 1 < total:
-                    save(out / f"step_{step + 1:06d}.pt", step + 1)
-                    save(out / "last.pt", step + 1)
-            stop = tc.time_limit_s is not None and time.perf_counter() - t0 > tc.time_limit_s
-            if world > 1:
-                flag = torch.tensor([float(stop)])
-                dist.broadcast(flag, 0)
-                stop = bool(flag.item())
-            if stop:
+                    run.save(run.out / f"step_{step + 1:06d}.pt", step + 1)
+                    run.save(run.out / "last.pt", step + 1)
+            if _time_is_up(run, t0):
                 log.info("time limit reached after %d of %d steps", done, total)
                 break
     finally:
-        if writer is not None:
+        if fh is not None:
             fh.close()
-    final = out / "final.pt"
-    extra["steps_done"] = done
-    extra["train_seconds"] = round(time.perf_counter() - t0, 1)
-    if rank == 0:
-        save(out / "last.pt", done)
-        save(final, done, with_optimizer=False)
-    if world > 1:
+    return done, t0
+
+
+def save_final(run: TrainRun, done: int, t0: float) -> Path:
+    """``last.pt`` (with the optimizer) and ``final.pt`` (weights only) on rank 0; returns ``final.pt``."""
+    final = run.out / "final.pt"
+    run.extra["steps_done"] = done
+    run.extra["train_seconds"] = round(time.perf_counter() - t0, 1)
+    if run.rank == 0:
+        run.save(run.out / "last.pt", done)
+        run.save(final, done, with_optimizer=False)
+    if run.world > 1:
         dist.barrier()
     return final
 
 
-def model_from_checkpoint(path: str | Path, device: str = "cpu") -> tuple[B2F, dict]:
-    """Rebuild a network from a ``kind="b2f"`` checkpoint; eval mode. Returns ``(model, payload)``."""
-    ck = load_checkpoint(path, kind="b2f")
-    try:
-        cfg = B2FConfig(**ck["model_config"])
-    except TypeError as exc:
-        raise ValueError(f"{path}: model_config does not fit this toolkit ({exc})") from None
-    model = B2F(cfg)
-    try:
-        model.load_state_dict(ck["model"])
-    except RuntimeError as exc:
-        raise ValueError(f"{path}: weights do not fit the stored configuration ({str(exc)[:200]})") from None
-    return model.to(device).eval(), ck
+def train(tc: TrainConfig) -> Path:
+    """Train and return the path of ``final.pt``: :func:`setup_run`, :func:`resume_run`,
+    :func:`train_loop`, :func:`save_final`.
 
-
-def seed_everything(seed: int) -> None:
-    np.random.seed(seed)
-    torch.manual_seed(seed)
+    Raises ``FileExistsError`` if ``out`` holds a run and ``resume`` is False.
+    """
+    run = setup_run(tc)
+    start = resume_run(run)
+    objective: nn.Module = Objective(run.model)
+    if run.world > 1:
+        objective = nn.parallel.DistributedDataParallel(objective)
+    run.extra = _run_extra(run)
+    done, t0 = train_loop(run, objective, start)
+    return save_final(run, done, t0)

@@ -47,7 +47,7 @@ def main(argv: list[str] | None = None) -> int:
         find_arkit_files,
         load_arkit_clip,
         make_pairs,
-        split_clips,
+        split_files,
         train_converter,
     )
 
@@ -73,7 +73,7 @@ def main(argv: list[str] | None = None) -> int:
             generate_world(data, args.clips, seed=1234, progress=False)
         files = find_arkit_files(data)
         matrix = load_arkit_to_flame(None)
-        train_files, val_files = split_clips(files, 0.15, seed=0)
+        train_files, val_files = split_files(files, 0.15, seed=0)
         train = make_pairs([load_arkit_clip(f) for f in train_files], matrix)
         val = make_pairs([load_arkit_clip(f) for f in val_files], matrix)
     print(f"pairs: {len(train)} train frames ({len(train_files)} clips), {len(val)} held-out frames ({len(val_files)} clips)")

@@ -29,7 +29,7 @@ from sqlalchemy import create_engine, func, select
 from sqlalchemy.orm import Session
 
 from study.server.models import Answer, Participant
-from study.simulate_client import SimulatedParticipant, uniform
+from study.server.simulate_client import SimulatedParticipant, uniform
 
 REPO = Path(__file__).resolve().parents[1]
 
@@ -68,7 +68,7 @@ def _gunicorn(package: Path, db_url: str, workers: int, threads: int, instance: 
 
 
 def run_backend(name: str, db_url: str, package: Path, args: argparse.Namespace, tmp: Path) -> dict:
-    subprocess.run([sys.executable, "-c", "import sys; from b2f.cli import main; sys.exit(main())",
+    subprocess.run([sys.executable, "-c", "import sys; from toolkit.cli import main; sys.exit(main())",
                     "study", "init-db", "--db", db_url], check=True, capture_output=True)
     proc, base = _gunicorn(package, db_url, args.workers, args.threads, tmp / f"instance-{name}")
     try:

@@ -99,7 +99,7 @@ def main(argv: list[str] | None = None) -> int:
 
         with tempfile.TemporaryDirectory(prefix="b2f-bench-demo-") as tmp:
             t0 = time.perf_counter()
-            proc = subprocess.run([sys.executable, "-m", "b2f.cli", "demo", "--out", tmp], cwd=ROOT,
+            proc = subprocess.run([sys.executable, "-m", "toolkit.cli", "demo", "--out", tmp], cwd=ROOT,
                                   capture_output=True, text=True, timeout=3600)
             wall = time.perf_counter() - t0
         rows.append(("`b2f demo` end to end (fresh folder)", f"{wall / 60:.1f} min"

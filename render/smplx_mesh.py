@@ -22,12 +22,13 @@ import scipy.sparse as sp
 
 from b2f.fk import forward_kinematics
 from b2f.skeleton import Skeleton, load_model_skeleton
+from contracts.face import EXPR_DIM, expression_of, jaw_of
 from render.avatar.geometry import NormalSolver, rgba
 from render.motion import BodyMotion
 
 logger = logging.getLogger(__name__)
 
-N_EXPRESSION = 50  # FLAME/Motion-X expression dimensions used by the toolkit
+N_EXPRESSION = EXPR_DIM  # FLAME/Motion-X expression dimensions used by the toolkit
 JAW_JOINT = 22  # SMPL-X joint index of the jaw
 
 
@@ -195,7 +196,7 @@ class SmplxMotion:
         self.faces = model.faces
         self.colors = rgba(color, model.n_vertices)
         self._normals = NormalSolver(model.faces, model.n_vertices)
-        fk = forward_kinematics(self.skeleton, body.root_orient, body.body_pose, body.trans, jaw_pose=flame[:, 50:])
+        fk = forward_kinematics(self.skeleton, body.root_orient, body.body_pose, body.trans, jaw_pose=jaw_of(flame))
         self.positions = fk.positions.double().numpy()
         self.rotations = fk.rotations.double().numpy()
         names = self.skeleton.names
@@ -212,7 +213,7 @@ class SmplxMotion:
     def frame(self, i: int) -> tuple[np.ndarray, np.ndarray]:
         """Vertices and normals ``(V, 3)`` float32 of frame ``i``."""
         b, f = self.body, self.flame[i]
-        verts, _, _ = self.model.forward(b.root_orient[i], b.body_pose[i], b.trans[i], f[:N_EXPRESSION], f[50:])
+        verts, _, _ = self.model.forward(b.root_orient[i], b.body_pose[i], b.trans[i], expression_of(f), jaw_of(f))
         v32 = verts.astype(np.float32)
         return v32, self._normals(v32)
 

@@ -1,21 +1,25 @@
-"""``b2f study SUBCOMMAND``: build, check, serve, export and crowd-platform commands."""
+"""``b2f study SUBCOMMAND``: build, check, serve, export and crowd-platform commands.
+
+:data:`SUBCOMMANDS` is the command group's table; the ``b2f`` dispatcher (``toolkit.cli``) runs a
+known subcommand's ``main`` itself. :func:`main` prints the group's usage and refuses unknown
+subcommands.
+"""
 
 from __future__ import annotations
 
+import importlib
 import sys
 from collections.abc import Sequence
 
-from b2f.cli import run_subcommand
-
 #: subcommand -> (module, one-line help); each module has ``main(argv=None) -> int``
 SUBCOMMANDS: dict[str, tuple[str, str]] = {
-    "build": ("study.build_cli", "build a study package from a study TOML file"),
-    "check": ("study.check", "validate a built study package and print a summary"),
+    "build": ("study.build.cli", "build a study package from a study TOML file"),
+    "check": ("study.package.check", "validate a built study package and print a summary"),
     "serve": ("study.server.cli", "serve a study package (Flask HIT server) for pilots"),
     "init-db": ("study.server.initdb", "create the study database tables"),
-    "export": ("study.export", "export responses.csv in the analysis schema"),
-    "mturk": ("study.mturk", "MTurk HITs: create, status, approve, bonus, expire"),
-    "prolific": ("study.prolific", "print the Prolific study URL and completion codes"),
+    "export": ("study.server.export", "export responses.csv in the analysis schema"),
+    "mturk": ("study.platforms.mturk", "MTurk HITs: create, status, approve, bonus, expire"),
+    "prolific": ("study.platforms.prolific", "print the Prolific study URL and completion codes"),
 }
 
 
@@ -31,4 +35,4 @@ def main(argv: Sequence[str] | None = None) -> int:
     if name not in SUBCOMMANDS:
         print(f"b2f study: error: unknown subcommand {name!r}", file=sys.stderr)
         return 2
-    return run_subcommand(SUBCOMMANDS[name][0], rest, f"b2f study {name}")
+    return int(importlib.import_module(SUBCOMMANDS[name][0]).main(rest) or 0)

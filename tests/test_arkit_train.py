@@ -17,7 +17,7 @@ from b2f.arkit.train import (
     load_arkit_clip,
     main,
     make_pairs,
-    split_clips,
+    split_files,
     train_converter,
 )
 from b2f.checkpoint import load_checkpoint
@@ -34,7 +34,7 @@ def world(tmp_path_factory):
 
 @pytest.fixture(scope="module")
 def pairs(world):
-    train_files, val_files = split_clips(find_arkit_files(world), 0.25, seed=0)
+    train_files, val_files = split_files(find_arkit_files(world), 0.25, seed=0)
     return (
         make_pairs([load_arkit_clip(f) for f in train_files]),
         make_pairs([load_arkit_clip(f) for f in val_files]),

@@ -1,6 +1,6 @@
 """The ``b2f`` dispatcher."""
 
-from b2f import cli
+from toolkit import cli
 
 
 def test_help_lists_every_command(capsys):

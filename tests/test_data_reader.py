@@ -7,8 +7,8 @@ import logging
 import numpy as np
 import pytest
 
-from b2f.cli import main as b2f_main
 from b2f.motionx import FRAME_DIM, LAYOUT, SLICES, MotionXClip, load_clip, load_directory, save_clip
+from toolkit.cli import main as b2f_main
 
 
 def _array(t: int = 12, seed: int = 0) -> np.ndarray:

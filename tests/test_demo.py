@@ -18,9 +18,9 @@ SMALL = ["--train-clips", "12", "--clip-seconds", "7", "--train-steps", "6", "--
 def test_demo_end_to_end_and_rerun(tmp_path: Path, capsys, caplog) -> None:
     import logging
 
-    caplog.set_level(logging.INFO, logger="b2f.demo")
+    caplog.set_level(logging.INFO, logger="toolkit.demo")
     require(shutil.which("ffmpeg") is not None, "ffmpeg is needed to render the study")
-    from b2f import demo
+    from toolkit import demo
 
     out = tmp_path / "demo"
     assert demo.main(["--out", str(out), *SMALL]) == 0

@@ -111,8 +111,8 @@ def test_guide_generate_stimuli(built_study: Path) -> None:
 def test_guide_serve_and_analyze(built_study: Path) -> None:
     """Guides 'run a study' and 'analyze': init the DB, print the Prolific URL, serve, a
     participant answers through the server, export, analyze."""
-    from b2f.demo import make_policy, stimulus_index
-    from study.simulate_client import SimulatedParticipant
+    from study.server.simulate_client import SimulatedParticipant
+    from toolkit.demo import make_policy, stimulus_index
 
     work = built_study
     policy = make_policy("mild", stimulus_index(work / "my_study"))  # passes the catch trials

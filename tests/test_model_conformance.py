@@ -167,10 +167,10 @@ def test_import_official_cli_plain_state_dict(ref, tmp_path):
     src = tmp_path / "model_ours_state_dict.pth"
     torch.save(ref["state_dict"], src)
     out = tmp_path / "ours.pt"
-    res = subprocess.run([sys.executable, "-m", "b2f.cli", "import-official", str(src), "--out", str(out)],
+    res = subprocess.run([sys.executable, "-m", "toolkit.cli", "import-official", str(src), "--out", str(out)],
                          capture_output=True, text=True, timeout=120)
     assert res.returncode == 0, res.stderr
-    from b2f.train import model_from_checkpoint
+    from b2f.checkpoint import model_from_checkpoint
 
     m, _ = model_from_checkpoint(out)
     r = ref["outputs"]["infer_argmax_style_single"][0]

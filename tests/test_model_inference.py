@@ -115,7 +115,7 @@ def ckpt_and_clips(tmp_path_factory):
 
 
 def test_generate_cli_writes_the_documented_npz(ckpt_and_clips, tmp_path):
-    from b2f.cli import main
+    from toolkit.cli import main
 
     ck, clips = ckpt_and_clips
     out = tmp_path / "face.npz"
@@ -142,7 +142,7 @@ def test_generate_cli_writes_the_documented_npz(ckpt_and_clips, tmp_path):
 
 
 def test_style_cli_embed_interpolate_perturb(ckpt_and_clips, tmp_path):
-    from b2f.cli import main
+    from toolkit.cli import main
 
     ck, clips = ckpt_and_clips
     e0, e1, mix, pert = (tmp_path / f"{n}.npz" for n in ("e0", "e1", "mix", "pert"))

@@ -8,11 +8,11 @@ import dataclasses
 import pytest
 import torch
 
-from b2f.checkpoint import save_checkpoint
+from b2f.checkpoint import model_from_checkpoint, save_checkpoint
 from b2f.config import ABLATIONS, B2FConfig, make_config
 from b2f.dataset import Batch
 from b2f.model import B2F
-from b2f.train import Objective, model_from_checkpoint
+from b2f.train import Objective
 
 
 def _batch(cfg: B2FConfig, b: int = 3, t: int = 60) -> Batch:

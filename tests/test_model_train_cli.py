@@ -7,7 +7,7 @@ import csv
 import pytest
 
 from b2f.checkpoint import load_checkpoint
-from b2f.cli import main
+from toolkit.cli import main
 
 
 @pytest.fixture(scope="module")

@@ -12,8 +12,8 @@ from server_support import MTURK_QS, Walker, passing_catches
 from sqlalchemy import select
 from sqlalchemy.orm import Session
 
-from study.export import COLUMNS, worker_hash
-from study.export import main as export_main
+from study.server.export import COLUMNS, worker_hash
+from study.server.export import main as export_main
 from study.server.models import Participant
 
 pytest_plugins = ("server_fixtures",)

@@ -19,8 +19,8 @@ from server_support import make_config
 from sqlalchemy.orm import Session
 from werkzeug.serving import make_server
 
-from study.export import export_rows
 from study.server import create_app
+from study.server.export import export_rows
 
 pytest_plugins = ("server_fixtures",)
 CHROMIUM = Path("/usr/bin/chromium")

@@ -19,7 +19,7 @@ from sqlalchemy import create_engine, select
 from sqlalchemy.orm import Session
 
 from study.server.models import Answer
-from study.simulate_client import SimulatedParticipant
+from study.server.simulate_client import SimulatedParticipant
 
 pytest_plugins = ("server_fixtures",)
 N_PARTICIPANTS = 6
@@ -32,7 +32,7 @@ def _free_port() -> int:
 
 
 def _serve(package_dir: Path, db_url: str, port: int, instance: Path) -> subprocess.Popen:
-    cmd = [sys.executable, "-c", "import sys; from b2f.cli import main; sys.exit(main())", "study", "serve",
+    cmd = [sys.executable, "-c", "import sys; from toolkit.cli import main; sys.exit(main())", "study", "serve",
            str(package_dir), "--db", db_url, "--port", str(port), "--secret", "fault-secret",
            "--instance", str(instance)]
     proc = subprocess.Popen(cmd, stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)

@@ -3,12 +3,13 @@
 from __future__ import annotations
 
 from datetime import datetime, timezone
+from pathlib import Path
 
 import pytest
 from botocore.stub import ANY, Stubber
 from server_support import MTURK_QS, Walker, passing_catches
 
-from study import mturk, prolific
+from study.platforms import mturk, prolific
 from study.server.lifecycle import Status
 from study.server.models import Participant
 
@@ -161,3 +162,73 @@ def test_prolific_url_and_codes(package_dir, capsys):
     assert prolific.main([str(package_dir), "--url", "https://s.example"]) == 0
     out = capsys.readouterr().out
     assert "C0MPLETE" in out and "FA1LED" in out and "{{%PROLIFIC_PID%}}" in out
+
+
+def _package_from_study_toml(package_dir, tmp_path, mturk_table: str):
+    """A copy of the test package whose ``study.platforms`` is what the builder writes for a study
+    file with this ``[platforms.mturk]`` table (parsed by the real study-file parser)."""
+    import json
+    import shutil
+
+    from study.build.config import load_study_config
+
+    example = (Path(__file__).resolve().parents[1] / "examples" / "study.toml").read_text()
+    head = example.split("[platforms.prolific]")[0]
+    toml = tmp_path / "study.toml"
+    toml.write_text(head + mturk_table)
+    platforms = load_study_config(toml).platforms.to_manifest()
+    pkg = tmp_path / "pkg"
+    shutil.copytree(package_dir, pkg, ignore=shutil.ignore_patterns("instance"))
+    manifest = json.loads((pkg / "manifest.json").read_text())
+    manifest["study"]["platforms"] = platforms
+    (pkg / "manifest.json").write_text(json.dumps(manifest))
+    return pkg
+
+
+MTURK_TABLE = """[platforms.mturk]
+reward = "1.50"
+title = "Compare two animated characters (about 10 minutes)"
+description = "Two short animations per page."
+keywords = "animation, faces"
+assignments = 30
+duration_minutes = 45
+lifetime_hours = 24
+auto_approval_hours = 48
+[platforms.mturk.qualifications]
+approval_rate = 95
+locale = "US"
+"""
+
+
+@pytest.mark.parametrize(("flags", "max_assignments", "duration_s"),
+                         [((), 30, 45 * 60), (("--max-assignments", "5", "--duration-minutes", "20"), 5, 20 * 60)])
+def test_create_reads_every_mturk_key_of_the_study_file(mt, package_dir, tmp_path, monkeypatch, capsys,
+                                                         flags, max_assignments, duration_s):
+    """``assignments = 30`` (and every other documented key) in the study TOML reaches create_hit;
+    a flag overrides the file."""
+    client, stub = mt
+    pkg = _package_from_study_toml(package_dir, tmp_path, MTURK_TABLE)
+    expected = {
+        "MaxAssignments": max_assignments, "LifetimeInSeconds": 24 * 3600,
+        "AssignmentDurationInSeconds": duration_s, "AutoApprovalDelayInSeconds": 48 * 3600,
+        "Reward": "1.50", "Title": "Compare two animated characters (about 10 minutes)",
+        "Keywords": "animation, faces", "Description": "Two short animations per page.",
+        "Question": mturk.external_question_xml("https://study.example/"),
+        "QualificationRequirements": mturk.qualification_requirements({"approval_rate": 95, "locale": "US"}),
+        "UniqueRequestToken": ANY, "RequesterAnnotation": ANY,
+    }
+    stub.add_response("create_hit", {"HIT": {"HITId": "H30", "HITGroupId": "G30"}}, expected)
+    monkeypatch.setattr(mturk, "make_client", lambda live=False, **kw: client)
+    assert mturk.main(["create", str(pkg), "--url", "https://study.example/", *flags]) == 0
+    assert "created HIT H30" in capsys.readouterr().out
+
+
+def test_create_defaults_without_mturk_settings(mt, package_dir, tmp_path):
+    client, stub = mt
+    pkg = _package_from_study_toml(package_dir, tmp_path, '[platforms.mturk]\nreward = "2.00"\n')
+    from study.server.package import load_package
+
+    request = mturk.hit_request(load_package(pkg), mturk.HitSpec(url="https://study.example/"))
+    assert (request["MaxAssignments"], request["LifetimeInSeconds"], request["AssignmentDurationInSeconds"],
+            request["AutoApprovalDelayInSeconds"]) == (10, 72 * 3600, 3600, 72 * 3600)
+    assert request["Reward"] == "2.00" and request["QualificationRequirements"] == []

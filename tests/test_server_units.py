@@ -124,7 +124,7 @@ def test_web_side_never_imports_torch_or_pyrender(package_dir, tmp_path):
     code = (
         "import sys\n"
         "from study.server import create_app\n"
-        "import study.export, study.mturk, study.prolific, study.simulate_client, study.server.cli\n"
+        "import study.server.export, study.platforms.mturk, study.platforms.prolific, study.server.simulate_client, study.server.cli\n"
         f"app = create_app({{'PACKAGE_DIR': {str(package_dir)!r}, 'INSTANCE_PATH': {str(tmp_path)!r}}})\n"
         "app.test_client().get('/?local=x')\n"
         "bad = [m for m in ('torch', 'pyrender', 'OpenGL', 'trimesh') if m in sys.modules]\n"
@@ -135,8 +135,8 @@ def test_web_side_never_imports_torch_or_pyrender(package_dir, tmp_path):
 
 
 def test_commands_refuse_bad_input(tmp_path):
-    from study.export import main as export_main
     from study.server.cli import main as serve_main
+    from study.server.export import main as export_main
     from study.server.initdb import main as initdb_main
 
     with pytest.raises(FileNotFoundError, match="not a study package"):

@@ -1,4 +1,4 @@
-"""Study TOML parsing and validation (study.config): defaults, errors naming the key, clip roles."""
+"""Study TOML parsing and validation (study.build.config): defaults, errors naming the key, clip roles."""
 
 from __future__ import annotations
 
@@ -7,12 +7,8 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from study.config import (
-    DEFAULT_QUESTIONS,
-    DEFAULT_SCALE_LABELS,
-    load_study_config,
-    plan_clips,
-)
+from study.build.clip_plan import plan_clips
+from study.build.config import DEFAULT_QUESTIONS, DEFAULT_SCALE_LABELS, load_study_config
 
 REPO = Path(__file__).resolve().parents[1]
 
@@ -69,9 +65,10 @@ def test_example_study_file_parses():
     cfg = load_study_config(REPO / "examples" / "study.toml")
     assert cfg.clips.synthetic_clips == 12 and cfg.clips.main == 8
     assert cfg.presentation.main_trials == 8 and cfg.presentation.catch_trials == 2
-    assert set(cfg.platforms) == {"prolific", "mturk"}
-    assert cfg.platforms["mturk"]["qualifications"] == {
+    assert set(cfg.platforms.to_manifest()) == {"prolific", "mturk"}
+    assert cfg.platforms.mturk.qualifications.to_manifest() == {
         "approval_rate": 95, "number_approved": 500, "locale": ["US", "GB", "CA"]}
+    assert cfg.platforms.mturk.assignments == 30 and cfg.platforms.mturk.reward == "1.50"
 
 
 @pytest.mark.parametrize(

@@ -16,11 +16,11 @@ import pytest
 from conftest import require
 from study_build_support import require_default_models
 
-from study.builder import build_study
-from study.check import check_package, probe_video
-from study.derangement import random_derangement
-from study.manifest import load_manifest
-from study.media import decode_video
+from study.build.builder import build_study
+from study.build.derangement import random_derangement
+from study.build.media import decode_video
+from study.package.check import check_package, probe_video
+from study.package.manifest import load_manifest
 
 FPS = 30
 SIDE = 128  # [render] width = height
@@ -249,7 +249,7 @@ def test_rerun_renders_nothing_and_a_style_change_rebuilds_only_what_depends_on_
 
 
 def test_check_finds_a_modified_video_and_a_missing_side_order(built, tmp_path):
-    from study.check import main as check_main
+    from study.package.check import main as check_main
 
     _, result = built
     pkg = tmp_path / "pkg"

@@ -7,7 +7,7 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from study.builder import build_study
+from study.build.builder import build_study
 
 
 def _clip(path: Path, frames: int = 75) -> Path:

@@ -13,9 +13,9 @@ import time
 from conftest import REPO_ROOT, require
 from study_build_support import require_default_models
 
-from study.builder import build_study
-from study.check import check_package
-from study.hashing import sha256_file
+from study.build.builder import build_study
+from study.build.hashing import sha256_file
+from study.package.check import check_package
 
 TOML = """
 [study]
@@ -58,7 +58,7 @@ def test_killed_build_leaves_only_whole_files_and_resumes(tmp_path):
     pkg = tmp_path / "pkg"
 
     # a real `b2f study build` in its own process group, killed once the first video is in place
-    proc = subprocess.Popen([sys.executable, "-m", "b2f.cli", "study", "build", str(toml), "--out", str(pkg),
+    proc = subprocess.Popen([sys.executable, "-m", "toolkit.cli", "study", "build", str(toml), "--out", str(pkg),
                              "--workers", "1", "--quiet"], cwd=REPO_ROOT, start_new_session=True,
                             stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)
     try:

@@ -25,6 +25,7 @@ import torch.nn.functional as F
 from torch import nn
 
 from b2f.arkit.names import N_ARKIT
+from contracts.face import EXPR_DIM, expression_of, jaw_of
 
 log = logging.getLogger(__name__)
 
@@ -289,8 +290,8 @@ def face53_to_flame103(face53: np.ndarray) -> np.ndarray:
     if face53.ndim != 2 or face53.shape[1] != 53:
         raise ValueError(f"face must be (T, 53) [expr 50, jaw 3], got {face53.shape}")
     out = np.zeros((face53.shape[0], N_FLAME), dtype=np.float32)
-    out[:, :50] = face53[:, :50]
-    out[:, N_FLAME_EXPR:] = face53[:, 50:]
+    out[:, :EXPR_DIM] = expression_of(face53)
+    out[:, N_FLAME_EXPR:] = jaw_of(face53)
     return out
 
 

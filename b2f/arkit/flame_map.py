@@ -28,6 +28,7 @@ from pathlib import Path
 import numpy as np
 
 from b2f.arkit.names import ARKIT_INDEX, N_ARKIT
+from contracts.face import EXPR_DIM
 
 logger = logging.getLogger(__name__)
 
@@ -109,4 +110,4 @@ def arkit_to_flame(arkit: np.ndarray, matrix: np.ndarray | None = None) -> np.nd
 def flame_to_b2f_face(flame: np.ndarray) -> np.ndarray:
     """FLAME ``(..., 103)`` -> internal B2F face ``(..., 53)`` = ``[expr 0..49, jaw 3]``."""
     flame = np.asarray(flame, dtype=np.float32)
-    return np.concatenate([flame[..., :50], flame[..., FLAME_EXPR_DIM:]], axis=-1)
+    return np.concatenate([flame[..., :EXPR_DIM], flame[..., FLAME_EXPR_DIM:]], axis=-1)

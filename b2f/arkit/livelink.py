@@ -67,13 +67,6 @@ def timecode(frame: int, fps: int = 30, subframe: float = 0.0) -> str:
     return f"{hh:02d}:{mm:02d}:{ss:02d}:{ff:02d}.{round(subframe * 1000):03d}"
 
 
-def parse_timecode(text: str, fps: int = 30) -> float:
-    """``HH:MM:SS:FF.fff`` -> frame number (float, sub-frame included)."""
-    hh, mm, ss, rest = text.split(":")
-    ff, _, sub = rest.partition(".")
-    return ((int(hh) * 60 + int(mm)) * 60 + int(ss)) * fps + int(ff) + (float(f"0.{sub}") if sub else 0.0)
-
-
 def to_livelink_order(arkit52: np.ndarray) -> np.ndarray:
     """``(T, 52)`` in :data:`ARKIT_NAMES_52` order -> ``(T, 52)`` in Live Link Face order."""
     index = [ARKIT_NAMES_52.index(n) for n in LIVELINK_ORDER]

@@ -26,6 +26,7 @@ from torch import nn
 
 from b2f.arkit.converter import CHECKPOINT_KIND, N_FLAME, ConverterConfig, build_converter
 from b2f.arkit.names import ARKIT_INDEX, N_ARKIT
+from b2f.dataset import split_clips
 
 log = logging.getLogger(__name__)
 
@@ -130,15 +131,12 @@ def make_pairs(arkit_clips: Sequence[np.ndarray], matrix: np.ndarray | None = No
     return PairSet(flame=flame, arkit=arkit)
 
 
-def split_clips(files: Sequence[Path], val_fraction: float = 0.1, seed: int = 0) -> tuple[list[Path], list[Path]]:
-    """Split clip files (not frames) into train and validation, at least one clip each if possible."""
+def split_files(files: Sequence[Path], val_fraction: float = 0.1, seed: int = 0) -> tuple[list[Path], list[Path]]:
+    """Split clip files (not frames) into train and validation, at least one clip each if possible
+    (:func:`b2f.dataset.split_clips` with ``at_least_one``)."""
     files = list(files)
-    rng = np.random.default_rng(seed)
-    order = rng.permutation(len(files))
-    n_val = max(1, round(len(files) * val_fraction)) if len(files) > 1 else 0
-    val = [files[i] for i in sorted(order[:n_val])]
-    train = [files[i] for i in sorted(order[n_val:])]
-    return train, val
+    train_idx, val_idx = split_clips(len(files), val_fraction, seed, at_least_one=True)
+    return [files[i] for i in train_idx], [files[i] for i in val_idx]
 
 
 # --------------------------------------------------------------------------------------------
@@ -266,7 +264,7 @@ def run(
     settings = settings or TrainSettings()
     files = find_arkit_files(data, arkit_dir)
     matrix = load_arkit_to_flame(matrix_path)
-    train_files, val_files = split_clips(files, val_fraction, settings.seed)
+    train_files, val_files = split_files(files, val_fraction, settings.seed)
     train = make_pairs([load_arkit_clip(p) for p in train_files], matrix, expr_dims)
     val = make_pairs([load_arkit_clip(p) for p in val_files], matrix, expr_dims) if val_files else None
     log.info("train-arkit: %d clips (%d frames) train, %d clips validation", len(train_files), len(train), len(val_files))

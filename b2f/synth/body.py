@@ -18,8 +18,8 @@ import numpy as np
 from scipy.spatial.transform import Rotation
 
 from b2f.skeleton import BODY_JOINT_NAMES, DEFAULT_FOOT_HEIGHT, Skeleton, default_skeleton
+from contracts.face import FPS
 
-FPS = 30.0
 BLEND_S = 0.4
 J = {name: i for i, name in enumerate(BODY_JOINT_NAMES)}
 N_J = len(BODY_JOINT_NAMES)  # 22

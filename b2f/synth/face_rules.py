@@ -19,8 +19,7 @@ import numpy as np
 
 from b2f.arkit.names import ARKIT_INDEX, N_ARKIT
 from b2f.synth.body import IMPULSE_CAUSES
-
-FPS = 30.0
+from contracts.face import FPS
 
 
 @dataclass(frozen=True)

@@ -18,10 +18,11 @@ from tqdm import tqdm
 
 from b2f import __version__
 from b2f.arkit.flame_map import arkit_to_flame, load_arkit_to_flame
-from b2f.files import atomic_open
 from b2f.motionx import FPS, MotionXClip, save_clip
 from b2f.synth.body import CAUSES, IMPULSE_CAUSES, synth_body
 from b2f.synth.face_rules import Persona, author_face, draw_persona
+from contracts.face import EXPR_DIM
+from contracts.files import atomic_open
 
 logger = logging.getLogger(__name__)
 
@@ -118,7 +119,7 @@ def synth_clip(
         pose_body=body.pose_body,
         pose_hand=np.zeros((n, 90), np.float32),
         pose_jaw=flame[:, 100:103].astype(np.float32),
-        face_expr=flame[:, :50].astype(np.float32),
+        face_expr=flame[:, :EXPR_DIM].astype(np.float32),
         face_shape=np.zeros((n, 100), np.float32),
         trans=body.trans,
         betas=np.zeros((n, 10), np.float32),

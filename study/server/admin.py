@@ -64,7 +64,7 @@ def summary_json():  # noqa: ANN201
 
 @bp.get("/responses.csv")
 def export_csv():  # noqa: ANN201
-    from study.export import write_rows
+    from study.server.export import write_rows
 
     buf = io.StringIO()
     write_rows(get_session(), buf, study=context.package().study_id)

@@ -76,10 +76,6 @@ def init_app(app: Flask) -> None:
     app.teardown_appcontext(close_session)
 
 
-def get_engine(app: Flask | None = None) -> Engine:
-    return (app or current_app).extensions[EXTENSION + ".engine"]
-
-
 def get_session() -> Session:
     """The request's session (created on first use, closed at teardown)."""
     if "db_session" not in g:

@@ -1,10 +1,10 @@
-"""The study package as the server sees it: ``study.manifest`` plus the serving rules.
+"""The study package as the server sees it: ``study.package.manifest`` plus the serving rules.
 
-The manifest itself is read and validated by :func:`study.manifest.load_manifest` (the one reader
+The manifest itself is read and validated by :func:`study.package.manifest.load_manifest` (the one reader
 of format 1, shared with the builder and ``b2f study check``); this module adds what serving
 needs: stimuli by id, a practice video (a main stimulus when the package has none), file names
 restricted to ``videos/`` and ``posters/``, and every listed file present. Only the standard
-library and ``study.manifest`` are imported, so the web side never pulls in torch or pyrender.
+library and ``study.package.manifest`` are imported, so the web side never pulls in torch or pyrender.
 """
 
 from __future__ import annotations
@@ -14,7 +14,7 @@ from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
 
-from study.manifest import (
+from study.package.manifest import (
     KINDS,
     Experiment,
     Practice,

@@ -68,7 +68,7 @@ def render_job(job: RenderJob) -> dict[str, Any]:
     info = render_pair(_side_spec(job.left), _side_spec(job.right), job.video_tmp, config,
                        poster=job.poster_tmp)
     if job.instruction:
-        from study.instruction import burn_in_instruction
+        from study.build.instruction import burn_in_instruction
 
         burn_in_instruction(job.video_tmp, job.poster_tmp, job.instruction, config)
     return {"key": job.key, "frames": int(info.frames), "width": int(info.width),

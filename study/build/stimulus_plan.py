@@ -15,7 +15,8 @@ from __future__ import annotations
 
 from dataclasses import dataclass
 
-from study.config import ClipPlan, StudyConfig, experiment_clips
+from study.build.clip_plan import ClipPlan, experiment_clips
+from study.build.config import StudyConfig
 
 
 @dataclass(frozen=True)

@@ -30,7 +30,7 @@ def main(argv: Sequence[str] | None = None) -> int:
     from render.gl import configure
 
     configure()
-    from study.builder import build_study
+    from study.build.builder import build_study
 
     result = build_study(args.study, args.out, workers=args.workers, progress=not args.quiet,
                          verify=not args.no_verify, prune=not args.keep_stale)

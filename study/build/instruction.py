@@ -65,7 +65,7 @@ def burn_in_instruction(video: Path, poster: Path | None, text: str, config: Any
     ffmpeg binary); the re-encode uses ``render.video.VideoWriter`` like every other stimulus.
     """
     from render.video import VideoWriter
-    from study.media import decode_video
+    from study.build.media import decode_video
 
     video = Path(video)
     frames = decode_video(video)  # (T, H, W, 3)

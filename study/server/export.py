@@ -17,14 +17,11 @@ from typing import IO
 from sqlalchemy import select
 from sqlalchemy.orm import Session
 
-from b2f.files import atomic_open
+from contracts.files import atomic_open
+from contracts.responses import COLUMNS
 from study.server.db import make_engine, worker_hash_salt
 from study.server.lifecycle import Status
 from study.server.models import Answer, Participant, Worker
-
-COLUMNS = ("study", "experiment", "participant", "platform", "worker_hash", "trial", "kind",
-           "stimulus", "clip", "method_side", "baseline", "question", "response", "rt_ms", "plays",
-           "completed", "answered_at")
 
 
 def worker_hash(salt: str, platform: str, worker_id: str) -> str:

@@ -2,7 +2,7 @@
 
 Atomic writes go to a temporary file beside the target, then ``os.replace`` it. An interrupted write never leaves a half-written file under the target's name, and the file gets
 the usual umask permissions (``tempfile.mkstemp`` would make it readable by its owner only).
-Standard library only, so ``study.manifest`` and the web side can use it.
+Standard library only, so the study package, the web side and the analysis can use it.
 """
 
 from __future__ import annotations

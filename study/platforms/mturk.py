@@ -1,8 +1,11 @@
 """``b2f study mturk create|status|approve|bonus|expire``: MTurk HITs with boto3.
 
 The sandbox is the default; the live marketplace needs ``--live``. HITs are ExternalQuestions that
-frame the study server; qualification requirements come from the package's
-``study.platforms.mturk.qualifications`` (``approval_rate``, ``number_approved``, ``locale``).
+frame the study server. ``create`` takes every HIT setting from the package's
+``study.platforms.mturk`` (the study file's ``[platforms.mturk]``: ``title``, ``description``,
+``keywords``, ``assignments``, ``duration_minutes``, ``lifetime_hours``, ``auto_approval_hours``,
+``reward`` and ``qualifications`` with ``approval_rate``, ``number_approved``, ``locale``); a
+command-line flag overrides the file, and a key set in neither gets the default below.
 Every money-moving call carries a deterministic ``UniqueRequestToken``, so a retried command never
 creates a second HIT or pays a bonus twice. Approval reconciles the submitted assignments with the
 study database first: bonuses are sent before approval, and assignments the database does not
@@ -26,6 +29,7 @@ from xml.sax.saxutils import escape
 from sqlalchemy import select
 from sqlalchemy.orm import Session
 
+from study.platforms.settings import MturkSettings
 from study.server.lifecycle import Status
 from study.server.models import Participant
 from study.server.package import Package, load_package
@@ -87,31 +91,67 @@ def _money(value: str | float) -> str:
     return f"{amount:.2f}"
 
 
+#: what a HIT gets when neither a flag nor ``[platforms.mturk]`` sets it
+DEFAULT_ASSIGNMENTS = 10
+DEFAULT_LIFETIME_HOURS = 72
+DEFAULT_DURATION_MINUTES = 60
+DEFAULT_AUTO_APPROVAL_HOURS = 72
+DEFAULT_KEYWORDS = "video, animation, survey, rating"
+DEFAULT_DESCRIPTION = "Watch short animations of two characters and say which looks more natural."
+
+
 @dataclass(frozen=True)
 class HitSpec:
+    """What the command line asks for; ``None`` = the package's ``[platforms.mturk]`` value, else
+    the default."""
+
     url: str
-    max_assignments: int = 10
-    lifetime_s: int = 3 * 24 * 3600
-    duration_s: int = 3600
-    auto_approve_s: int = 3 * 24 * 3600
-    reward: str | None = None  # default: the package's platforms.mturk.reward
+    max_assignments: int | None = None
+    lifetime_s: int | None = None
+    duration_s: int | None = None
+    auto_approve_s: int | None = None
+    reward: str | None = None
     batch: str = "1"  # part of the UniqueRequestToken: a new batch creates a new HIT
 
 
-def create_hit(client, package: Package, spec: HitSpec) -> dict[str, Any]:  # noqa: ANN001
-    """Create the HIT; returns MTurk's ``HIT`` record."""
-    settings = package.platforms.get("mturk", {})
-    reward = _money(spec.reward or settings.get("reward", ""))
+def mturk_settings(package: Package) -> MturkSettings | None:
+    """The package's typed ``study.platforms.mturk`` (``None`` if the study has no MTurk table)."""
+    raw = package.platforms.get("mturk")
+    return None if raw is None else MturkSettings.from_manifest(raw)
+
+
+def _seconds(flag_s: int | None, configured: int | None, unit_s: int, default: int) -> int:
+    """The flag's seconds, else the study file's value (in ``unit_s``), else ``default`` units."""
+    if flag_s is not None:
+        return int(flag_s)
+    return int((configured if configured is not None else default) * unit_s)
+
+
+def hit_request(package: Package, spec: HitSpec) -> dict[str, Any]:
+    """The ``create_hit`` arguments: each setting from the flag, else the study file, else the default."""
+    s = mturk_settings(package) or MturkSettings(reward="")
     token = hashlib.sha256(f"{package.study_id}:{spec.url}:{spec.batch}".encode()).hexdigest()[:64]
-    resp = client.create_hit(
-        MaxAssignments=int(spec.max_assignments), LifetimeInSeconds=int(spec.lifetime_s),
-        AssignmentDurationInSeconds=int(spec.duration_s), AutoApprovalDelayInSeconds=int(spec.auto_approve_s),
-        Reward=reward, Title=package.title, Keywords="video, animation, survey, rating",
-        Description="Watch short animations of two characters and say which looks more natural.",
-        Question=external_question_xml(spec.url),
-        QualificationRequirements=qualification_requirements(settings.get("qualifications", {})),
-        UniqueRequestToken=token, RequesterAnnotation=package.study_id[:255])
-    return resp["HIT"]
+    assignments = spec.max_assignments if spec.max_assignments is not None else s.assignments
+    return {
+        "MaxAssignments": int(assignments if assignments is not None else DEFAULT_ASSIGNMENTS),
+        "LifetimeInSeconds": _seconds(spec.lifetime_s, s.lifetime_hours, 3600, DEFAULT_LIFETIME_HOURS),
+        "AssignmentDurationInSeconds": _seconds(spec.duration_s, s.duration_minutes, 60, DEFAULT_DURATION_MINUTES),
+        "AutoApprovalDelayInSeconds": _seconds(spec.auto_approve_s, s.auto_approval_hours, 3600,
+                                               DEFAULT_AUTO_APPROVAL_HOURS),
+        "Reward": _money(spec.reward or s.reward),
+        "Title": s.title or package.title,
+        "Keywords": s.keywords or DEFAULT_KEYWORDS,
+        "Description": s.description or DEFAULT_DESCRIPTION,
+        "Question": external_question_xml(spec.url),
+        "QualificationRequirements": qualification_requirements(s.qualifications.to_manifest()),
+        "UniqueRequestToken": token,
+        "RequesterAnnotation": package.study_id[:255],
+    }
+
+
+def create_hit(client, package: Package, spec: HitSpec) -> dict[str, Any]:  # noqa: ANN001
+    """Create the HIT (:func:`hit_request`); returns MTurk's ``HIT`` record."""
+    return client.create_hit(**hit_request(package, spec))["HIT"]
 
 
 def submitted_assignments(client, hit_id: str) -> list[dict[str, Any]]:  # noqa: ANN001
@@ -208,8 +248,8 @@ def expire(client, hit_id: str) -> None:  # noqa: ANN001
 
 
 def _db_session(args: argparse.Namespace) -> Session:
-    from study.export import default_db_url
     from study.server.db import make_engine
+    from study.server.export import default_db_url
 
     url = args.db or default_db_url(args.package)
     return Session(make_engine(url))
@@ -222,9 +262,12 @@ def main(argv: Sequence[str] | None = None) -> int:
     c = sub.add_parser("create", help="create the HIT (ExternalQuestion)")
     c.add_argument("package")
     c.add_argument("--url", required=True, help="public https:// URL of the study server's entry page")
-    c.add_argument("--max-assignments", type=int, default=10)
-    c.add_argument("--lifetime-hours", type=float, default=72)
-    c.add_argument("--duration-minutes", type=float, default=60)
+    c.add_argument("--max-assignments", type=int,
+                   help=f"default: [platforms.mturk] assignments, else {DEFAULT_ASSIGNMENTS}")
+    c.add_argument("--lifetime-hours", type=float,
+                   help=f"default: [platforms.mturk] lifetime_hours, else {DEFAULT_LIFETIME_HOURS}")
+    c.add_argument("--duration-minutes", type=float,
+                   help=f"default: [platforms.mturk] duration_minutes, else {DEFAULT_DURATION_MINUTES}")
     c.add_argument("--reward", help="dollars (default: the package's platforms.mturk.reward)")
     c.add_argument("--batch", default="1", help="a new value creates a new HIT for the same URL")
     for name in ("status", "approve"):
@@ -249,8 +292,10 @@ def main(argv: Sequence[str] | None = None) -> int:
     if args.action == "create":
         package = load_package(Path(args.package))
         hit = create_hit(client, package, HitSpec(
-            url=args.url, max_assignments=args.max_assignments, lifetime_s=int(args.lifetime_hours * 3600),
-            duration_s=int(args.duration_minutes * 60), reward=args.reward, batch=args.batch))
+            url=args.url, max_assignments=args.max_assignments,
+            lifetime_s=None if args.lifetime_hours is None else int(args.lifetime_hours * 3600),
+            duration_s=None if args.duration_minutes is None else int(args.duration_minutes * 60),
+            reward=args.reward, batch=args.batch))
         print(f"created HIT {hit['HITId']} on the {where}: "
               f"{(LIVE_WORKER_URL if args.live else SANDBOX_WORKER_URL)}{hit['HITGroupId']}")
     elif args.action in ("status", "approve"):

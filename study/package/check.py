@@ -15,8 +15,8 @@ from collections.abc import Sequence
 from dataclasses import dataclass, field
 from pathlib import Path
 
-from study.manifest import Manifest, derangement_problem, load_manifest
-from study.media import VideoProbe, probe_video
+from study.build.media import VideoProbe, probe_video
+from study.package.manifest import Manifest, derangement_problem, load_manifest
 
 __all__ = ["CheckReport", "VideoProbe", "check_package", "format_table", "main", "probe_video"]
 
@@ -40,7 +40,7 @@ class CheckReport:
 
 def _check_file(report: CheckReport, root: Path, rel: str, size: int | None, sha: str | None,
                 what: str) -> bool:
-    from study.hashing import sha256_file
+    from study.build.hashing import sha256_file
 
     path = root / rel
     if not path.is_file():

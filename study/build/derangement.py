@@ -12,7 +12,7 @@ from __future__ import annotations
 import random
 from collections.abc import Mapping, Sequence
 
-from study.manifest import derangement_problem
+from study.package.manifest import derangement_problem
 
 #: rejection sampling succeeds with probability ~1/e per draw; this bound is never reached
 _MAX_DRAWS = 10_000

@@ -3,7 +3,7 @@ page uses (docs/participant_api.md). Used by the demo, the load benchmark and th
 
 Example
 -------
->>> from study.simulate_client import SimulatedParticipant, always
+>>> from study.server.simulate_client import SimulatedParticipant, always
 >>> p = SimulatedParticipant("http://127.0.0.1:5000/?local=sim-1", policy=always("slightly_a"))
 >>> result = p.run()          # doctest: +SKIP
 >>> result.completion_code    # doctest: +SKIP

@@ -17,8 +17,8 @@ from typing import Any
 
 import numpy as np
 
-from b2f.files import sha256_file
-from study.manifest import write_json_atomic
+from contracts.files import sha256_file
+from study.package.manifest import write_json_atomic
 
 
 def sha256_array(array: np.ndarray) -> str:

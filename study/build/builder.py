@@ -2,7 +2,7 @@
 
 ``build_study`` runs in stages, and validates every input before it renders anything:
 
-1. parse the study file (``study.config``), list the clip pool, assign clips to roles;
+1. parse the study file (``study.build.config``), list the clip pool, assign clips to roles;
 2. load every clip and trim it, check the render settings, load the B2F checkpoint and the ARKit
    converter, resolve every style reference to an embedding, draw or check the derangements;
 3. generate the B2F face of every clip under every style it is needed with, convert to ARKit
@@ -34,19 +34,15 @@ from typing import Any
 
 import numpy as np
 
-from b2f.files import atomic_open
-from study.config import (
-    ClipPlan,
-    StudyConfig,
-    StyleRef,
-    experiment_clips,
-    list_clip_dir,
-    load_study_config,
-    plan_clips,
-)
-from study.derangement import check_derangement, random_derangement
-from study.hashing import BuildCache, file_matches, input_key, sha256_array, sha256_file
-from study.manifest import (
+from contracts.face import FPS, expression_of, jaw_of
+from contracts.files import atomic_open
+from study.build.clip_plan import ClipPlan, experiment_clips, list_clip_dir, plan_clips
+from study.build.config import StudyConfig, StyleRef, load_study_config
+from study.build.derangement import check_derangement, random_derangement
+from study.build.hashing import BuildCache, file_matches, input_key, sha256_array, sha256_file
+from study.build.render_worker import RenderJob, SideArrays, init_worker, render_job
+from study.build.stimulus_plan import SidePlan, StimulusJob, plan_stimuli
+from study.package.manifest import (
     Experiment,
     Manifest,
     Practice,
@@ -54,12 +50,9 @@ from study.manifest import (
     StudyInfo,
     write_manifest,
 )
-from study.render_worker import RenderJob, SideArrays, init_worker, render_job
-from study.stimulus_plan import SidePlan, StimulusJob, plan_stimuli
 
 logger = logging.getLogger(__name__)
 
-FPS = 30
 #: bump when the meaning of a cached product changes (invalidates every cache entry)
 BUILD_VERSION = 1
 
@@ -341,12 +334,10 @@ class _Faces:
             except (OSError, ValueError, KeyError):
                 arkit = None
         if arkit is None:
-            from b2f.features import body_features
-
-            body = body_features(clip.clip)  # (T, 144)
+            body = inp.generator.body_input(clip.clip)  # (T, 144), or (T, 66) for a smpl_pose model
             face = np.asarray(inp.generator.generate(body, inp.styles[style]), dtype=np.float32)  # (T, 53)
             arkit = np.asarray(inp.converter.convert(face), dtype=np.float32)  # (T, 51)
-            _save_npz_atomic(path, expression=face[:, :50], jaw=face[:, 50:], arkit=arkit,
+            _save_npz_atomic(path, expression=expression_of(face), jaw=jaw_of(face), arkit=arkit,
                              fps=np.int64(FPS), clip=np.str_(clip_id), style_sha256=np.str_(style_sha),
                              checkpoint_sha256=np.str_(inp.checkpoint_sha),
                              converter_sha256=np.str_(inp.converter_sha))
@@ -526,7 +517,7 @@ def _manifest(inputs: _Inputs, jobs: list[StimulusJob], practice: StimulusJob,
         seeds["synthetic_world"] = config.clips.synthetic_seed
     study = StudyInfo(id=config.id, title=config.title, questions=list(config.questions),
                       scale=list(config.scale), presentation=config.presentation,
-                      platforms={k: dict(v) for k, v in config.platforms.items()},
+                      platforms=config.platforms.to_manifest(),
                       description=config.description, exclude_studies=list(config.exclude_studies))
     return Manifest(study=study, experiments=experiments, stimuli=stimuli, practice=practice_rec,
                     seeds=seeds, versions=tool_versions(inputs.render_config.get("ffmpeg")),
@@ -622,7 +613,7 @@ def build_study(study_toml_path: str | Path, out_dir: str | Path, workers: int =
     by_index = {i: products[keys[i]] for i in range(len(jobs))}
     manifest = _manifest(inputs, jobs, practice, by_index, products[keys[-1]])
 
-    from study.contact_sheet import write_contact_sheet
+    from study.build.contact_sheet import write_contact_sheet
 
     sheet = write_contact_sheet(manifest, out_dir, out_dir / "contact_sheet.png")
     manifest_path = write_manifest(manifest, out_dir)

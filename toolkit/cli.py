@@ -1,8 +1,10 @@
 """The ``b2f`` command: one entry point, one subcommand per job.
 
-Each subcommand lives in its own module as ``main(argv=None) -> int`` and is imported only when it
-is run, so ``b2f analyze`` never pays for torch and ``b2f study serve`` never loads pyrender.
-Errors a user can fix (a bad file, a wrong value) are printed as one line and give exit code 2.
+Each subcommand lives in its own package's module as ``main(argv=None) -> int`` and is imported
+only when it is run, so ``b2f analyze`` never pays for torch and ``b2f study serve`` never loads
+pyrender. A command group (``b2f study ...``) is a module with a ``SUBCOMMANDS`` table of the same
+shape as :data:`COMMANDS`; its subcommands are dispatched here too. Errors a user can fix (a bad
+file, a wrong value) are printed as one line and give exit code 2.
 """
 
 from __future__ import annotations
@@ -25,7 +27,7 @@ COMMANDS: dict[str, tuple[str, str]] = {
     "render": ("render.cli", "render a side-by-side stimulus video from files"),
     "study": ("study.cli", "build, check, serve and export perceptual studies"),
     "analyze": ("analysis.cli", "analyze study responses: exclusions, statistics, figures, report"),
-    "demo": ("b2f.demo", "run the whole pipeline on the embedded default"),
+    "demo": ("toolkit.demo", "run the whole pipeline on the embedded default"),
 }
 
 #: exceptions that mean "bad input": reported in one line, no traceback
@@ -78,7 +80,12 @@ def main(argv: Sequence[str] | None = None) -> int:
         return 2
     if not logging.getLogger().handlers:
         logging.basicConfig(level=logging.INFO, format="%(levelname)s %(name)s: %(message)s")
-    return run_subcommand(COMMANDS[name][0], rest, f"b2f {name}")
+    module_name = COMMANDS[name][0]
+    group = getattr(importlib.import_module(module_name), "SUBCOMMANDS", None)
+    if group is not None and rest and rest[0] in group:
+        # b2f study build ...: the group's subcommand, with the same error handling
+        return run_subcommand(group[rest[0]][0], rest[1:], f"b2f {name} {rest[0]}")
+    return run_subcommand(module_name, rest, f"b2f {name}")
 
 
 if __name__ == "__main__":

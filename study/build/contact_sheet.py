@@ -8,8 +8,8 @@ from __future__ import annotations
 
 from pathlib import Path
 
-from b2f.files import atomic_open
-from study.manifest import Manifest
+from contracts.files import atomic_open
+from study.package.manifest import Manifest
 
 TILE_WIDTH = 360
 COLUMNS = 4

@@ -12,6 +12,7 @@ import argparse
 from collections.abc import Sequence
 from pathlib import Path
 
+from study.platforms.settings import PlatformSettings, ProlificSettings
 from study.server.package import load_package
 
 PLACEHOLDERS = "PROLIFIC_PID={{%PROLIFIC_PID%}}&STUDY_ID={{%STUDY_ID%}}&SESSION_ID={{%SESSION_ID%}}"
@@ -27,11 +28,12 @@ def study_url(base_url: str) -> str:
 def codes(package_dir: str | Path) -> dict[str, str]:
     """``{"completion_code": ..., "failed_check_code": ...}`` from the package."""
     package = load_package(package_dir)
-    prolific = package.platforms.get("prolific", {})
-    missing = [k for k in ("completion_code", "failed_check_code") if not prolific.get(k)]
+    prolific = PlatformSettings.from_manifest(package.platforms).prolific or ProlificSettings()
+    found = {"completion_code": prolific.completion_code, "failed_check_code": prolific.failed_check_code}
+    missing = [k for k, v in found.items() if not v]
     if missing:
         raise ValueError(f"{package.root / 'manifest.json'}: study.platforms.prolific lacks {', '.join(missing)}")
-    return {k: str(prolific[k]) for k in ("completion_code", "failed_check_code")}
+    return {k: str(v) for k, v in found.items()}
 
 
 def main(argv: Sequence[str] | None = None) -> int:

@@ -18,22 +18,12 @@ from dataclasses import asdict, dataclass, field
 from pathlib import Path, PurePosixPath
 from typing import Any
 
-from b2f.files import atomic_open
+from contracts.files import atomic_open
+from contracts.responses import KINDS, SCALE_VALUES, SIDES
 
 FORMAT_VERSION = 1
 MANIFEST_NAME = "manifest.json"
 
-#: response values of the five-point scale, in order (fixed: the response schema uses them)
-SCALE_VALUES: tuple[str, ...] = (
-    "strongly_a",
-    "slightly_a",
-    "no_difference",
-    "slightly_b",
-    "strongly_b",
-)
-#: stimulus kinds: main trial, step-motion catch, instructed-response catch
-KINDS: tuple[str, ...] = ("main", "catch", "instructed")
-SIDES: tuple[str, ...] = ("A", "B")
 
 
 @dataclass(frozen=True)

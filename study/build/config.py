@@ -1,0 +1,254 @@
+"""The study file (TOML): parsed into dataclasses with validation.
+
+``docs/study_toml.md`` is the reference of every table and key; ``examples/study.toml`` is a
+commented example. Every error is a ``ValueError`` naming the file, the table and the key; unknown
+keys, unknown presets and unknown conditions are errors, never silently ignored. Relative paths are
+resolved against the study file's folder.
+
+This module reads only the TOML file and lists clip folders; loading clips and checkpoints is the
+builder's job (``study.build.builder``), which does it for every input before anything is rendered.
+"""
+
+from __future__ import annotations
+
+import sys
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Any
+
+from contracts.responses import SCALE_VALUES
+from study.package.manifest import Presentation, Question, ScaleOption
+from study.platforms.settings import PlatformSettings
+
+if sys.version_info >= (3, 11):
+    import tomllib
+else:  # pragma: no cover - Python 3.10
+    import tomli as tomllib
+
+#: conditions a side of a stimulus can show
+CONDITIONS: tuple[str, ...] = ("aligned", "static", "misaligned", "step")
+#: experiment presets -> (method condition, baseline condition): the paper's two experiments
+PRESETS: dict[str, tuple[str, str]] = {
+    "static": ("aligned", "static"),
+    "misaligned": ("aligned", "misaligned"),
+}
+#: the paper's three questions (Perceptual Study section) — the defaults
+DEFAULT_QUESTIONS: tuple[Question, ...] = (
+    Question("naturalness", "Which character's animation looks more natural & realistic?"),
+    Question("engagement", "Which character's animation is more engaging & immersive?"),
+    Question("expressiveness", "Which character's emotions & intentions are expressed more clearly?"),
+)
+#: the paper's five-point scale ("Strongly A" ... "No difference" ... "Strongly B")
+DEFAULT_SCALE_LABELS: tuple[str, ...] = (
+    "Strongly A", "Slightly A", "No difference", "Slightly B", "Strongly B",
+)
+#: the default scale: the fixed values with the paper's labels
+DEFAULT_SCALE: tuple[ScaleOption, ...] = tuple(
+    ScaleOption(v, lab) for v, lab in zip(SCALE_VALUES, DEFAULT_SCALE_LABELS, strict=True)
+)
+DEFAULT_INSTRUCTION = "Attention check: for this video, please answer \u201c{label}\u201d to every question."
+#: file suffixes of body clips found in a clip folder (Motion-X .npy, or .npz with named keys)
+CLIP_SUFFIXES: tuple[str, ...] = (".npy", ".npz")
+
+
+@dataclass(frozen=True)
+class StyleRef:
+    """The facial style reference.
+
+    ``kind`` is ``clip`` (a Motion-X clip's face, optionally frames ``[start, end)``, given by
+    ``path`` or by ``clip_id`` of a clip in the pool), ``embedding`` (a saved style embedding file)
+    or ``interpolate`` (``a`` and ``b`` mixed at ``ratio``: 0 = ``a``, 1 = ``b``).
+    """
+
+    kind: str
+    path: Path | None = None
+    clip_id: str | None = None
+    frames: tuple[int, int] | None = None
+    a: StyleRef | None = None
+    b: StyleRef | None = None
+    ratio: float | None = None
+
+    def describe(self) -> dict[str, Any]:
+        """A JSON-ready description (paths as strings) for provenance."""
+        if self.kind == "interpolate":
+            return {"interpolate": {"a": self.a.describe(), "b": self.b.describe(), "ratio": self.ratio}}
+        d: dict[str, Any] = {self.kind: str(self.path) if self.path else None}
+        if self.clip_id is not None:
+            d = {"clip_id": self.clip_id}
+        if self.frames is not None:
+            d["frames"] = list(self.frames)
+        return d
+
+
+@dataclass(frozen=True)
+class ClipRef:
+    """One body clip: its id (unique in the study) and file."""
+
+    id: str
+    path: Path
+
+
+@dataclass(frozen=True)
+class ClipsConfig:
+    """Where the body clips come from and how they are trimmed.
+
+    The *pool* is ``paths`` in the given order, or every clip file under ``directory`` sorted by
+    relative path (shuffled with the study seed if ``select = "random"``), or a synthetic world
+    (``synthetic_clips`` clips from seed ``synthetic_seed``) written into the package's cache.
+    The first ``main`` clips of the pool are the main clips; catch, instructed and practice clips
+    come after them unless given explicitly.
+    """
+
+    pool: tuple[ClipRef, ...] = ()
+    directory: Path | None = None
+    synthetic_clips: int | None = None
+    synthetic_seed: int = 0
+    synthetic_duration_s: float = 10.0
+    main: int = 8
+    select: str = "first"
+    duration_s: float | None = 6.0
+    offset_s: float = 0.0
+
+
+@dataclass(frozen=True)
+class ExperimentConfig:
+    """One experiment: ``method`` vs ``baseline`` (conditions) on ``clips`` (ids; None = all main).
+
+    ``derangement`` (explicit) or ``derangement_seed`` fix the misaligned pairing; ``style``
+    overrides the study's style reference for this experiment's faces.
+    """
+
+    name: str
+    preset: str | None
+    method: str
+    baseline: str
+    clips: tuple[str, ...] | None = None
+    derangement: dict[str, str] | None = None
+    derangement_seed: int | None = None
+    style: StyleRef | None = None
+
+    @property
+    def needs_derangement(self) -> bool:
+        return "misaligned" in (self.method, self.baseline)
+
+
+@dataclass(frozen=True)
+class CatchConfig:
+    """Step-motion catches: the method condition vs ``step`` (pose held ``hold_frames`` frames)."""
+
+    count: int = 2
+    paths: tuple[ClipRef, ...] = ()
+    hold_frames: int = 30
+
+
+@dataclass(frozen=True)
+class InstructedConfig:
+    """Instructed-response catches: a visible instruction burned into the video asks for ``answer``."""
+
+    enabled: bool = False
+    count: int = 1
+    paths: tuple[ClipRef, ...] = ()
+    answer: str = "strongly_a"
+    text: str | None = None
+    baseline: str = "static"
+
+
+@dataclass(frozen=True)
+class PracticeConfig:
+    """The practice trial (``aligned`` vs ``baseline`` on one clip, one side order; always built)."""
+
+    path: ClipRef | None = None
+    baseline: str = "static"
+
+
+@dataclass(frozen=True)
+class ModelConfig:
+    """B2F and converter checkpoints (``None`` = the embedded default) and the device."""
+
+    checkpoint: Path | None = None
+    converter: Path | None = None
+    device: str = "cpu"
+
+
+@dataclass(frozen=True)
+class StudyConfig:
+    """A whole parsed study file."""
+
+    id: str
+    title: str
+    source_path: Path
+    source_text: str
+    style: StyleRef
+    clips: ClipsConfig
+    experiments: tuple[ExperimentConfig, ...]
+    description: str = ""
+    seed: int = 0
+    model: ModelConfig = field(default_factory=ModelConfig)
+    catch: CatchConfig = field(default_factory=CatchConfig)
+    instructed: InstructedConfig = field(default_factory=InstructedConfig)
+    practice: PracticeConfig = field(default_factory=PracticeConfig)
+    questions: tuple[Question, ...] = DEFAULT_QUESTIONS
+    scale: tuple[ScaleOption, ...] = DEFAULT_SCALE
+    presentation: Presentation = field(default_factory=Presentation)
+    platforms: PlatformSettings = field(default_factory=PlatformSettings)
+    render: dict[str, Any] = field(default_factory=dict)
+    exclude_studies: tuple[str, ...] = ()
+
+    @property
+    def base_dir(self) -> Path:
+        return self.source_path.parent
+
+    def instruction_text(self) -> str:
+        """The instructed catch's visible text with the answer's label filled in."""
+        label = dict((s.value, s.label) for s in self.scale)[self.instructed.answer]
+        return (self.instructed.text or DEFAULT_INSTRUCTION).format(label=label)
+
+
+# --- the entry point ---------------------------------------------------------------------------
+def load_study_config(path: str | Path) -> StudyConfig:
+    """Parse and validate a study TOML file (one parser per table, ``study.build.parsers``).
+
+    Raises
+    ------
+    FileNotFoundError
+        if the file is missing.
+    ValueError
+        for invalid TOML, unknown tables or keys, unknown presets or conditions, or bad values —
+        the message names the file, the table and the key.
+    """
+    from study.build import parsers as p
+    from study.build.tables import Table
+
+    path = Path(path).resolve()
+    if not path.is_file():
+        raise FileNotFoundError(f"{path}: study file not found")
+    text = path.read_text(encoding="utf-8")
+    try:
+        data = tomllib.loads(text)
+    except tomllib.TOMLDecodeError as exc:
+        raise ValueError(f"{path}: invalid TOML ({exc})") from None
+    top = Table(data, "", path)
+    study = p.parse_study_table(top.sub("study", required=True))
+    model = p.parse_model(top.sub("model"))
+    style = p.parse_style(top.sub("style", required=True))
+    clips = p.parse_clips(top.sub("clips", required=True))
+    experiments = p.parse_experiments(top, path)
+    catch = p.parse_catch(top.sub("catch"))
+    instructed = p.parse_instructed(top.sub("instructed"))
+    practice = p.parse_practice(top.sub("practice"))
+    questions = p.parse_questions(top, path)
+    scale = p.parse_scale(top.sub("scale"))
+    presentation = p.parse_presentation(top.sub("presentation"), study["seed"], instructed)
+    if presentation.catch_trials > catch.count:
+        raise ValueError(f"{path}: [presentation] catch_trials: {presentation.catch_trials} per participant "
+                         f"but [catch] has only {catch.count} clips")
+    if presentation.instructed_trials > (instructed.count if instructed.enabled else 0):
+        raise ValueError(f"{path}: [presentation] instructed_trials: more than [instructed] provides")
+    platforms = p.parse_platforms(top.sub("platforms"))
+    render = p.parse_render(top.sub("render"))
+    top.done()
+    return StudyConfig(
+        **study, source_path=path, source_text=text, model=model, style=style, clips=clips,
+        experiments=experiments, catch=catch, instructed=instructed, practice=practice,
+        questions=questions, scale=scale, presentation=presentation, platforms=platforms, render=render,
+    )

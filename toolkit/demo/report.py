@@ -1,0 +1,86 @@
+"""The demo's own checks and report: what was planted vs what the server and the analysis found."""
+
+from __future__ import annotations
+
+from pathlib import Path
+from typing import Any
+
+from toolkit.demo.config import DemoResult
+
+
+def planted_checks(sim: dict[str, Any], responses: Path, report_dir: Path) -> list[dict[str, Any]]:
+    """Compare what the simulation planted with what the server and the analysis found.
+
+    Planted workers are matched to exported participants through the server's salted worker
+    hash (the same function the export uses), so nothing here trusts the analysis' own output.
+    """
+    import pandas as pd
+    from sqlalchemy.orm import Session
+
+    from study.server.db import make_engine, worker_hash_salt
+    from study.server.export import worker_hash
+
+    engine = make_engine(sim["db_url"])
+    try:
+        with Session(engine) as session:
+            salt = worker_hash_salt(session)
+    finally:
+        engine.dispose()
+    kind_of = {worker_hash(salt, "prolific", pid): kind for pid, kind in sim["planted"].items()}
+    data = pd.read_csv(responses, dtype=str)
+    parts = data.drop_duplicates("participant").set_index("participant")["worker_hash"]
+    rule = pd.read_csv(report_dir / "exclusions.csv", dtype=str).set_index("participant")["rule"]
+    groups: dict[str, list[str]] = {}
+    for participant, wh in parts.items():
+        groups.setdefault(kind_of.get(wh, "unknown"), []).append(str(rule.get(participant, "retained")))
+    expect = {"mild": "retained", "catch_failer": "catch", "quitter": "incomplete"}
+    checks = []
+    for kind, want in expect.items():
+        got = groups.get(kind, [])
+        n_planted = sum(1 for k in sim["planted"].values() if k == kind)
+        checks.append({"planted": kind, "n_planted": n_planted, "n_in_export": len(got),
+                       "outcome": ", ".join(f"{r} x{got.count(r)}" for r in sorted(set(got))) or "-",
+                       "expected": want, "ok": len(got) == n_planted and all(r == want for r in got)})
+    dup_rows = int(parts.value_counts().max()) if len(parts) else 0
+    checks.append({"planted": "second participation by demo000", "n_planted": 1, "n_in_export": dup_rows - 1,
+                   "outcome": "refused by the server" if sim.get("duplicate_refused") else "ACCEPTED",
+                   "expected": "refused by the server", "ok": bool(sim.get("duplicate_refused")) and dup_rows == 1})
+    checks.append({"planted": "unknown participants", "n_planted": 0, "n_in_export": len(groups.get("unknown", [])),
+                   "outcome": "-", "expected": "none", "ok": "unknown" not in groups})
+    return checks
+
+
+def write_demo_report(res: DemoResult, checks: list[dict[str, Any]]) -> Path:
+    """``DIR/demo_report.md``: what was simulated, what was found, and the evaluation table."""
+    import pandas as pd
+
+    stats = pd.read_csv(res.report_dir / "stats.csv")
+    flow = pd.read_csv(res.report_dir / "flow.csv", dtype="string").fillna("")
+    lines = ["# b2f demo report", "",
+             "Everything below was produced by `b2f demo` on the embedded default (synthetic world, "
+             "procedural avatar, a tiny B2F and a converter trained here).", "",
+             "## Simulated participants: planted vs found", "",
+             "| planted | n planted | n in export | outcome | expected | ok |", "|---|---:|---:|---|---|---|"]
+    lines += [f"| {c['planted']} | {c['n_planted']} | {c['n_in_export']} | {c['outcome']} | {c['expected']} | "
+              f"{'yes' if c['ok'] else '**NO**'} |" for c in checks]
+    lines += ["", "Simulated preference: on main trials, 22 % strongly and 28 % slightly for the aligned "
+              "face, 30 % no difference, 13 % slightly and 7 % strongly for the baseline "
+              "(expected net preference +30 points).", "",
+              "## Participant flow (analysis)", "", "| " + " | ".join(flow.columns) + " |",
+              "|" + "---|" * len(flow.columns)]
+    lines += ["| " + " | ".join(str(v).removesuffix(".0") for v in row) + " |" for row in flow.itertuples(index=False)]
+    lines += ["", "## Net preference for the aligned face (retained participants)", "",
+              "| experiment | question | answers | participants | net (95 % CI) | Wilcoxon p (Holm) |", "|---|---|---:|---:|---|---|"]
+    for r in stats.itertuples(index=False):
+        lines.append(f"| {r.experiment} | {r.question} | {r.n_answers} | {r.n_participants} | "
+                     f"{r.net:+.1f} ({r.net_ci_low:+.1f}, {r.net_ci_high:+.1f}) | {r.wilcoxon_p_holm:.3g} |")
+    ev = pd.read_csv(res.evaluation)
+    lines += ["", "## The model on held-out clips (`b2f evaluate`)", "",
+              "| " + " | ".join(ev.columns) + " |", "|" + "---|" * len(ev.columns)]
+    lines += ["| " + " | ".join(f"{v:.4f}" if isinstance(v, float) else str(v) for v in row) + " |"
+              for row in ev.itertuples(index=False)]
+    lines += ["", f"Full analysis report: [{res.report_dir / 'report.html'}]({res.report_dir / 'report.html'})",
+              f"Contact sheet: {res.package / 'contact_sheet.png'}", ""]
+    out = res.out / "demo_report.md"
+    out.write_text("\n".join(lines))
+    return out

@@ -1,0 +1,157 @@
+"""Steps 1-4 and 6 of the demo: data, models, evaluation, the study package, the analysis."""
+
+from __future__ import annotations
+
+import json
+import logging
+import shutil
+from pathlib import Path
+
+from contracts.files import sha256_file
+from toolkit.demo.cache import StepCache
+from toolkit.demo.config import DemoConfig
+
+log = logging.getLogger(__name__)
+
+
+def make_worlds(cfg: DemoConfig, cache: StepCache) -> tuple[Path, Path]:
+    """Training world (``train_clips`` clips) and a separate study world (other seed)."""
+    from b2f.synth import generate_world
+
+    world, study_world = cfg.out / "world", cfg.out / "study_world"
+    n_study = 2 * cfg.study_clips + 6
+    for path, n, seed, secs, name in ((world, cfg.train_clips, cfg.seed, cfg.clip_seconds, "world"),
+                                      (study_world, n_study, cfg.seed + 1000, 8.0, "study_world")):
+        stamp = cache.stamp(name, n, seed, secs)
+        if cache.fresh(name, stamp, path / "world.json"):
+            log.info("%s: up to date (%s)", name, path)
+            continue
+        generate_world(path, n_clips=n, seed=seed, duration_s=secs, overwrite=True)
+        cache.done(name, stamp)
+    return world, study_world
+
+
+def train_models(cfg: DemoConfig, cache: StepCache, world: Path) -> tuple[Path, Path]:
+    """A ``tiny`` B2F and a FLAME->ARKit converter trained on the training world."""
+    from b2f.arkit.train import TrainSettings
+    from b2f.arkit.train import run as train_arkit
+    from b2f.train import TrainConfig, train
+
+    world_stamp = cache.state.get("world", "")
+    run_dir = cfg.out / "runs" / "b2f_tiny"
+    ckpt = run_dir / "final.pt"
+    stamp = cache.stamp("b2f", world_stamp, cfg.train_steps, cfg.train_batch, cfg.seed)
+    if not cache.fresh("b2f", stamp, ckpt):
+        if run_dir.exists():
+            shutil.rmtree(run_dir)
+        ckpt = Path(train(TrainConfig(data=world, out=run_dir, preset="tiny", steps=cfg.train_steps,
+                                      seed=cfg.seed, ckpt_every=max(cfg.train_steps, 1), holdout=0.1,
+                                      overrides={"batch_size": cfg.train_batch})))
+        cache.done("b2f", stamp)
+    converter = cfg.out / "runs" / "arkit.ckpt"
+    stamp = cache.stamp("arkit", world_stamp, cfg.arkit_steps, cfg.seed)
+    if not cache.fresh("arkit", stamp, converter):
+        train_arkit(converter, data=world, settings=TrainSettings(steps=cfg.arkit_steps, seed=cfg.seed))
+        cache.done("arkit", stamp)
+    return ckpt, converter
+
+
+def evaluate_model(cfg: DemoConfig, cache: StepCache, ckpt: Path, study_world: Path) -> Path:
+    """The aligned / deranged / static table on the study world's clips (never trained on)."""
+    from b2f.evaluate import evaluate, format_table, read_csv, write_csv
+
+    out = cfg.out / "evaluation.csv"
+    stamp = cache.stamp("evaluate", sha256_file(ckpt), cache.state.get("study_world", ""))
+    if not cache.fresh("evaluate", stamp, out):
+        write_csv(evaluate([ckpt], study_world, split="all", seed=cfg.seed), out)
+        cache.done("evaluate", stamp)
+    rows = read_csv(out)
+    print("\nB2F on held-out synthetic clips (expression l2 error and std-dev difference; lower is better):")
+    print(format_table(rows))
+    return out
+
+
+def _style_clip(study_world: Path, persona: str = "happy") -> Path:
+    """A study-world clip with the given persona (else the last clip) as the style reference."""
+    metas = sorted((study_world / "meta").rglob("*.json"))
+    for meta_path in reversed(metas):
+        meta = json.loads(meta_path.read_text())
+        if str(meta.get("persona", {}).get("name", meta.get("persona"))).startswith(persona):
+            rel = meta_path.relative_to(study_world / "meta").with_suffix(".npy")
+            return study_world / "motion_data" / "smplx_322" / rel
+    clips = sorted((study_world / "motion_data" / "smplx_322").rglob("*.npy"))
+    return clips[-1]
+
+
+def write_study_toml(cfg: DemoConfig, study_world: Path, ckpt: Path, converter: Path) -> Path:
+    """The demo's study file: both paper experiments, step catch trials, small videos."""
+    from render.config import RenderConfig
+
+    clips_dir = study_world / "motion_data" / "smplx_322"
+    style = _style_clip(study_world)
+    rc = RenderConfig.for_size(cfg.render_size, cfg.render_size)
+    render_table = "\n".join(f"{k} = {getattr(rc, k)}" for k in
+                              ("width", "height", "inset_size", "inset_margin", "inset_border",
+                               "label_size", "divider"))
+    text = f"""# Written by `b2f demo`: the paper's two experiments on the demo's held-out synthetic clips.
+[study]
+id = "b2f-demo"
+title = "Character animation study (demo)"
+seed = {cfg.seed}
+
+[model]
+checkpoint = "{ckpt.resolve()}"
+converter = "{converter.resolve()}"
+
+[clips]
+directory = "{clips_dir.resolve()}"
+main = {cfg.study_clips}
+duration_s = {cfg.stimulus_seconds}
+offset_s = 0.5
+
+[style]
+clip = "{style.resolve()}"
+
+[[experiments]]
+preset = "static"
+
+[[experiments]]
+preset = "misaligned"
+derangement_seed = 7
+
+[catch]
+clips = 2
+hold_frames = 30
+
+[presentation]
+main_trials = {cfg.study_clips}
+catch_trials = 2
+seed = 1234
+
+[platforms.prolific]
+completion_code = "DEMO0OK"
+failed_check_code = "DEMO0NO"
+
+[render]
+{render_table}
+"""
+    path = cfg.out / "study.toml"
+    path.write_text(text)
+    return path
+
+
+def build_package(cfg: DemoConfig, study_toml: Path) -> Path:
+    from study.build.builder import build_study
+
+    package = cfg.out / "study"
+    result = build_study(study_toml, package, workers=cfg.workers)
+    log.info("study package: %d videos rendered, %d reused", result.rendered, result.reused)
+    return package
+
+
+def analyze(cfg: DemoConfig, responses: Path) -> Path:
+    from analysis.report import write_report
+
+    out = cfg.out / "analysis"
+    write_report(responses, out, seed=cfg.seed)
+    return out
