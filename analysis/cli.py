@@ -77,12 +77,10 @@ def main(argv: Sequence[str] | None = None) -> int:
         print(table[["n_participants", "n_trials", "effect", "test", "alpha", "power", "mc_se",
                      "mean_net"]].to_string(index=False))
         return 0
-    from analysis.load import load_responses
     from analysis.report import write_report
 
     a = _report_parser().parse_args(args_in)
-    source = load_responses(a.responses, table=a.table, query=a.query)
-    result = write_report(source, a.out, rules=a.exclusions, n_boot=a.bootstrap, seed=a.seed,
+    result = write_report(a.responses, a.out, table=a.table, query=a.query, rules=a.exclusions, n_boot=a.bootstrap, seed=a.seed,
                           ci=a.ci, zero_method=a.zero_method, holm_family=a.holm_family,
                           model=not a.no_model, method_label=a.method_label)
     flow = result.exclusions.flow

@@ -8,7 +8,7 @@ from collections.abc import Callable
 import numpy as np
 import pandas as pd
 
-from analysis.remap import remap_responses
+from analysis.remap import ensure_remapped
 from contracts.responses import CATEGORIES
 
 GROUP = ["experiment", "question"]
@@ -16,10 +16,7 @@ GROUP = ["experiment", "question"]
 
 def main_answers(data: pd.DataFrame) -> pd.DataFrame:
     """The main-trial answers, re-mapped to the method's side (see :func:`remap_responses`)."""
-    main = data[data["kind"] == "main"]
-    if "score" not in main.columns:
-        main = remap_responses(main)
-    return main.reset_index(drop=True)
+    return ensure_remapped(data[data["kind"] == "main"]).reset_index(drop=True)
 
 
 def group_seed(seed: int, *keys: str) -> np.random.Generator:

@@ -13,7 +13,7 @@ from dataclasses import dataclass
 
 import pandas as pd
 
-from analysis.remap import remap_responses
+from analysis.remap import ensure_remapped
 
 log = logging.getLogger(__name__)
 
@@ -35,7 +35,7 @@ def _incomplete(data: pd.DataFrame, param: float | None) -> set[str]:
 
 def _catch_rows(data: pd.DataFrame) -> pd.DataFrame:
     rows = data[(data["kind"] == "catch") & (data["question"] == CATCH_QUESTION)]
-    return remap_responses(rows)
+    return ensure_remapped(rows)
 
 
 def _catch(data: pd.DataFrame, param: float | None) -> set[str]:

@@ -18,6 +18,7 @@ import numpy as np
 import pandas as pd
 from scipy import stats
 
+from analysis.remap import method_sign
 from analysis.schema import RESPONSES
 
 log = logging.getLogger(__name__)
@@ -51,7 +52,7 @@ def fit_ordinal(data: pd.DataFrame, *, subject: str = "participant", ci: float =
            "p": np.nan, "odds_ratio": np.nan, "thresholds": np.full(4, np.nan),
            "n_clusters": int(data[subject].nunique()), "converged": False, "note": ""}
     y = pd.Categorical(data["response"], categories=list(ORDER), ordered=True)
-    x = data["method_side"].map({"A": 1.0, "B": -1.0}).to_numpy()
+    x = method_sign(data["method_side"]).to_numpy(dtype=float)
     if nan["n_clusters"] < MIN_CLUSTERS:
         return {**nan, "note": f"fewer than {MIN_CLUSTERS} participants: the cluster-robust "
                                "SE is unreliable"}

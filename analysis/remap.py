@@ -13,6 +13,22 @@ A_SCORE: dict[str, int] = dict(zip(RESPONSES, (2, 1, 0, -1, -2), strict=True))
 #: score of each method-side category (strongly_method = +2 ... strongly_baseline = -2)
 SCORE: dict[str, int] = dict(zip(CATEGORIES, (2, 1, 0, -1, -2), strict=True))
 _CATEGORY_OF_SCORE = {v: k for k, v in SCORE.items()}
+#: +1 where the method was shown on side A, -1 on side B
+METHOD_SIGN: dict[str, int] = {"A": 1, "B": -1}
+
+
+def method_sign(method_side: pd.Series) -> pd.Series:
+    """+1 / -1 per row for ``method_side`` A / B; ``ValueError`` naming an unknown side."""
+    sign = method_side.map(METHOD_SIGN)
+    if sign.isna().any():
+        bad = method_side[sign.isna()].iloc[0]
+        raise ValueError(f"unknown method_side {bad!r}; validate the table first")
+    return sign
+
+
+def ensure_remapped(data: pd.DataFrame) -> pd.DataFrame:
+    """``data`` itself if it already carries the method-side columns, else :func:`remap_responses`."""
+    return data if "score" in data.columns else remap_responses(data)
 
 
 def remap_responses(data: pd.DataFrame) -> pd.DataFrame:
@@ -34,10 +50,7 @@ def remap_responses(data: pd.DataFrame) -> pd.DataFrame:
     if a_score.isna().any():
         bad = out.loc[a_score.isna(), "response"].iloc[0]
         raise ValueError(f"unknown response value {bad!r}; validate the table first")
-    sign = out["method_side"].map({"A": 1, "B": -1})
-    if sign.isna().any():
-        bad = out.loc[sign.isna(), "method_side"].iloc[0]
-        raise ValueError(f"unknown method_side {bad!r}; validate the table first")
+    sign = method_sign(out["method_side"])
     out["a_score"] = a_score.astype(int)
     out["score"] = (a_score * sign).astype(int)
     out["category"] = pd.Categorical(out["score"].map(_CATEGORY_OF_SCORE),

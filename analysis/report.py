@@ -12,10 +12,10 @@ import html
 import io
 import logging
 import os
-import tempfile
 from collections.abc import Sequence
 from dataclasses import dataclass, field, fields, replace
 from pathlib import Path
+from typing import Any
 
 import pandas as pd
 from matplotlib.figure import Figure
@@ -24,7 +24,9 @@ from analysis import plots
 from analysis.distributions import clip_table, preference_table
 from analysis.exclude import DEFAULT_RULES, Exclusions, apply_exclusions, describe_rule
 from analysis.load import Source, load_responses
+from analysis.remap import remap_responses
 from analysis.stats import participant_scores, preference_stats, side_bias
+from contracts.files import atomic_write_bytes
 
 log = logging.getLogger(__name__)
 
@@ -58,22 +60,24 @@ class AnalysisResult:
     figures: dict[str, Figure] = field(default_factory=dict)
 
 
-def analyze(source: Source | pd.DataFrame, settings: AnalysisSettings | None = None,
-            **overrides) -> AnalysisResult:
-    """Load, exclude, and compute every table of the report.
+def analyze(source: Source | pd.DataFrame, settings: AnalysisSettings | None = None, *,
+            table: str = "responses", query: Any | None = None, **overrides) -> AnalysisResult:
+    """Load (and validate) once, re-map A/B to the method's side once, exclude, and compute every
+    table of the report.
 
     Parameters
     ----------
     source : anything :func:`analysis.load.load_responses` reads (CSV path, DataFrame, DB URL).
     settings : :class:`AnalysisSettings`; keyword ``overrides`` replace its fields
         (``rules=..., n_boot=..., seed=...``).
+    table, query : the database table or query (see :func:`analysis.load.load_responses`).
     """
     unknown = sorted(set(overrides) - {f.name for f in fields(AnalysisSettings)})
     if unknown:
         raise ValueError(f"unknown analysis setting(s): {', '.join(unknown)}")
     cfg = replace(settings or AnalysisSettings(), **overrides)
     cfg.rules = tuple(cfg.rules)
-    responses = load_responses(source)
+    responses = remap_responses(load_responses(source, table=table, query=query))
     excl = apply_exclusions(responses, cfg.rules)
     kept = excl.retained
     if not (kept["kind"] == "main").any():
@@ -104,20 +108,8 @@ def make_figures(result: AnalysisResult) -> dict[str, Figure]:
 
 # ----------------------------------------------------------------------------- writing
 
-def _atomic_write(path: Path, data: bytes) -> None:
-    fd, tmp = tempfile.mkstemp(dir=path.parent, prefix=f".{path.name}.", suffix=".tmp")
-    try:
-        with os.fdopen(fd, "wb") as fh:
-            fh.write(data)
-        os.chmod(tmp, 0o644)  # mkstemp creates 0600; reports are meant to be shared
-        os.replace(tmp, path)
-    except BaseException:
-        Path(tmp).unlink(missing_ok=True)
-        raise
-
-
 def _write_csv(df: pd.DataFrame, path: Path) -> None:
-    _atomic_write(path, df.to_csv(index=False, lineterminator="\n").encode())
+    atomic_write_bytes(path, df.to_csv(index=False, lineterminator="\n").encode())
 
 
 def _figure_bytes(fig: Figure, fmt: str) -> bytes:
@@ -335,12 +327,14 @@ def render_html(result: AnalysisResult, pngs: dict[str, bytes]) -> str:
 
 
 def write_report(source: Source | pd.DataFrame, out_dir: str | os.PathLike,
-                 settings: AnalysisSettings | None = None, **overrides) -> AnalysisResult:
+                 settings: AnalysisSettings | None = None, *, table: str = "responses",
+                 query: Any | None = None, **overrides) -> AnalysisResult:
     """Run :func:`analyze` and write every output file into ``out_dir`` (created if needed).
 
     Parameters
     ----------
-    source : CSV path, DataFrame or database URL (see :func:`analysis.load.load_responses`).
+    source : CSV path, DataFrame or database URL (see :func:`analysis.load.load_responses`),
+        read and validated once.
     out_dir : output folder; existing report files in it are replaced (each atomically).
     settings, overrides : see :func:`analyze` (``rules``, ``n_boot``, ``seed``, ``zero_method``,
         ``holm_family``, ``ci``, ``model``, ``method_label``).
@@ -352,7 +346,7 @@ def write_report(source: Source | pd.DataFrame, out_dir: str | os.PathLike,
     out = Path(out_dir)
     if out.exists() and not out.is_dir():
         raise NotADirectoryError(f"{out}: exists and is not a folder")
-    result = analyze(source, settings, **overrides)
+    result = analyze(source, settings, table=table, query=query, **overrides)
     (out / "figures").mkdir(parents=True, exist_ok=True)
     _write_csv(result.preferences, out / "preferences.csv")
     _write_csv(result.stats, out / "stats.csv")
@@ -367,9 +361,9 @@ def write_report(source: Source | pd.DataFrame, out_dir: str | os.PathLike,
     pngs = {}
     for name, fig in result.figures.items():
         pngs[name] = _figure_bytes(fig, "png")
-        _atomic_write(out / "figures" / f"{name}.png", pngs[name])
-        _atomic_write(out / "figures" / f"{name}.svg", _figure_bytes(fig, "svg"))
-    _atomic_write(out / "report.md", render_markdown(result).encode())
-    _atomic_write(out / "report.html", render_html(result, pngs).encode())
+        atomic_write_bytes(out / "figures" / f"{name}.png", pngs[name])
+        atomic_write_bytes(out / "figures" / f"{name}.svg", _figure_bytes(fig, "svg"))
+    atomic_write_bytes(out / "report.md", render_markdown(result).encode())
+    atomic_write_bytes(out / "report.html", render_html(result, pngs).encode())
     log.info("wrote the report to %s", out)
     return result

@@ -14,21 +14,16 @@ projection, the output head's weight and bias), so the imported network works in
 and gives the authors' outputs up to that permutation. The ``pe`` buffers are checked against
 our recomputed tables and dropped.
 
-A whole-module pickle (``torch.save(model)``) is read without executing code: the pickle's
-classes are replaced by inert records (:class:`_Record`), only tensor-rebuild functions and
-plain containers are resolved, and the state dict is collected from the records' ``_parameters``
-/ ``_buffers`` / ``_modules``.
+A whole-module pickle (``torch.save(model)``) is read without executing code by the toolkit's one
+restricted unpickler (:func:`b2f.official_pickle.read_module_state_dict`).
 """
 
 from __future__ import annotations
 
 import argparse
-import codecs
-import collections
 import logging
 import pickle
 import re
-import types
 from pathlib import Path
 
 import torch
@@ -129,86 +124,6 @@ def official_to_model(sd: dict[str, torch.Tensor]) -> B2F:
     return model.eval()
 
 
-# ---------------------------------------------------------------- safe whole-module pickle reading
-class _Record:
-    """Inert stand-in for any class named in a pickle; keeps the state it was given."""
-
-    def __init__(self, *args, **kwargs) -> None:
-        self.__dict__["_args"] = args
-
-    def __setstate__(self, state) -> None:
-        if isinstance(state, tuple) and len(state) == 2:  # (dict, slots)
-            state = {**(state[0] or {}), **(state[1] or {})}
-        if isinstance(state, dict):
-            self.__dict__.update(state)
-
-    def __call__(self, *args, **kwargs):  # a record used as a function yields another record
-        return _Record(*args)
-
-
-def _record_class(module: str, name: str) -> type:
-    return type(name, (_Record,), {"__module__": f"_record.{module}"})
-
-
-_ALLOWED = {
-    ("collections", "OrderedDict"): collections.OrderedDict,
-    ("torch._utils", "_rebuild_tensor_v2"): torch._utils._rebuild_tensor_v2,
-    ("torch._utils", "_rebuild_parameter"): torch._utils._rebuild_parameter,
-    ("torch._utils", "_rebuild_parameter_with_state"): torch._utils._rebuild_parameter_with_state,
-    ("torch", "Size"): torch.Size,
-    ("torch", "float32"): torch.float32,
-    ("builtins", "set"): set,
-    ("builtins", "frozenset"): frozenset,
-    ("builtins", "dict"): dict,
-    ("collections", "defaultdict"): collections.defaultdict,
-    ("_codecs", "encode"): codecs.encode,
-    ("torch", "device"): torch.device,
-    ("copyreg", "_reconstructor"): None,  # replaced below (must not call arbitrary __new__)
-}
-
-
-def _reconstructor(cls, base, state):
-    if isinstance(cls, type) and issubclass(cls, _Record):
-        return cls.__new__(cls)
-    raise pickle.UnpicklingError(f"refusing to reconstruct {cls!r}")
-
-
-class _SafeUnpickler(pickle.Unpickler):
-    def find_class(self, module: str, name: str):
-        module = {"__builtin__": "builtins"}.get(module, module)  # protocol-2 pickles
-        if (module, name) == ("copyreg", "_reconstructor"):
-            return _reconstructor
-        if (module, name) in _ALLOWED:
-            return _ALLOWED[(module, name)]
-        return _record_class(module, name)
-
-
-_safe_pickle = types.SimpleNamespace(Unpickler=_SafeUnpickler, load=pickle.load,
-                                     __name__="b2f_safe_pickle")
-
-
-def _collect_state(obj, prefix: str, out: dict[str, torch.Tensor]) -> None:
-    d = getattr(obj, "__dict__", {})
-    skip = set(d.get("_non_persistent_buffers_set", ()) or ())
-    for kind in ("_parameters", "_buffers"):
-        for name, t in (d.get(kind) or {}).items():
-            if isinstance(t, torch.Tensor) and not (kind == "_buffers" and name in skip):
-                out[prefix + name] = t
-    for name, child in (d.get("_modules") or {}).items():
-        if child is not None:
-            _collect_state(child, f"{prefix}{name}.", out)
-
-
-def read_module_pickle(path: str | Path) -> dict[str, torch.Tensor]:
-    """State dict of a ``torch.save(module)`` zip pickle, read without running its code."""
-    obj = torch.load(Path(path), map_location="cpu", weights_only=False, pickle_module=_safe_pickle)
-    out: dict[str, torch.Tensor] = {}
-    _collect_state(obj, "", out)
-    if not out:
-        raise ValueError(f"{path}: no module parameters found in the pickle")
-    return out
-
-
 def load_official_state_dict(path: str | Path) -> dict[str, torch.Tensor]:
     """Official state dict from a plain ``state_dict()`` file or a whole-module pickle.
 
@@ -227,8 +142,12 @@ def load_official_state_dict(path: str | Path) -> dict[str, torch.Tensor]:
     except Exception as exc:  # noqa: BLE001 - torch raises many types for a bad file
         raise ValueError(f"{path}: not a readable torch file ({exc.__class__.__name__})") from None
     if obj is None:
+        from b2f.official_pickle import read_module_state_dict
+
         try:
-            return read_module_pickle(path)
+            return read_module_state_dict(path)
+        except ValueError:
+            raise
         except Exception as exc:  # noqa: BLE001
             raise ValueError(f"{path}: cannot read the module pickle ({exc})") from None
     if isinstance(obj, dict) and "state_dict" in obj and isinstance(obj["state_dict"], dict):

@@ -19,6 +19,7 @@ from pathlib import Path
 import numpy as np
 
 from b2f.arkit.names import N_ARKIT
+from contracts.face import EXPR_DIM, JAW_DIM
 
 logger = logging.getLogger(__name__)
 
@@ -40,14 +41,16 @@ def load_face(path: Path) -> tuple[np.ndarray | None, np.ndarray | None]:
             if missing:
                 raise ValueError(f"{path}: a face .npz needs expression (T, 50) and jaw (T, 3); missing {', '.join(missing)}")
             expr, jaw = np.asarray(z["expression"], np.float32), np.asarray(z["jaw"], np.float32)
-        if expr.ndim != 2 or expr.shape[1] != 50 or jaw.shape != (len(expr), 3):
+        if expr.ndim != 2 or expr.shape[1] != EXPR_DIM or jaw.shape != (len(expr), JAW_DIM):
             raise ValueError(f"{path}: expression {expr.shape} / jaw {jaw.shape} must be (T, 50) / (T, 3)")
         return None, np.concatenate([expr, jaw], axis=1)
     raise ValueError(f"{path}: face file must be .npz (FLAME) or .npy (ARKit), got {path.suffix or 'no suffix'!r}")
 
 
 def _to_arkit(flame: np.ndarray, converter: Path | None) -> np.ndarray:
-    from b2f.arkit.converter import ArkitConverter  # the converter issue's module, imported lazily
+    from b2f.arkit.converter import (
+        ArkitConverter,  # lazily: only a FLAME .npz face needs the converter (torch)
+    )
 
     return np.asarray(ArkitConverter.from_checkpoint(converter).convert(flame), dtype=np.float32)
 

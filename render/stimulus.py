@@ -25,7 +25,7 @@ logger = logging.getLogger(__name__)
 
 __all__ = [
     "BodyMotion", "SideSpec", "StimulusInfo", "PairJob", "PairRenderer", "gl_context", "render_pair",
-    "render_pair_frames", "render_many", "render_expression_sheet",
+    "render_pair_frames", "render_many", "render_expression_sheet", "init_worker", "render_pair_in_worker",
 ]  # fmt: skip
 
 
@@ -237,8 +237,10 @@ class PairJob:
 _WORKER_CACHE: _Cache | None = None
 
 
-def _init_worker() -> None:
-    """Process-pool initializer: the worker is an entry point, so it picks the GL platform."""
+def init_worker() -> None:
+    """Process-pool initializer of every render pool (``render_many``, the study builder): the
+    worker is an entry point, so it picks the GL platform (EGL with a GPU, else OSMesa, unless
+    ``PYOPENGL_PLATFORM`` is set) and starts the process's avatar / SMPL-X model cache."""
     global _WORKER_CACHE
     from render.gl import configure
 
@@ -246,8 +248,18 @@ def _init_worker() -> None:
     _WORKER_CACHE = _Cache()
 
 
+def render_pair_in_worker(left: SideSpec, right: SideSpec, out_mp4: str | Path,
+                          config: RenderConfig | None = None, poster: str | Path | None = None) -> StimulusInfo:
+    """:func:`render_pair` with the worker process's cache (set up by :func:`init_worker`), so the
+    avatars and SMPL-X models are built once per worker, not once per video."""
+    global _WORKER_CACHE
+    if _WORKER_CACHE is None:
+        _WORKER_CACHE = _Cache()
+    return render_pair(left, right, out_mp4, config, poster, _cache=_WORKER_CACHE)
+
+
 def _run_job(job: PairJob) -> StimulusInfo:
-    return render_pair(job.left, job.right, job.out_mp4, job.config, job.poster, _cache=_WORKER_CACHE)
+    return render_pair_in_worker(job.left, job.right, job.out_mp4, job.config, job.poster)
 
 
 def render_many(jobs: Sequence[PairJob], workers: int = 1) -> list[StimulusInfo]:
@@ -267,7 +279,7 @@ def render_many(jobs: Sequence[PairJob], workers: int = 1) -> list[StimulusInfo]
     from concurrent.futures import ProcessPoolExecutor
 
     ctx = multiprocessing.get_context("spawn")
-    with ProcessPoolExecutor(max_workers=workers, mp_context=ctx, initializer=_init_worker) as pool:
+    with ProcessPoolExecutor(max_workers=workers, mp_context=ctx, initializer=init_worker) as pool:
         return list(tqdm(pool.map(_run_job, jobs), total=len(jobs), desc="render", unit="video"))
 
 

@@ -20,8 +20,8 @@ from b2f.official import (
     load_official_state_dict,
     map_official_key,
     official_to_model,
-    read_module_pickle,
 )
+from b2f.official_pickle import read_module_state_dict
 
 TOL = dict(atol=1e-5, rtol=1e-4)
 
@@ -189,7 +189,7 @@ def test_lfs_pointer_is_a_clear_error(tmp_path):
 def test_module_pickle_read_without_its_classes(reference_dir):
     # the converter file is a real whole-module pickle of the authors' classes (README §2);
     # our reader must recover exactly the state dict the reference lists, without those classes.
-    sd = read_module_pickle(reference_dir / "flame_to_arkit_official.pt")
+    sd = read_module_state_dict(reference_dir / "flame_to_arkit_official.pt")
     io = torch.load(reference_dir / "flame_to_arkit_official_io.pt", weights_only=True)
     assert set(sd) == set(io["state_dict"])
     for k, v in io["state_dict"].items():

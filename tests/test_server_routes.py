@@ -7,7 +7,7 @@ import io
 
 from server_support import MTURK_QS, SUBMIT_HOST, Walker, count
 
-from study.server.export import COLUMNS
+from contracts.responses import COLUMNS
 from study.server.lifecycle import Status
 from study.server.models import Answer, Event, Participant, Worker
 

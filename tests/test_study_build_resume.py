@@ -13,8 +13,8 @@ import time
 from conftest import REPO_ROOT, require
 from study_build_support import require_default_models
 
+from contracts.files import sha256_file
 from study.build.builder import build_study
-from study.build.hashing import sha256_file
 from study.package.check import check_package
 
 TOML = """

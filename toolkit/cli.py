@@ -24,6 +24,7 @@ COMMANDS: dict[str, tuple[str, str]] = {
     "import-official": ("b2f.official", "convert the authors' B2F weights to a checkpoint"),
     "train-arkit": ("b2f.arkit.train", "train a FLAME->ARKit converter"),
     "export": ("b2f.export", "export generated faces (ARKit CSV/JSON/NPZ, Motion-X .npy, BVH)"),
+    "import-motion": ("b2f.mocap.cli", "import BVH or AMASS motion as a Motion-X clip (SMPL-X, 30 fps)"),
     "render": ("render.cli", "render a side-by-side stimulus video from files"),
     "study": ("study.cli", "build, check, serve and export perceptual studies"),
     "analyze": ("analysis.cli", "analyze study responses: exclusions, statistics, figures, report"),

@@ -218,14 +218,14 @@ def load_official_state_dict(path: str | Path) -> dict[str, torch.Tensor]:
     Accepts a plain state dict saved with ``torch.save``, a dict holding it under
     ``"state_dict"`` (``flame_to_arkit_official_io.pt``), or the authors' whole-module pickle
     (``flame_to_arkit_official.pt`` / ``model_arkit.pt``), which is read without running any of
-    its code (:mod:`b2f.arkit.official_pickle`).
+    its code (:mod:`b2f.official_pickle`).
 
     Raises
     ------
     FileNotFoundError : no such file.
     ValueError : the file holds no converter weights.
     """
-    from b2f.arkit.official_pickle import is_module_pickle, read_module_state_dict
+    from b2f.official_pickle import is_module_pickle, read_module_state_dict
 
     path = Path(path)
     if not path.is_file():
@@ -316,8 +316,8 @@ class ArkitConverter:
             written by ``b2f train-arkit``; or the authors' weights in any form accepted by
             :func:`load_official_state_dict`.
         """
-        from b2f.arkit.official_pickle import is_module_pickle
         from b2f.checkpoint import load_checkpoint
+        from b2f.official_pickle import is_module_pickle
 
         path = default_checkpoint_path() if path is None else Path(path)
         if not path.is_file():

@@ -35,12 +35,12 @@ from typing import Any
 import numpy as np
 
 from contracts.face import FPS, expression_of, jaw_of
-from contracts.files import atomic_open
+from contracts.files import atomic_open, sha256_file
 from study.build.clip_plan import ClipPlan, experiment_clips, list_clip_dir, plan_clips
 from study.build.config import StudyConfig, StyleRef, load_study_config
 from study.build.derangement import check_derangement, random_derangement
-from study.build.hashing import BuildCache, file_matches, input_key, sha256_array, sha256_file
-from study.build.render_worker import RenderJob, SideArrays, init_worker, render_job
+from study.build.hashing import BuildCache, file_matches, input_key, sha256_array
+from study.build.render_worker import RenderJob, SideArrays, render_job
 from study.build.stimulus_plan import SidePlan, StimulusJob, plan_stimuli
 from study.package.manifest import (
     Experiment,
@@ -392,15 +392,15 @@ class _Product:
 
 def _finish(job_info: dict[str, Any], video_tmp: Path, poster_tmp: Path, out_dir: Path,
             cache: BuildCache) -> _Product:
-    """Move a rendered video and poster into place under their content hash and record them."""
+    """Move a rendered video and poster into place under their content hash (the worker's, computed
+    once) and record them."""
     import os
 
-    sha = sha256_file(video_tmp)
+    sha, size = job_info["sha256"], job_info["bytes"]
     video = out_dir / "videos" / f"{sha}.mp4"
     poster = out_dir / "posters" / f"{sha}.png"
     video.parent.mkdir(parents=True, exist_ok=True)
     poster.parent.mkdir(parents=True, exist_ok=True)
-    size = video_tmp.stat().st_size
     os.replace(poster_tmp, poster)
     os.replace(video_tmp, video)
     product = _Product(key=job_info["key"], sha256=sha, bytes=size, frames=job_info["frames"],
@@ -428,6 +428,8 @@ def _cached(key: str, out_dir: Path, cache: BuildCache, verify: bool) -> _Produc
 def _render_all(jobs: list[RenderJob], workers: int, out_dir: Path, cache: BuildCache,
                 progress: bool) -> dict[str, _Product]:
     from tqdm.auto import tqdm
+
+    from render.stimulus import init_worker
 
     done: dict[str, _Product] = {}
     if not jobs:

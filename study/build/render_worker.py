@@ -1,8 +1,11 @@
 """Rendering one stimulus in a worker process (the builder's process pool runs these).
 
-The worker is an entry point: its initializer chooses the headless GL platform before pyrender
-is imported. A job writes its video and poster to temporary paths; the builder hashes them and
-moves them into place, so a killed build never leaves a half-written file in the package.
+The pool is the renderer's own (:func:`render.stimulus.init_worker` as the initializer): the
+worker is an entry point that chooses the headless GL platform before pyrender is imported, and
+keeps one avatar / SMPL-X model cache for all the videos it renders. A job writes its video and
+poster to temporary paths and returns their facts with the video's SHA-256 (computed once); the
+builder moves them into place under that hash, so a killed build never leaves a half-written file
+in the package.
 """
 
 from __future__ import annotations
@@ -41,14 +44,6 @@ class RenderJob:
     instruction: str | None = None
 
 
-def init_worker() -> None:
-    """Process-pool initializer: the worker is an entry point, so it picks the GL platform
-    (EGL with a GPU, else OSMesa, unless ``PYOPENGL_PLATFORM`` is set)."""
-    from render.gl import configure
-
-    configure()
-
-
 def _side_spec(side: SideArrays):
     from render.conditions import step_body
     from render.motion import BodyMotion, SideSpec
@@ -60,16 +55,21 @@ def _side_spec(side: SideArrays):
 
 
 def render_job(job: RenderJob) -> dict[str, Any]:
-    """Render ``job`` to its temporary paths; return the stimulus facts (frames, size, fps, ...)."""
+    """Render ``job`` to its temporary paths; return the stimulus facts (frames, size, fps,
+    ``sha256`` and ``bytes`` of the final video)."""
     from render.config import RenderConfig
-    from render.stimulus import render_pair
+    from render.stimulus import render_pair_in_worker
 
     config = RenderConfig(**job.render_config)
-    info = render_pair(_side_spec(job.left), _side_spec(job.right), job.video_tmp, config,
-                       poster=job.poster_tmp)
+    info = render_pair_in_worker(_side_spec(job.left), _side_spec(job.right), job.video_tmp, config,
+                                 poster=job.poster_tmp)
+    sha, size = info.sha256, info.bytes
     if job.instruction:
+        from contracts.files import sha256_file
         from study.build.instruction import burn_in_instruction
 
         burn_in_instruction(job.video_tmp, job.poster_tmp, job.instruction, config)
+        sha, size = sha256_file(job.video_tmp), job.video_tmp.stat().st_size  # the burnt-in video
     return {"key": job.key, "frames": int(info.frames), "width": int(info.width),
-            "height": int(info.height), "fps": int(round(info.fps)), "duration_s": float(info.duration_s)}
+            "height": int(info.height), "fps": int(round(info.fps)), "duration_s": float(info.duration_s),
+            "sha256": sha, "bytes": int(size)}

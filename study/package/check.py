@@ -40,7 +40,7 @@ class CheckReport:
 
 def _check_file(report: CheckReport, root: Path, rel: str, size: int | None, sha: str | None,
                 what: str) -> bool:
-    from study.build.hashing import sha256_file
+    from contracts.files import sha256_file
 
     path = root / rel
     if not path.is_file():

@@ -1,8 +1,9 @@
 """Least-filled experiment assignment (psiTurk's ``get_random_condition`` with a timeout).
 
-The pure functions decide; :func:`assign_experiment` runs them inside a database transaction that
-first takes the study's lock row (an UPDATE of one ``study_lock`` row: a row lock on PostgreSQL, the
-write lock on SQLite), so concurrent starts are serialized and a burst stays balanced.
+These pure functions decide and are tested without Flask or a database. The caller,
+:func:`study.server.enrol.enrol`, runs them inside the transaction that allocates a participant;
+it first takes the study's lock row (an UPDATE of one ``study_lock`` row: a row lock on PostgreSQL,
+the write lock on SQLite), so concurrent starts are serialized and a burst stays balanced.
 """
 
 from __future__ import annotations

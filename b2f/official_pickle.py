@@ -1,9 +1,12 @@
-"""Read the tensors out of the authors' whole-module converter pickle without running its code.
+"""The one restricted unpickler: the tensors of the authors' whole-module pickles, read without
+running their code.
 
-``flame_to_arkit_official.pt`` (the authors' ``model_arkit.pt``) is a zip-format
-``torch.save(module)``: ``<root>/data.pkl`` pickles their ``Network`` object (plus an AdamW
-optimizer, a scheduler and a NumPy random state), and ``<root>/data/<key>`` hold the raw tensor
-storages. Loading it normally needs ``weights_only=False`` and the authors' classes on
+Both of the authors' releases exist as whole-module pickles: the B2F network (``model_ours.pth``,
+imported by :mod:`b2f.official`) and the FLAME->ARKit converter (``flame_to_arkit_official.pt`` =
+their ``model_arkit.pt``, read by :mod:`b2f.arkit.converter`). Each is a zip-format
+``torch.save(module)``: ``<root>/data.pkl`` pickles their ``Network`` object (for the converter
+plus an AdamW optimizer, a scheduler and a NumPy random state), and ``<root>/data/<key>`` hold the
+raw tensor storages. Loading it normally needs ``weights_only=False`` and the authors' classes on
 ``sys.path`` — i.e. executing whatever the pickle names.
 
 Here a restricted :class:`pickle.Unpickler` resolves only a short allow-list of harmless
@@ -94,6 +97,7 @@ class _RestrictedUnpickler(pickle.Unpickler):
         ("__builtin__", "dict"): dict,
         ("torch._utils", "_rebuild_tensor_v2"): _rebuild_tensor,
         ("torch._utils", "_rebuild_parameter"): _rebuild_parameter,
+        ("torch._utils", "_rebuild_parameter_with_state"): _rebuild_parameter,
     }
 
     def __init__(self, data: bytes, archive: zipfile.ZipFile, root: str):
@@ -157,10 +161,12 @@ def _byteorder(archive: zipfile.ZipFile, root: str) -> str:
 
 
 def _collect(module: Any, prefix: str, out: dict[str, torch.Tensor]) -> None:
+    """The ``state_dict()`` of a stubbed module tree (non-persistent buffers left out, as torch does)."""
     state = getattr(module, "__dict__", {})
+    skip = set(state.get("_non_persistent_buffers_set", ()) or ())
     for group in ("_parameters", "_buffers"):
         for name, value in (state.get(group) or {}).items():
-            if isinstance(value, torch.Tensor):
+            if isinstance(value, torch.Tensor) and not (group == "_buffers" and name in skip):
                 out[prefix + name] = value
     for name, child in (state.get("_modules") or {}).items():
         if child is not None:
