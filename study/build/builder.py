@@ -454,6 +454,44 @@ def _render_all(jobs: list[RenderJob], workers: int, out_dir: Path, cache: Build
     return done
 
 
+def _generate_faces(jobs: list[StimulusJob], faces: _Faces, progress: bool) -> None:
+    """Stage 3: every (clip, style) face the stimuli need, generated or read from the cache."""
+    from tqdm.auto import tqdm
+
+    needed = sorted({(side.face_clip, side.style) for job in jobs
+                     for side in (job.side_a, job.side_b) if side.face_clip is not None})
+    for clip_id, style in tqdm(needed, desc="generating faces", unit="face", disable=not progress):
+        faces.arkit(clip_id, style)
+
+
+def _plan_renders(jobs: list[StimulusJob], inputs: _Inputs, faces: _Faces, out_dir: Path,
+                  cache: BuildCache, verify: bool) -> tuple[list[str], dict[str, RenderJob], dict[str, _Product]]:
+    """The render key of every stimulus (in ``jobs`` order), the jobs still to render and the
+    products found up to date (each key once)."""
+    from b2f import __version__
+
+    tmp_dir = out_dir / ".cache" / "tmp"
+    render_key_base = dict(render=inputs.render_config, toolkit=__version__, build=BUILD_VERSION)
+    keys: list[str] = []
+    pending: dict[str, RenderJob] = {}
+    products: dict[str, _Product] = {}
+    for job in jobs:
+        key_a, arr_a = _side_arrays(job.side_a, inputs, faces)
+        key_b, arr_b = _side_arrays(job.side_b, inputs, faces)
+        key = input_key(**render_key_base, left=key_a, right=key_b, instruction=job.instruction)
+        keys.append(key)
+        if key in products or key in pending:
+            continue
+        hit = _cached(key, out_dir, cache, verify)
+        if hit is not None:
+            products[key] = hit
+            continue
+        pending[key] = RenderJob(key=key, left=arr_a, right=arr_b, video_tmp=tmp_dir / f"{key}.mp4",
+                                 poster_tmp=tmp_dir / f"{key}.png",
+                                 render_config=inputs.render_config, instruction=job.instruction)
+    return keys, pending, products
+
+
 # --- stage 5: versions, contact sheet, manifest ------------------------------------------------
 def tool_versions(ffmpeg: str | None = None) -> dict[str, str]:
     """Versions of the toolkit and the libraries a package was built with."""
@@ -582,32 +620,8 @@ def build_study(study_toml_path: str | Path, out_dir: str | Path, workers: int =
     tmp_dir.mkdir(parents=True)
 
     faces = _Faces(inputs, out_dir)
-    from tqdm.auto import tqdm
-
-    needed = sorted({(side.face_clip, side.style) for job in [*jobs, practice]
-                     for side in (job.side_a, job.side_b) if side.face_clip is not None})
-    for clip_id, style in tqdm(needed, desc="generating faces", unit="face", disable=not progress):
-        faces.arkit(clip_id, style)
-    from b2f import __version__
-
-    render_key_base = dict(render=inputs.render_config, toolkit=__version__, build=BUILD_VERSION)
-    keys: list[str] = []
-    pending: dict[str, RenderJob] = {}
-    products: dict[str, _Product] = {}
-    for job in [*jobs, practice]:
-        key_a, arr_a = _side_arrays(job.side_a, inputs, faces)
-        key_b, arr_b = _side_arrays(job.side_b, inputs, faces)
-        key = input_key(**render_key_base, left=key_a, right=key_b, instruction=job.instruction)
-        keys.append(key)
-        if key in products or key in pending:
-            continue
-        hit = _cached(key, out_dir, cache, verify)
-        if hit is not None:
-            products[key] = hit
-            continue
-        pending[key] = RenderJob(key=key, left=arr_a, right=arr_b, video_tmp=tmp_dir / f"{key}.mp4",
-                                 poster_tmp=tmp_dir / f"{key}.png",
-                                 render_config=inputs.render_config, instruction=job.instruction)
+    _generate_faces([*jobs, practice], faces, progress)
+    keys, pending, products = _plan_renders([*jobs, practice], inputs, faces, out_dir, cache, verify)
     reused = len(products)
     logger.info("%d videos up to date, %d to render with %d workers", reused, len(pending), workers)
     products.update(_render_all(list(pending.values()), workers, out_dir, cache, progress))
