@@ -84,12 +84,12 @@ def load_checkpoint(path: str | Path, kind: str | None = None) -> dict[str, Any]
 
 def model_from_checkpoint(path: str | Path, device: str = "cpu") -> tuple[B2F, dict]:
     """Rebuild a network from a ``kind="b2f"`` checkpoint; eval mode. Returns ``(model, payload)``."""
-    from b2f.config import B2FConfig
+    from b2f.config import config_from_dict
     from b2f.model import B2F
 
     ck = load_checkpoint(path, kind="b2f")
     try:
-        cfg = B2FConfig(**ck["model_config"])
+        cfg = config_from_dict(ck["model_config"])
     except TypeError as exc:
         raise ValueError(f"{path}: model_config does not fit this toolkit ({exc})") from None
     model = B2F(cfg)

@@ -72,6 +72,10 @@ class B2FConfig:
     bias_max_len: int = 3000
     # --- inputs
     normalize_body: bool = True
+    #: F13: faces are standardised per coefficient (training mean/std) at every face input
+    #: (E_f, E_s) and the generator predicts standardised faces; the reconstruction is measured
+    #: in those units, so the loss balance does not depend on the dataset's units
+    normalize_face: bool = True
     # --- losses (paper Eq. 1 and supplement §6)
     w_recon: float = 5.0
     w_align: float = 0.5
@@ -79,16 +83,27 @@ class B2FConfig:
     w_consi_style: float = 0.5
     w_cross_content: float = 0.1
     w_cross_style: float = 0.1
-    jaw_weight: float = 1000.0
+    #: 1000 in the paper (raw radians); 1 with ``normalize_face`` (the jaw in standard units)
+    jaw_weight: float = 1.0
     kl_max: float = 0.3
     #: authors' argument slip: the KL schedule lands in the jaw slot, KL weight constant (§4)
     kl_in_jaw_slot: bool = False
     kl_constant: float = 0.5
     #: style consistency on the softmax probabilities (fix) instead of two noisy samples
     style_consistency_on_probs: bool = True
+    #: F14: in the consistency and cross terms E_f and E_s act as fixed critics of the generated
+    #: face (their weights get no gradient from these terms, the reference-side targets are
+    #: detached), so the terms train the generator and cannot be met by collapsing the encoders
+    critic_consistency: bool = True
     # --- training
     batch_size: int = 32
     lr: float = 1e-4
+    #: F15: learning-rate schedule of the fixed variant: linear warm-up over ``lr_warmup`` of the
+    #: steps, then cosine decay to ``lr_final`` x lr ("constant" = the paper's constant rate;
+    #: the faithful variant always uses the authors' warm restarts)
+    lr_schedule: str = "cosine"
+    lr_warmup: float = 0.05
+    lr_final: float = 0.05
     weight_decay: float = 5e-5
     t_min: int = 60
     t_max: int = 90
@@ -106,6 +121,8 @@ class B2FConfig:
             raise ValueError(f"unknown content_positions {self.content_positions!r}")
         if self.decoder_axis not in ("time", "batch"):
             raise ValueError(f"unknown decoder_axis {self.decoder_axis!r}")
+        if self.lr_schedule not in ("cosine", "constant"):
+            raise ValueError(f"unknown lr_schedule {self.lr_schedule!r}")
         if self.style_infer_mode not in ("argmax", "sample"):
             raise ValueError(f"unknown style_infer_mode {self.style_infer_mode!r}")
         for name in ("face_content_width", "body_content_width"):
@@ -136,7 +153,8 @@ class B2FConfig:
 _FAITHFUL = dict(
     content_positions="batch_slot", decoder_axis="batch", style_proj_dim=0,
     gumbel_tau_train=1e-6, style_infer_mode="sample", normalize_body=False,
-    w_consi_style=1.0, w_cross_style=0.5, kl_in_jaw_slot=True, style_consistency_on_probs=False,
+    normalize_face=False, jaw_weight=1000.0,
+    w_consi_style=1.0, w_cross_style=0.5, kl_in_jaw_slot=True, style_consistency_on_probs=False, critic_consistency=False,
     batch_size=64,
 )
 
@@ -145,7 +163,7 @@ _FAITHFUL = dict(
 _TINY = dict(
     style_hidden=64, style_width=64, content_dim=64, content_layers=2, content_ff=128,
     face_content_width=32, body_content_width=64, style_proj_dim=32, decoder_ff=128,
-    pe_max_len=6000, bias_max_len=600, lr=1e-3,
+    pe_max_len=6000, bias_max_len=600, lr=2e-3, content_dropout=0.1,
 )
 
 #: Table 1 ablations -> config overrides ("none" = the full model)
@@ -159,6 +177,20 @@ ABLATIONS: dict[str, dict] = {
     "vae_style": {"style_kind": "vae"},
     "vq_style": {"style_kind": "vq"},
 }
+
+
+#: fields added after checkpoints were first written, with the value that reproduces the networks
+#: of those checkpoints (a stored ``model_config`` without them is rebuilt with these)
+LEGACY_FIELDS: dict = {"normalize_face": False, "critic_consistency": False,
+                       "lr_schedule": "constant", "lr_warmup": 0.0, "lr_final": 1.0}
+
+
+def config_from_dict(d: dict) -> B2FConfig:
+    """Rebuild a stored ``asdict(B2FConfig)``; fields it predates take :data:`LEGACY_FIELDS`.
+
+    Raises ``TypeError`` for a field this toolkit does not know.
+    """
+    return B2FConfig(**{**LEGACY_FIELDS, **d})
 
 
 def make_config(preset: str = "paper", variant: str = "fixed", ablation: str = "none",

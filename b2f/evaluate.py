@@ -8,7 +8,11 @@ Measures on the 50 expression coefficients: frame-wise ℓ2 error and std-dev di
 generates each clip's body with a reference of another persona and reports how far the output's
 mean expression moves toward that persona (``style_shift``: projection on the persona-centroid
 difference, 0 = unmoved, 1 = fully moved; ``style_closer``: fraction of swaps closer to the new
-persona's centroid than to the old one).
+persona's centroid than to the old one). ``amplitude`` is the generated expression's temporal
+std over the truth's (1 = moves as much as the truth; a muted face is well below 1).
+
+Every table carries a linear anchor scored with exactly the same protocol: a ridge regression
+(:mod:`b2f.ridge`) fit on the checkpoint's training clips, or on ``--fit-data DIR``.
 """
 
 from __future__ import annotations
@@ -25,6 +29,8 @@ from b2f.dataset import ClipSet, load_clip_set
 from b2f.face import EXPR_DIM
 from b2f.inference import FaceGenerator
 from b2f.metrics import l2_error, std_difference
+from b2f.ridge import RidgeAnchor, fit_ridge
+from b2f.synth.oracle import is_synthetic_world, noise_floor
 from contracts.files import atomic_open
 
 log = logging.getLogger(__name__)
@@ -45,6 +51,7 @@ class EvalRow:
     std_static: float
     style_shift: float = float("nan")
     style_closer: float = float("nan")
+    amplitude: float = float("nan")
 
 
 def derangement(n: int, seed: int) -> np.ndarray:
@@ -81,6 +88,50 @@ def _expr(x: np.ndarray) -> np.ndarray:
     return x[:, :EXPR_DIM]
 
 
+def amplitude_ratio(pred: np.ndarray, gt: np.ndarray) -> float:
+    """Temporal std of the generated expression over the truth's (summed over the 50
+    coefficients), ``(T, 53)`` each; NaN when the truth does not move."""
+    den = float(_expr(gt).std(axis=0).sum())
+    return float(_expr(pred).std(axis=0).sum()) / den if den > 0 else float("nan")
+
+
+class RidgeGenerator:
+    """A :class:`RidgeAnchor` with the generator interface :func:`evaluate_checkpoint` uses."""
+
+    variant = "ridge"
+
+    def __init__(self, anchor: RidgeAnchor, face_mean: np.ndarray) -> None:
+        self.anchor = anchor
+        self.payload = {"extra": {"face_mean": np.asarray(face_mean, np.float32).tolist()}}
+
+    def generate(self, body: np.ndarray, style: np.ndarray) -> np.ndarray:
+        """Face ``(T, 53)`` for body features ``(T, 144)`` and a reference face ``(U, 53)``."""
+        return self.anchor.predict(body, style)
+
+
+def ridge_generator(fit: ClipSet) -> RidgeGenerator:
+    """Fit the linear anchor on whole clips (features body input)."""
+    return RidgeGenerator(fit_ridge(fit.bodies, fit.faces), np.concatenate(fit.faces).mean(0))
+
+
+def anchor_fit_clips(ckpt_extra: dict, fit_data: str | Path | None) -> tuple[ClipSet, str]:
+    """The clips the anchor is fit on and a description: ``fit_data`` (all its clips) or the
+    checkpoint's own training clips in its recorded data folder.
+
+    Raises ``ValueError`` when neither is available.
+    """
+    if fit_data is not None:
+        return load_clip_set(fit_data, "features"), f"ridge (fit on {fit_data})"
+    data, names = ckpt_extra.get("data"), set(ckpt_extra.get("train_clips") or [])
+    if data and names and Path(data).is_dir():
+        clips = load_clip_set(data, "features")
+        keep = [i for i, nm in enumerate(clips.names) if nm in names]
+        if keep:
+            return clips.subset(keep), f"ridge (fit on the checkpoint's {len(keep)} training clips)"
+    raise ValueError(f"the checkpoint's training data ({data or 'not recorded'}) is not here: "
+                     "pass --fit-data DIR for the ridge anchor (or --no-anchor)")
+
+
 def style_swap(gen: FaceGenerator, clips: ClipSet, labels: list[str | None], seed: int,
                aligned: list[np.ndarray]) -> tuple[float, float]:
     """Mean ``(style_shift, style_closer)`` over clips (NaN without two labelled personas)."""
@@ -110,7 +161,7 @@ def evaluate_checkpoint(gen: FaceGenerator, clips: ClipSet, labels: list[str | N
     perm = derangement(len(clips), seed)
     face_mean = gen.payload.get("extra", {}).get("face_mean")
     mean = np.asarray(face_mean, np.float32) if face_mean else np.concatenate(clips.faces).mean(0)
-    m = {k: [] for k in ("l2a", "l2d", "l2s", "sda", "sdd", "sds")}
+    m = {k: [] for k in ("l2a", "l2d", "l2s", "sda", "sdd", "sds", "amp")}
     aligned = []
     for i in range(len(clips)):
         gt = clips.faces[i]
@@ -126,21 +177,28 @@ def evaluate_checkpoint(gen: FaceGenerator, clips: ClipSet, labels: list[str | N
         m["sdd"].append(std_difference(_expr(out_d), _expr(gt[:n])))
         m["l2s"].append(l2_error(_expr(static), _expr(gt)))
         m["sds"].append(std_difference(_expr(static), _expr(gt)))
+        m["amp"].append(amplitude_ratio(out, gt))
     shift, closer = style_swap(gen, clips, labels, seed, aligned) if labels else (float("nan"),) * 2
     v = {k: float(np.mean(x)) for k, x in m.items()}
     return EvalRow(name, gen.variant, len(clips), v["l2a"], v["l2d"], v["l2s"], v["sda"], v["sdd"], v["sds"],
-                   shift, closer)
+                   shift, closer, v["amp"])
 
 
 def evaluate(ckpts: list[str | Path | None], data_dir: str | Path, split: str = "auto",
-             seed: int = 0, max_clips: int | None = None) -> list[EvalRow]:
+             seed: int = 0, max_clips: int | None = None, anchor: bool = True,
+             fit_data: str | Path | None = None) -> list[EvalRow]:
     """Evaluate checkpoints on the clips of ``data_dir``.
 
     ``split``: "all" clips, "heldout" (the checkpoint's held-out clip list; error if none) or
     "auto" (held-out clips when the checkpoint lists some present in ``data_dir``, else all).
+    With ``anchor`` each checkpoint's row is followed by the ridge anchor's on the same clips
+    (fit on ``fit_data``, else on the checkpoint's training clips; see :func:`anchor_fit_clips`);
+    one anchor row per distinct fit and clip selection, and on a ``b2f synth`` world the world's
+    noise floor (:func:`floor_row`).
     """
     rows = []
     cache: dict[str, ClipSet] = {}
+    anchors_done: set[tuple] = set()
     for ck in ckpts:
         gen = FaceGenerator.from_checkpoint(ck)
         extra = gen.payload.get("extra", {})
@@ -161,7 +219,30 @@ def evaluate(ckpts: list[str | Path | None], data_dir: str | Path, split: str = 
         sub = clips.subset(keep)
         labels = clip_labels(data_dir, sub)
         rows.append(evaluate_checkpoint(gen, sub, labels, seed, str(ck) if ck else "default"))
+        if anchor:
+            fit, desc = anchor_fit_clips(extra, fit_data)
+            key = (desc, tuple(fit.names), tuple(sub.names))
+            if key in anchors_done:
+                continue
+            anchors_done.add(key)
+            if "features" not in cache:
+                cache["features"] = load_clip_set(data_dir, "features")
+            feats = cache["features"]
+            by_name = {nm: i for i, nm in enumerate(feats.names)}
+            fsub = feats.subset([by_name[nm] for nm in sub.names])
+            rows.append(evaluate_checkpoint(ridge_generator(fit), fsub, labels, seed, desc))
+            if is_synthetic_world(data_dir):
+                rows.append(floor_row(data_dir, fsub))
     return rows
+
+
+def floor_row(world_dir: str | Path, clips: ClipSet) -> EvalRow:
+    """The synthetic world's noise floor on these clips as a table row (:mod:`b2f.synth.oracle`):
+    ℓ2 aligned and amplitude of the oracle; the other columns are not defined for it (NaN)."""
+    nf = noise_floor(world_dir, clips.names, clips.faces)
+    nan = float("nan")
+    return EvalRow("noise floor (oracle: body causes + persona, no blinks/noise)", "oracle", nf.clips,
+                   nf.l2, nan, nan, nan, nan, nan, nan, nan, nf.amplitude)
 
 
 def format_table(rows: list[EvalRow]) -> str:
@@ -203,8 +284,11 @@ def main(argv: list[str] | None = None) -> int:
     p.add_argument("--seed", type=int, default=0)
     p.add_argument("--max-clips", type=int)
     p.add_argument("--csv", type=Path, help="also write the table as CSV")
+    p.add_argument("--fit-data", type=Path,
+                   help="fit the ridge anchor on every clip of this folder (default: the checkpoint's training clips)")
+    p.add_argument("--no-anchor", action="store_true", help="leave the ridge anchor row out")
     a = p.parse_args(argv)
-    rows = evaluate(a.ckpt, a.data, a.split, a.seed, a.max_clips)
+    rows = evaluate(a.ckpt, a.data, a.split, a.seed, a.max_clips, anchor=not a.no_anchor, fit_data=a.fit_data)
     print(format_table(rows))
     if a.csv:
         write_csv(rows, a.csv)

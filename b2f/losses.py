@@ -18,10 +18,20 @@ from b2f.face import EXPR_DIM
 from b2f.model import B2FOutput, StyleOutput
 
 
-def recon_loss(pred: torch.Tensor, target: torch.Tensor, jaw_weight: float) -> torch.Tensor:
-    """``MSE(expr) + jaw_weight * MSE(jaw)`` over ``(B, T, 53)``."""
-    expr = F.mse_loss(pred[..., :EXPR_DIM], target[..., :EXPR_DIM])
-    jaw = F.mse_loss(pred[..., EXPR_DIM:], target[..., EXPR_DIM:])
+def recon_terms(pred: torch.Tensor, target: torch.Tensor,
+                scale: torch.Tensor | None = None) -> tuple[torch.Tensor, torch.Tensor]:
+    """``(MSE(expr), MSE(jaw))`` over ``(B, T, 53)``; with ``scale`` ``(53,)`` the errors are
+    divided by it first (F13: standardised units)."""
+    d = pred - target
+    if scale is not None:
+        d = d / scale
+    return d[..., :EXPR_DIM].pow(2).mean(), d[..., EXPR_DIM:].pow(2).mean()
+
+
+def recon_loss(pred: torch.Tensor, target: torch.Tensor, jaw_weight: float,
+               scale: torch.Tensor | None = None) -> torch.Tensor:
+    """``MSE(expr) + jaw_weight * MSE(jaw)`` over ``(B, T, 53)`` (see :func:`recon_terms`)."""
+    expr, jaw = recon_terms(pred, target, scale)
     return expr + jaw_weight * jaw
 
 
@@ -101,7 +111,7 @@ def schedule_weights(cfg: B2FConfig, progress: float) -> tuple[float, float]:
 
 
 def b2f_loss(cfg: B2FConfig, face: torch.Tensor, own: B2FOutput, crossed: B2FOutput | None,
-             progress: float) -> LossTerms:
+             progress: float, face_scale: torch.Tensor | None = None) -> LossTerms:
     """The B2F objective for one batch.
 
     Parameters
@@ -111,21 +121,28 @@ def b2f_loss(cfg: B2FConfig, face: torch.Tensor, own: B2FOutput, crossed: B2FOut
     crossed : training forward with the other batch's style (its ``style`` is that batch's
         reference encoding); None skips the cross terms.
     progress : fraction of training done, drives the KL schedule.
+    face_scale : (53,) per-coefficient std the reconstruction is measured in (F13), or None.
     """
     w_kl, w_jaw = schedule_weights(cfg, progress)
     on_probs = cfg.style_consistency_on_probs
-    expr = F.mse_loss(own.face[..., :EXPR_DIM], face[..., :EXPR_DIM])
-    jaw = F.mse_loss(own.face[..., EXPR_DIM:], face[..., EXPR_DIM:])
+    expr, jaw = recon_terms(own.face, face, face_scale)
     recon = expr + w_jaw * jaw
     align = align_loss(own.face_content, own.body_content)
     kl = style_prior(own.style)
-    c_content = l2_distance(own.face_content, own.output_face_content)
-    c_style = l2_distance(_style_target(own.style, on_probs), _style_target(own.output_style, on_probs))
+    critic = cfg.critic_consistency
+    fc_target = own.face_content.detach() if critic else own.face_content
+
+    def target(s: StyleOutput) -> torch.Tensor:
+        t = _style_target(s, on_probs)
+        return t.detach() if critic else t
+
+    c_content = l2_distance(fc_target, own.output_face_content)
+    c_style = l2_distance(target(own.style), _style_target(own.output_style, on_probs))
     zero = face.new_zeros(())
     x_content = x_style = zero
     if crossed is not None:
-        x_content = l2_distance(own.face_content, crossed.output_face_content)
-        x_style = l2_distance(_style_target(crossed.style, on_probs),
+        x_content = l2_distance(fc_target, crossed.output_face_content)
+        x_style = l2_distance(target(crossed.style),
                               _style_target(crossed.output_style, on_probs))
     total = (cfg.w_recon * recon + cfg.w_align * align + w_kl * kl
              + cfg.w_consi_content * c_content + cfg.w_consi_style * c_style

@@ -28,7 +28,7 @@ from torch import nn
 from tqdm import tqdm
 
 from b2f.checkpoint import load_checkpoint, save_checkpoint
-from b2f.config import B2FConfig, make_config
+from b2f.config import B2FConfig, config_from_dict, make_config
 from b2f.dataset import Batch, ClipSet, PairSampler, load_clip_set, make_segments, split_clips
 from b2f.losses import LossTerms, b2f_loss
 from b2f.model import B2F, B2FOutput
@@ -60,6 +60,10 @@ class TrainConfig:
     progress_bar: bool = True
     #: stop after this many seconds (the final checkpoint records the steps done)
     time_limit_s: float | None = None
+    #: fine-tune: start from this checkpoint's configuration and weights (and its body/face
+    #: statistics, so the network keeps its input units) instead of a seeded initialisation;
+    #: ``preset``/``variant``/``ablation`` are then taken from it and ``overrides`` applied on top
+    init_from: str | Path | None = None
 
 
 class Objective(nn.Module):
@@ -85,11 +89,11 @@ class Objective(nn.Module):
         def run(style_out) -> B2FOutput:
             gen = m.generator(content, style_out.embedding)
             return B2FOutput(gen.face, style_out, style_out.embedding, content, gen, face_content,
-                             m.encode_face(gen.face), m.encode_style(gen.face))
+                             m.critic_face(gen.face), m.critic_style(gen.face))
 
         out_own = run(s_own)
         crossed = run(m.encode_style(other_style)) if cross else None
-        return b2f_loss(m.cfg, own.face, out_own, crossed, progress)
+        return b2f_loss(m.cfg, own.face, out_own, crossed, progress, m.face_scale())
 
     def _fused(self, own: Batch, other_style: torch.Tensor, progress: float) -> LossTerms:
         m = self.model
@@ -98,8 +102,11 @@ class Objective(nn.Module):
         content = m.encode_body(own.body)
         gen = m.generator(torch.cat([content, content]), styles.embedding)
         faces = gen.face  # (2B, T, 53): own style, then the other batch's
-        fc = m.encode_face(torch.cat([own.face, faces]))  # (3B, T, C)
-        out_styles = m.encode_style(faces)
+        if m.cfg.critic_consistency:
+            fc = torch.cat([m.encode_face(own.face), m.critic_face(faces)])  # (3B, T, C)
+        else:
+            fc = m.encode_face(torch.cat([own.face, faces]))  # (3B, T, C)
+        out_styles = m.critic_style(faces)
 
         def part(s, i):
             sl = slice(i * n, (i + 1) * n)
@@ -112,14 +119,23 @@ class Objective(nn.Module):
             g = type(gen)(faces[sl], gen.tgt[sl], gen.memory[sl], gen.hidden[sl])
             outs.append(B2FOutput(faces[sl], part(styles, i), styles.embedding[sl], content, g, fc[:n],
                                   fc[(i + 1) * n:(i + 2) * n], part(out_styles, i)))
-        return b2f_loss(m.cfg, own.face, outs[0], outs[1], progress)
+        return b2f_loss(m.cfg, own.face, outs[0], outs[1], progress, m.face_scale())
 
 
 def lr_factor(cfg: B2FConfig, progress: float) -> float:
-    """Learning-rate multiplier. Paper: constant. Faithful: the authors' cosine warm restarts
-    (T_0 = 50, T_mult = 2 over 150 loop epochs), mapped onto training progress."""
+    """Learning-rate multiplier at training progress in [0, 1).
+
+    Fixed: linear warm-up over ``lr_warmup``, then cosine decay to ``lr_final`` (F15), or
+    constant (the paper). Faithful: the authors' cosine warm restarts (T_0 = 50, T_mult = 2 over
+    150 loop epochs), mapped onto training progress.
+    """
     if not cfg.faithful:
-        return 1.0
+        if cfg.lr_schedule == "constant":
+            return 1.0
+        if progress < cfg.lr_warmup:
+            return (progress + 1e-3) / cfg.lr_warmup
+        rest = (progress - cfg.lr_warmup) / max(1e-9, 1.0 - cfg.lr_warmup)
+        return cfg.lr_final + (1.0 - cfg.lr_final) * 0.5 * (1 + math.cos(math.pi * min(1.0, rest)))
     e = progress * 150.0
     pos, length = (e, 50.0) if e < 50 else (e - 50.0, 100.0)
     return 0.5 * (1 + math.cos(math.pi * pos / length))
@@ -181,7 +197,8 @@ def setup_run(tc: TrainConfig) -> TrainRun:
     device = torch.device(tc.device if tc.device != "cuda" else f"cuda:{rank % max(1, torch.cuda.device_count())}")
     if (out / "last.pt").exists() and not tc.resume:
         raise FileExistsError(f"{out}: already holds a run (use resume)")
-    cfg = make_config(tc.preset, tc.variant, tc.ablation, **tc.overrides)
+    init = load_checkpoint(tc.init_from, kind="b2f") if tc.init_from is not None else None
+    cfg = run_config(tc, init)
     clips = load_clip_set(tc.data, body_kind_of(cfg))
     train_idx, held_idx = split_clips(len(clips), tc.holdout, tc.seed)
     seg = make_segments(clips.subset(train_idx))
@@ -189,14 +206,45 @@ def setup_run(tc: TrainConfig) -> TrainRun:
     total = tc.steps if tc.steps is not None else max(1, int(round((tc.epochs or 1.0) * sampler.steps_per_epoch)))
 
     model = build_model(cfg, tc.seed)
-    if cfg.normalize_body:
+    if init is not None:
+        init_weights(model, init, tc.init_from)
+    elif cfg.normalize_body:
         flat = seg.body.reshape(-1, seg.body.shape[-1])
         model.set_body_stats(flat.mean(0), flat.std(0))
+    if cfg.normalize_face and tc.init_from is None:
+        fflat = seg.face.reshape(-1, seg.face.shape[-1])
+        model.set_face_stats(fflat.mean(0), fflat.std(0))
     face_mean = seg.face.reshape(-1, seg.face.shape[-1]).mean(0)
     model.to(device)
     opt = torch.optim.AdamW(model.parameters(), lr=cfg.lr, weight_decay=cfg.weight_decay)
     return TrainRun(tc, out, rank, world, device, cfg, clips, train_idx, held_idx, sampler, total, model,
                     opt, face_mean)
+
+
+def run_config(tc: TrainConfig, init: dict | None = None) -> B2FConfig:
+    """The run's configuration: preset/variant/ablation plus overrides, or, when fine-tuning, the
+    initial checkpoint's own configuration plus the overrides (so its network is rebuilt as it was).
+
+    Raises ``ValueError`` for an unknown field.
+    """
+    if init is None:
+        return make_config(tc.preset, tc.variant, tc.ablation, **tc.overrides)
+    try:
+        return dataclasses.replace(config_from_dict(init["model_config"]), **tc.overrides)
+    except TypeError as exc:
+        raise ValueError(f"{tc.init_from}: cannot apply the overrides {sorted(tc.overrides)} ({exc})") from None
+
+
+def init_weights(model: B2F, ck: dict, path: str | Path | None = None) -> None:
+    """Load a loaded ``kind="b2f"`` checkpoint's weights (and statistics buffers) into ``model``.
+
+    Raises ``ValueError`` naming the file when its network does not fit ``model``'s configuration.
+    """
+    try:
+        model.load_state_dict(ck["model"])
+    except RuntimeError as exc:
+        raise ValueError(f"{path}: its network does not fit this configuration ({str(exc)[:200]})") from None
+    log.info("fine-tuning from %s (step %s)", path, ck.get("step"))
 
 
 def resume_run(run: TrainRun) -> int:

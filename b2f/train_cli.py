@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import argparse
+import json
 import logging
 from pathlib import Path
 
@@ -10,6 +11,24 @@ import torch
 
 from b2f.config import ABLATIONS, PRESETS, VARIANTS
 from b2f.train import TrainConfig, train
+
+
+def parse_overrides(items: list[str]) -> dict:
+    """``["lr=2e-3", "normalize_face=false"]`` -> ``{"lr": 0.002, "normalize_face": False}``
+    (values are read as JSON where they parse, else kept as strings); ``ValueError`` names a
+    malformed item."""
+    out: dict = {}
+    for item in items:
+        key, sep, raw = item.partition("=")
+        if not sep or not key.strip():
+            raise ValueError(f"--set {item!r}: expected FIELD=VALUE")
+        low = raw.strip().lower()
+        try:
+            value = json.loads(low if low in ("true", "false", "null") else raw)
+        except json.JSONDecodeError:
+            value = raw
+        out[key.strip()] = value
+    return out
 
 
 def main(argv: list[str] | None = None) -> int:
@@ -30,13 +49,18 @@ def main(argv: list[str] | None = None) -> int:
     p.add_argument("--device", default="cuda" if torch.cuda.is_available() else "cpu")
     p.add_argument("--threads", type=int, help="torch CPU threads")
     p.add_argument("--time-limit", type=float, help="stop after this many seconds")
+    p.add_argument("--init-from", type=Path, help="fine-tune: start from this checkpoint's weights")
+    p.add_argument("--set", action="append", default=[], metavar="FIELD=VALUE",
+                   help="override a model/recipe field of B2FConfig, e.g. --set lr=2e-3 (repeatable)")
     a = p.parse_args(argv)
     if a.threads:
         torch.set_num_threads(a.threads)
-    overrides = {"batch_size": a.batch_size} if a.batch_size else {}
+    overrides = parse_overrides(a.set)
+    if a.batch_size:
+        overrides["batch_size"] = a.batch_size
     final = train(TrainConfig(a.data, a.out, a.preset, a.variant, a.ablation, a.steps, a.epochs, a.resume,
                               a.seed, a.holdout, a.ckpt_every, a.device, overrides,
-                              time_limit_s=a.time_limit))
+                              time_limit_s=a.time_limit, init_from=a.init_from))
     logging.getLogger(__name__).info("final checkpoint %s", final)
     print(final)
     return 0

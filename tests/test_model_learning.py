@@ -1,13 +1,14 @@
 """ACCEPTANCE: a short tiny training on ``b2f synth`` data learns what the paper claims.
 
-(1) On held-out clips the ℓ2 error with the matching body is lower than with a deranged body
-and than a static mean face; (2) swapping the style reference moves the output's mean expression
-toward the new reference's persona. Checked twice: on a 150-step training done here (session
-fixture), and on the shipped default model (400 steps) over a freshly generated world it never
-saw. Margins are set below measured values (docs/model.md, "Measured results"; measured on this
-fixture: aligned/deranged 0.954, aligned/static 0.965, style shift 0.086; default model on the
-fresh world: 0.88, 0.89, 0.15) and are checked to fail for deliberately broken generators (body
-ignored -> ratio exactly 1, style ignored -> shift exactly 0).
+(1) On held-out clips the ℓ2 error with the matching body is well below that with a deranged
+body and a static mean face; (2) the face moves (motion amplitude against the truth's); (3)
+swapping the style reference moves the output's mean expression toward the new reference's
+persona. Checked twice: on a 150-step training done here (session fixture), and on the shipped
+default model over a freshly generated world it never saw, beside a ridge anchor fit on the
+fixture's training clips. Margins sit below the values measured with the current recipe
+(docs/model.md, "Measured results"), with headroom for a noisy machine, and are checked to fail
+for deliberately broken generators: body ignored (aligned/deranged exactly 1), style ignored
+(shift exactly 0) and a temporally smoothed face (amplitude collapses).
 """
 
 from __future__ import annotations
@@ -16,17 +17,21 @@ import numpy as np
 import pytest
 
 from b2f.dataset import load_clip_set
-from b2f.evaluate import clip_labels, evaluate_checkpoint
+from b2f.evaluate import clip_labels, evaluate_checkpoint, ridge_generator
 from b2f.inference import FaceGenerator
 
 STEPS = 150
 #: required ratios / levels for the short training
-MAX_ALIGNED_OVER_DERANGED = 0.98
-MAX_ALIGNED_OVER_STATIC = 0.985
-MIN_STYLE_SHIFT = 0.04
-#: ... and for the shipped default model on unseen clips
-DEFAULT_MAX_RATIO = 0.93
-DEFAULT_MIN_SHIFT = 0.08
+MAX_ALIGNED_OVER_DERANGED = 0.88
+MAX_ALIGNED_OVER_STATIC = 0.75
+MIN_STYLE_SHIFT = 0.5
+MIN_AMPLITUDE = 0.3
+#: ... and for the shipped default model on unseen clips (ridge: the anchor fit on the fixture's
+#: training clips, scored on the same clips)
+DEFAULT_MAX_OVER_RIDGE = 1.15
+DEFAULT_MAX_RATIO = 0.6
+DEFAULT_MIN_SHIFT = 0.7
+DEFAULT_MIN_AMPLITUDE = 0.5
 
 
 @pytest.fixture(scope="session")
@@ -50,12 +55,17 @@ def trained(tmp_path_factory):
     held = set(gen.payload["extra"]["heldout_clips"])
     sub = clips.subset([i for i, n in enumerate(clips.names) if n in held])
     labels = clip_labels(root / "world", sub)
-    other = clips.subset([i for i, n in enumerate(clips.names) if n not in held][:24])
-    return gen, sub, labels, evaluate_checkpoint(gen, sub, labels, seed=0), other, clip_labels(root / "world", other)
+    train_part = clips.subset([i for i, n in enumerate(clips.names) if n not in held])
+    other_world = root / "other"
+    generate_world(other_world, n_clips=24, seed=12, progress=False)
+    other = load_clip_set(other_world)
+    row = evaluate_checkpoint(gen, sub, labels, seed=0)
+    print("fixture:", row)
+    return gen, sub, labels, row, other, clip_labels(other_world, other), train_part
 
 
 def test_training_log_and_checkpoint(trained):
-    gen, sub, labels, _, _, _ = trained
+    gen, sub, labels = trained[:3]
     assert len(sub) == 24 and all(lab is not None for lab in labels)
     assert gen.payload["step"] == STEPS and gen.payload["optimizer"] is None
 
@@ -71,17 +81,26 @@ def test_style_reference_moves_style(trained):
     assert row.style_shift > MIN_STYLE_SHIFT, row
 
 
+def test_face_moves(trained):
+    row = trained[3]
+    assert row.amplitude > MIN_AMPLITUDE, row
+
+
 def test_default_model_on_unseen_world(trained):
-    # the clips of this fixture's world were never seen by the default model (another seed)
-    _, _, _, _, other, labels = trained
+    # a world of another seed: the default model never saw its clips
+    other, labels, train_part = trained[4:7]
     row = evaluate_checkpoint(FaceGenerator.from_checkpoint(None), other, labels, seed=0)
+    ridge = evaluate_checkpoint(ridge_generator(train_part), other, labels, seed=0)
+    print("default:", row, "\nridge:", ridge)
+    assert row.l2_aligned < DEFAULT_MAX_OVER_RIDGE * ridge.l2_aligned, (row, ridge)
     assert row.l2_aligned < DEFAULT_MAX_RATIO * row.l2_deranged, row
     assert row.l2_aligned < DEFAULT_MAX_RATIO * row.l2_static, row
+    assert row.amplitude > DEFAULT_MIN_AMPLITUDE, row
     assert row.style_shift > DEFAULT_MIN_SHIFT, row
 
 
 def test_margins_reject_broken_generators(trained):
-    gen, sub, labels, _, _, _ = trained
+    gen, sub, labels = trained[:3]
     fixed_code = gen.style_embedding(sub.faces[0])
 
     class StyleIgnored(FaceGenerator):
@@ -96,3 +115,11 @@ def test_margins_reject_broken_generators(trained):
     assert not s.style_shift > MIN_STYLE_SHIFT
     b = evaluate_checkpoint(BodyIgnored(gen.model, gen.payload), sub, labels, seed=0)
     assert not b.l2_aligned < MAX_ALIGNED_OVER_DERANGED * b.l2_deranged
+
+    class Smoothed(FaceGenerator):  # a muted face: the output's mean over the whole clip
+        def generate(self, body, style):
+            out = super().generate(body, style)
+            return np.repeat(out.mean(0, keepdims=True), len(out), axis=0)
+
+    m = evaluate_checkpoint(Smoothed(gen.model, gen.payload), sub, labels, seed=0)
+    assert not m.amplitude > MIN_AMPLITUDE

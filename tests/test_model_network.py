@@ -86,7 +86,10 @@ def test_config_registry_and_variants():
     assert paper.decoder_dim == 704 and paper.style_dim == 192 and paper.style_proj_dim == 0
     fixed = make_config("paper")
     assert fixed.content_positions == "time" and fixed.decoder_axis == "time"
-    assert fixed.gumbel_tau_train == 0.7 and not fixed.kl_in_jaw_slot and fixed.jaw_weight == 1000
+    assert fixed.gumbel_tau_train == 0.7 and not fixed.kl_in_jaw_slot
+    # F13: the jaw weight applies to the standardised jaw (the paper's 1000 is for raw radians)
+    assert fixed.normalize_face and fixed.jaw_weight == 1.0 and paper.jaw_weight == 1000
+    assert not paper.normalize_face and not paper.critic_consistency
     assert make_config("tiny", ablation="no_align").w_align == 0.0
     assert make_config("tiny", ablation="vq_style").style_kind == "vq"
     # rebuildable from asdict, as a checkpoint does

@@ -46,6 +46,15 @@ class Generator(nn.Module):
         self.head = nn.Linear(cfg.decoder_dim, cfg.face_dim)
         nn.init.zeros_(self.head.weight)
         nn.init.zeros_(self.head.bias)
+        if cfg.normalize_face:  # F13: the head predicts standardised faces (zero = mean face)
+            self.register_buffer("face_mean", torch.zeros(cfg.face_dim))
+            self.register_buffer("face_std", torch.ones(cfg.face_dim))
+
+    def denorm(self, x: torch.Tensor) -> torch.Tensor:
+        """Head output -> face in data units (identity without ``normalize_face``)."""
+        if self.cfg.normalize_face:
+            return x * self.face_std + self.face_mean
+        return x
 
     def inputs(self, content: torch.Tensor, style: torch.Tensor) -> tuple[torch.Tensor, torch.Tensor]:
         """Decoder target and memory, each ``(B, T, decoder_dim)``."""
@@ -70,7 +79,7 @@ class Generator(nn.Module):
         h = self.decoder(t_, m_, tgt_mask=self_mask, memory_mask=cross_mask)
         if self.cfg.decoder_axis == "batch":
             h = h.transpose(0, 1)
-        return GeneratorOutput(self.head(h), tgt, memory, h)
+        return GeneratorOutput(self.denorm(self.head(h)), tgt, memory, h)
 
     def forward_last(self, content: torch.Tensor, style: torch.Tensor) -> torch.Tensor:
         """Face of the last frame only, ``(B, 1, 53)``, equal to ``forward(...).face[:, -1:]``."""
@@ -92,4 +101,4 @@ class Generator(nn.Module):
         c = last.multihead_attn(x, memory, memory, attn_mask=cross_mask[-1:], need_weights=False)[0]
         x = last.norm2(x + last.dropout2(c))
         f = last.linear2(last.dropout(last.activation(last.linear1(x))))
-        return self.head(last.norm3(x + last.dropout3(f)))
+        return self.denorm(self.head(last.norm3(x + last.dropout3(f))))

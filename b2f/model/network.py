@@ -6,6 +6,7 @@ from dataclasses import dataclass
 
 import torch
 from torch import nn
+from torch.func import functional_call
 
 from b2f.config import B2FConfig
 from b2f.model.content import ContentEncoder
@@ -62,6 +63,29 @@ class B2F(nn.Module):
         self.body_mean.copy_(mean)
         self.body_std.copy_(std.clamp(min=1e-3))
 
+    def set_face_stats(self, mean: torch.Tensor, std: torch.Tensor) -> None:
+        """Store the face standardisation (``(face_dim,)`` each; std floored at 1e-4)."""
+        if not self.cfg.normalize_face:
+            raise ValueError("this configuration does not normalise faces")
+        self.generator.face_mean.copy_(mean)
+        self.generator.face_std.copy_(std.clamp(min=1e-4))
+
+    def norm_face(self, face: torch.Tensor) -> torch.Tensor:
+        """Face in the model's units: standardised with ``normalize_face``, else unchanged."""
+        if self.cfg.normalize_face:
+            return (face - self.generator.face_mean) / self.generator.face_std
+        return face
+
+    def denorm_face(self, face: torch.Tensor) -> torch.Tensor:
+        """Inverse of :meth:`norm_face`."""
+        if self.cfg.normalize_face:
+            return self.generator.denorm(face)
+        return face
+
+    def face_scale(self) -> torch.Tensor | None:
+        """The per-coefficient std the reconstruction is measured in (F13), or None."""
+        return self.generator.face_std if self.cfg.normalize_face else None
+
     def _norm_body(self, body: torch.Tensor) -> torch.Tensor:
         if self.cfg.normalize_body:
             return (body - self.body_mean) / self.body_std
@@ -77,12 +101,31 @@ class B2F(nn.Module):
 
     def encode_face(self, face: torch.Tensor) -> torch.Tensor:
         """E_f: ``(B, T, 53)`` -> ``(B, T, C)``."""
-        return self.face_encoder(face)
+        return self.face_encoder(self.norm_face(face))
 
     def encode_style(self, style: torch.Tensor, **kwargs) -> StyleOutput:
         """E_s: ``(B, U, 53)`` -> :class:`StyleOutput`; keyword arguments as
         :meth:`StyleEncoder.forward` (``mode``, ``tau``, ``noise``, ``hard``)."""
-        return self.style_encoder(style, **kwargs)
+        return self.style_encoder(self.norm_face(style), **kwargs)
+
+    def _frozen(self, module: nn.Module, *args, **kwargs):
+        """Call ``module`` with its parameters detached (gradients reach the inputs only)."""
+        state = {k: v.detach() for k, v in module.named_parameters()}
+        state.update(dict(module.named_buffers()))
+        return functional_call(module, state, args, kwargs)
+
+    def critic_face(self, face: torch.Tensor) -> torch.Tensor:
+        """E_f of a generated face for the consistency/cross terms: ``(B, T, 53)`` ->
+        ``(B, T, C)``; a fixed critic with ``critic_consistency`` (F14), else :meth:`encode_face`."""
+        if not self.cfg.critic_consistency:
+            return self.encode_face(face)
+        return self._frozen(self.face_encoder, self.norm_face(face))
+
+    def critic_style(self, face: torch.Tensor, **kwargs) -> StyleOutput:
+        """E_s of a generated face for the consistency/cross terms (see :meth:`critic_face`)."""
+        if not self.cfg.critic_consistency:
+            return self.encode_style(face, **kwargs)
+        return self._frozen(self.style_encoder, self.norm_face(face), **kwargs)
 
     def forward(self, body: torch.Tensor, style: torch.Tensor | None = None, *,
                 face: torch.Tensor | None = None, style_embedding: torch.Tensor | None = None,
@@ -112,8 +155,8 @@ class B2F(nn.Module):
         out = B2FOutput(gen.face, s_out, style_embedding, content, gen)
         if face is not None:
             out.face_content = self.encode_face(face)
-            out.output_face_content = self.encode_face(gen.face)
-            out.output_style = self.encode_style(gen.face, mode=style_mode, noise=g_out)
+            out.output_face_content = self.critic_face(gen.face)
+            out.output_style = self.critic_style(gen.face, mode=style_mode, noise=g_out)
         return out
 
     def generate_last(self, body: torch.Tensor, style_embedding: torch.Tensor) -> torch.Tensor:

@@ -187,13 +187,16 @@ def author_face(
     persona: Persona,
     style_rng: np.random.Generator,
     noise_rng: np.random.Generator,
+    unpredictable: bool = True,
 ) -> np.ndarray:
-    """The clip's ARKit weights ``(T, 51)`` float32 in [0, 1]."""
+    """The clip's ARKit weights ``(T, 51)`` float32 in [0, 1].
+
+    ``unpredictable=False`` leaves out the spontaneous blinks and the noise — the parts no model
+    can infer from the body or the style — which gives the world's noise-floor oracle.
+    """
     n = next(iter(causes.values())).shape[0]
-    w = (
-        style_weights(persona, n, style_rng)
-        + reaction_weights(causes)
-        + blink_weights(n, noise_rng)
-    )
-    w += noise_rng.normal(0.0, NOISE_STD, size=w.shape)
+    w = style_weights(persona, n, style_rng) + reaction_weights(causes)
+    if unpredictable:
+        w = w + blink_weights(n, noise_rng)
+        w += noise_rng.normal(0.0, NOISE_STD, size=w.shape)
     return np.clip(w, 0.0, 1.0).astype(np.float32)

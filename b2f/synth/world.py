@@ -91,6 +91,7 @@ def synth_clip(
     actions: list[str] | None = None,
     arkit_map: np.ndarray | None = None,
     name: str = "clip",
+    unpredictable: bool = True,
 ) -> SynthClip:
     """One synthetic clip.
 
@@ -104,6 +105,7 @@ def synth_clip(
     persona : persona name, a :class:`Persona`, or None (random).
     actions : fixed action sequence (names of :data:`b2f.synth.body.ACTIONS`), or None (random).
     arkit_map : ``(51, 103)`` ARKit -> FLAME matrix (None: built-in default).
+    unpredictable : include the random blinks and noise (False: the noise-floor oracle's face).
     """
     n = int(round(duration_s * FPS))
     if n < 4:
@@ -111,7 +113,7 @@ def synth_clip(
     body_rng, style_rng, noise_rng = _streams(rng_or_seed)
     body = synth_body(body_rng, n, actions)
     pers = persona if isinstance(persona, Persona) else draw_persona(style_rng, persona)
-    arkit = author_face(body.causes, pers, style_rng, noise_rng)  # (T, 51)
+    arkit = author_face(body.causes, pers, style_rng, noise_rng, unpredictable)  # (T, 51)
     m = load_arkit_to_flame() if arkit_map is None else arkit_map
     flame = arkit_to_flame(arkit, m)  # (T, 103) = [expr 100, jaw 3]
     clip = MotionXClip(
