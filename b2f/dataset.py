@@ -1,7 +1,7 @@
 """Training data: 180-frame segments of Motion-X clips, cropped per batch to T in [60, 90].
 
-Clips are read through the data layer (``b2f.motionx.load_directory``,
-``b2f.features.clip_features``) and cut with ``b2f.segments.segment_starts`` (hop 60). Every
+Clips are read through the data layer (``b2f.mocap.load_any_directory``: Motion-X clips, and
+BVH / AMASS files imported on the fly; ``b2f.features.clip_features``) and cut with ``b2f.segments.segment_starts`` (hop 60). Every
 batch draws one length T ~ U{t_min..t_max} and per sample a start inside its segment; body,
 face content and style reference are the same slice, so S = F and U = T (the paper's and the
 authors' choice). Batches A and B come from two independent permutations of the segments.
@@ -18,7 +18,8 @@ import numpy as np
 import torch
 
 from b2f.features import face_features, model_body
-from b2f.motionx import MotionXClip, load_directory
+from b2f.mocap.cache import load_any_directory
+from b2f.motionx import MotionXClip
 from b2f.segments import HOP, SEGMENT_LEN, segment_starts
 
 log = logging.getLogger(__name__)
@@ -49,15 +50,22 @@ class ClipSet:
                        [self.faces[i] for i in keep], [self.paths[i] for i in keep])
 
 
-def load_clip_set(data_dir: str | Path, body_kind: str = "features", min_frames: int = 1) -> ClipSet:
-    """Features of every readable clip below ``data_dir/motion_data`` (or ``data_dir``)."""
+def load_clip_set(data_dir: str | Path, body_kind: str = "features", min_frames: int = 1,
+                  import_cache: str | Path | None = None) -> ClipSet:
+    """Features of every readable clip below ``data_dir/motion_data`` (or ``data_dir``).
+
+    Motion-X ``.npy``/``.npz`` clips are read as they are; ``.bvh`` and AMASS ``.npz`` files are
+    imported with the default options (``b2f.mocap.load_any_clip``, cached by content hash in
+    ``import_cache``, default ``b2f.mocap.cache.default_cache_dir()``). An imported clip's face is
+    zero (BVH carries none).
+    """
     root = Path(data_dir)
     if not root.is_dir():
         raise NotADirectoryError(f"{root}: data directory not found")
     motion = root / "motion_data" if (root / "motion_data").is_dir() else root
-    loaded = load_directory(motion, min_frames=min_frames)
+    loaded = load_any_directory(motion, min_frames=min_frames, cache_dir=import_cache)
     if not loaded.clips:
-        raise ValueError(f"{root}: no readable Motion-X clips ({len(loaded.errors)} bad files)")
+        raise ValueError(f"{root}: no readable clips (Motion-X, BVH or AMASS; {len(loaded.errors)} bad files)")
     names, bodies, faces, paths = [], [], [], []
     for clip in loaded.clips:
         b, f = body_input(clip, body_kind)

@@ -158,9 +158,10 @@ def write_rig_csv(path: Path, arkit52: np.ndarray, rig: str, fps: int) -> Path:
 def merge_motionx(body_path: str | Path, face: FaceFile):
     """Body clip with its face replaced by ``face``: returns a :class:`b2f.motionx.MotionXClip`
     whose ``face_expr`` / ``pose_jaw`` come from B2F and everything else from the body clip."""
-    from b2f.motionx import MotionXClip, load_clip
+    from b2f.mocap.cache import load_any_clip
+    from b2f.motionx import MotionXClip
 
-    body = load_clip(body_path)
+    body = load_any_clip(body_path)  # Motion-X, or BVH / AMASS imported (cached)
     if body.n_frames != face.n_frames:
         raise ValueError(f"{body_path}: body clip has {body.n_frames} frames but the face has {face.n_frames}")
     if face.fps != round(body.fps):
@@ -246,9 +247,9 @@ def export_face(
         written["motionx"] = save_clip(merge_motionx(body, face), paths["motionx"])
     if "bvh" in formats:
         from b2f.bvh import bvh_text, write_bvh
-        from b2f.motionx import load_clip
+        from b2f.mocap.cache import load_any_clip
 
-        clip = load_clip(body)
+        clip = load_any_clip(body)
         written["bvh"] = write_bvh(paths["bvh"], bvh_text(clip.root_orient, clip.pose_body, clip.trans, fps=clip.fps))
     for name, p in written.items():
         log.info("export %s -> %s", name, p)
@@ -260,7 +261,7 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("face", type=Path, help="generated face .npz (expression, jaw, fps, meta_json)")
     p.add_argument("--out-dir", type=Path, required=True)
     p.add_argument("--formats", default=",".join(DEFAULT_FORMATS), help=f"comma-separated, from {','.join(FORMATS)} (default: %(default)s)")
-    p.add_argument("--body", type=Path, default=None, help="the body's Motion-X clip (for motionx and bvh)")
+    p.add_argument("--body", type=Path, default=None, help="the body clip (for motionx and bvh): Motion-X .npy/.npz, .bvh or AMASS .npz")
     p.add_argument("--converter", type=Path, default=None, help="FLAME->ARKit checkpoint (default: the embedded one)")
     p.add_argument("--rig", action="append", default=[], help="also write shape-key values for a rig map (name or CSV path); repeatable")
     p.add_argument("--force", action="store_true", help="overwrite existing outputs")

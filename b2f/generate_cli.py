@@ -16,6 +16,7 @@ import torch
 from b2f.face import split_face
 from b2f.features import face_features
 from b2f.inference import DEFAULT_OVERLAP, DEFAULT_WINDOW, FaceGenerator
+from b2f.mocap.cache import load_any_clip, needs_import
 from b2f.motionx import load_clip
 from b2f.style_tools import is_embedding_file, load_embedding
 from contracts.face import FPS
@@ -40,18 +41,26 @@ def load_style(gen: FaceGenerator, source: str | Path) -> tuple[np.ndarray, str]
         if emb.shape != (gen.config.style_dim,):
             raise ValueError(f"{source}: embedding has {emb.shape[0]} values, the model expects {gen.config.style_dim}")
         return emb, "embedding"
+    if needs_import(source):
+        raise ValueError(f"{source}: a BVH / AMASS file carries no face to take a style from; give a "
+                         "Motion-X clip with a face or a style embedding (.npz)")
     return gen.style_embedding(face_features(load_clip(source))), "clip"
 
 
 def generate_file(ckpt: str | Path | None, body: str | Path, style: str | Path, out: str | Path,
                   seed: int = 0, window: int = DEFAULT_WINDOW, overlap: int = DEFAULT_OVERLAP) -> Path:
-    """Generate faces for the clip ``body`` in the style of ``style`` and write ``out``."""
+    """Generate faces for the clip ``body`` in the style of ``style`` and write ``out``.
+
+    ``body`` is a Motion-X clip, or a ``.bvh`` / AMASS ``.npz`` imported on the fly with the default
+    options (``b2f.mocap.load_any_clip``, cached by content hash in ``$B2F_CACHE_DIR/imports`` or
+    ``~/.cache/b2f/imports``).
+    """
     from b2f import __version__
 
     torch.manual_seed(seed)
     gen = FaceGenerator.from_checkpoint(ckpt)
     gen.window, gen.overlap = window, overlap
-    b = gen.body_input(load_clip(body))
+    b = gen.body_input(load_any_clip(body))
     code, style_kind = load_style(gen, style)
     face = gen.generate(b, code)
     meta = {"checkpoint": str(ckpt) if ckpt else "default", "checkpoint_sha256": gen.sha256,
@@ -64,7 +73,7 @@ def generate_file(ckpt: str | Path | None, body: str | Path, style: str | Path, 
 def main(argv: list[str] | None = None) -> int:
     p = argparse.ArgumentParser(prog="b2f generate", description=__doc__.split("\n")[0])
     p.add_argument("--ckpt", type=Path, help="b2f checkpoint (default: the embedded default model)")
-    p.add_argument("--body", type=Path, required=True, help="Motion-X clip (.npy/.npz) giving the body")
+    p.add_argument("--body", type=Path, required=True, help="body clip: Motion-X .npy/.npz, .bvh or AMASS .npz (imported on the fly)")
     p.add_argument("--style", type=Path, required=True, help="Motion-X clip or style-embedding .npz")
     p.add_argument("--out", type=Path, required=True, help="output FACE.npz")
     p.add_argument("--seed", type=int, default=0)

@@ -2,6 +2,9 @@
 
     b2f render --body CLIP.npy --face-a FACE_A.npz --face-b ARKIT_B.npy --out OUT.mp4
 
+The body is a Motion-X clip, or a ``.bvh`` / AMASS ``.npz`` imported on the fly with the default
+options (``b2f.mocap.load_any_clip``, cached by content hash).
+
 A face file is either a generated FLAME face ``.npz`` (``expression (T, 50)``, ``jaw (T, 3)``),
 turned into ARKit weights by the FLAME->ARKit converter (``--converter CKPT``, default: the
 converter's own default), or an ARKit ``.npy`` ``(T, 51)`` used as it is. ``--face-b static``
@@ -68,7 +71,7 @@ def render_files(
     max_frames: int | None = None,
 ):
     """Render one pair from files (see the module docstring); returns ``StimulusInfo``."""
-    from b2f.motionx import load_clip
+    from b2f.mocap.cache import load_any_clip
     from render.conditions import neutral_face, step_body
     from render.config import RenderConfig
     from render.motion import BodyMotion, SideSpec
@@ -76,7 +79,7 @@ def render_files(
 
     if out.exists() and out.is_dir():
         raise IsADirectoryError(f"{out}: output must be a file path")
-    clip = load_clip(body)
+    clip = load_any_clip(body)
     motion = BodyMotion.from_clip(clip)
     t = motion.n_frames if max_frames is None else min(motion.n_frames, max_frames)
     config = RenderConfig.for_size(width, height, smplx_model=smplx_model)
@@ -126,7 +129,7 @@ def _cut(spec, n: int):
 
 def build_parser() -> argparse.ArgumentParser:
     p = argparse.ArgumentParser(prog="b2f render", description="Render a side-by-side stimulus video (A | B) from files.")
-    p.add_argument("--body", type=Path, required=True, help="body clip (Motion-X .npy (T, 322) or .npz)")
+    p.add_argument("--body", type=Path, required=True, help="body clip: Motion-X .npy (T, 322) / .npz, .bvh or AMASS .npz")
     p.add_argument("--face-a", required=True, help="face of side A: FLAME .npz, ARKit .npy, 'static' or 'step'")
     p.add_argument("--face-b", required=True, help="face of side B: FLAME .npz, ARKit .npy, 'static' or 'step'")
     p.add_argument("--out", type=Path, required=True, help="output .mp4")

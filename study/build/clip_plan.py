@@ -30,7 +30,8 @@ def list_clip_dir(directory: Path) -> tuple[ClipRef, ...]:
     """Every clip file under ``directory``, sorted by relative path; ids are the file stems."""
     if not directory.is_dir():
         raise FileNotFoundError(f"{directory}: clip folder not found")
-    files = sorted(p for p in directory.rglob("*") if p.suffix in CLIP_SUFFIXES and p.is_file())
+    files = sorted(p for p in directory.rglob("*") if p.suffix.lower() in CLIP_SUFFIXES and p.is_file()
+                   and not any(part.startswith(".") for part in p.relative_to(directory).parts))
     if not files:
         raise ValueError(f"{directory}: no clip files ({', '.join(CLIP_SUFFIXES)}) in this folder")
     return tuple(ClipRef(p.stem, p) for p in files)
