@@ -15,6 +15,10 @@ from collections.abc import Sequence
 SUBCOMMANDS: dict[str, tuple[str, str]] = {
     "build": ("study.build.cli", "build a study package from a study TOML file"),
     "check": ("study.package.check", "validate a built study package and print a summary"),
+    "audit": ("study.audit.cli", "measure what each stimulus pair can show (docs/audit.md)"),
+    # the prediction joins the study (observer, plan) and the analysis, so it lives in the
+    # conductor (toolkit/), which may import both (docs/architecture.md)
+    "predict": ("toolkit.predict", "predict the study's result with the model observer, and N for 80 % power"),
     "serve": ("study.server.cli", "serve a study package (Flask HIT server) for pilots"),
     "init-db": ("study.server.initdb", "create the study database tables"),
     "export": ("study.server.export", "export responses.csv in the analysis schema"),

@@ -160,6 +160,20 @@ def format_table(rows: list[dict[str, object]]) -> str:
     return "\n".join(lines)
 
 
+def audit_summary(package_dir: str | Path) -> str:
+    """The summary line of the package's stimulus audit (``PKG/audit/audit.json``, written by
+    ``b2f study audit``), or a line saying it has not been run."""
+    import json
+
+    path = Path(package_dir) / "audit" / "audit.json"
+    if not path.is_file():
+        return f"audit: not run (b2f study audit {package_dir})"
+    try:
+        return str(json.loads(path.read_text())["summary"])
+    except (ValueError, KeyError):
+        return f"audit: {path} is unreadable; rerun b2f study audit {package_dir}"
+
+
 def main(argv: Sequence[str] | None = None) -> int:
     parser = argparse.ArgumentParser(prog="b2f study check", description=__doc__.splitlines()[0])
     parser.add_argument("package", type=Path, help="the study package folder (with manifest.json)")
@@ -176,6 +190,8 @@ def main(argv: Sequence[str] | None = None) -> int:
                 print(f"derangement {e.name}: " + ", ".join(f"{k}->{v}" for k, v in e.derangement.items()))
         print()
         print(format_table(report.rows))
+        print()
+        print(audit_summary(args.package))
         print()
     for w in report.warnings:
         print(f"warning: {w}")

@@ -4,9 +4,10 @@
 2. a ``tiny`` B2F and a FLAME->ARKit converter trained on it;
 3. the aligned / deranged / static evaluation table on held-out clips;
 4. a study package with both of the paper's experiments and step-motion catch trials;
+   then the stimulus audit of the package and the model observer's predicted result;
 5. the real HIT server on a free local port, with simulated participants answering through the
-   same JSON API the page uses (mostly a mild preference for the aligned face; some fail the catch
-   trials; one quits half-way; one worker tries to take part twice);
+   same JSON API the page uses (mostly model observers answering from the audit, not people; some
+   fail the catch trials; one quits half-way; one worker tries to take part twice);
 6. the responses exported and analysed (report, figures);
 7. a summary of where everything is, and the command that serves the study in a browser.
 
@@ -34,6 +35,7 @@ from toolkit.demo.crowd import (
 from toolkit.demo.report import planted_checks, write_demo_report
 from toolkit.demo.steps import (
     analyze,
+    audit_and_predict,
     build_package,
     evaluate_model,
     make_worlds,
@@ -42,7 +44,7 @@ from toolkit.demo.steps import (
 )
 
 __all__ = [
-    "STATE_FILE", "DemoConfig", "DemoResult", "RunningServer", "StepCache", "analyze", "build_package",
+    "STATE_FILE", "DemoConfig", "DemoResult", "RunningServer", "StepCache", "analyze", "audit_and_predict", "build_package",
     "evaluate_model", "free_port", "main", "make_policy", "make_worlds", "planted_checks", "print_summary",
     "run_demo", "simulate_participants", "stimulus_index", "train_models", "write_demo_report", "write_study_toml",
 ]
@@ -58,10 +60,12 @@ def run_demo(cfg: DemoConfig) -> DemoResult:
     evaluation = _timed(t, "3 evaluation", lambda: evaluate_model(cfg, cache, ckpt, study_world))
     toml = write_study_toml(cfg, study_world, ckpt, converter)
     package = _timed(t, "4 study build", lambda: build_package(cfg, toml))
+    audit, prediction = _timed(t, "4b audit and prediction", lambda: audit_and_predict(cfg, package))
     responses, sim = _timed(t, "5 simulated participants", lambda: simulate_participants(cfg, package))
     report_dir = _timed(t, "6 analysis", lambda: analyze(cfg, responses))
     res = DemoResult(cfg.out, world, study_world, ckpt, converter, evaluation, package, responses,
                      report_dir, t, sim)
+    res.audit, res.prediction = audit, prediction
     res.checks = planted_checks(sim, responses, report_dir)
     res.demo_report = write_demo_report(res, res.checks)
     return res
@@ -76,6 +80,8 @@ def print_summary(res: DemoResult) -> None:
         ("evaluation table", res.evaluation),
         ("study package (videos)", res.package / "videos"),
         ("contact sheet", res.package / "contact_sheet.png"),
+        ("stimulus audit", res.audit),
+        ("predicted result (model observer)", res.prediction),
         ("responses", res.responses),
         ("demo report", res.demo_report),
         ("analysis report", res.report_dir / "report.html"),
@@ -93,12 +99,20 @@ def print_summary(res: DemoResult) -> None:
     print(f"  .venv/bin/b2f study serve {res.package} --port 8000   # then open the local link it prints")
 
 
+def _path_or_none(text: str) -> Path | None:
+    return None if text.lower() == "none" else Path(text)
+
+
 def main(argv: Sequence[str] | None = None) -> int:
     p = argparse.ArgumentParser(prog="b2f demo", description=__doc__.splitlines()[0])
     p.add_argument("--out", type=Path, default=Path("demo_out"), help="output folder (default demo_out)")
     defaults = DemoConfig(out=Path("."))
     for name, value in asdict(defaults).items():
         if name == "out":
+            continue
+        if name == "init_from":
+            p.add_argument("--init-from", type=_path_or_none, default=value,
+                           help="B2F checkpoint to fine-tune (default: the shipped one; 'none' = train from scratch)")
             continue
         p.add_argument("--" + name.replace("_", "-"), type=type(value), default=value)
     args = p.parse_args(argv)

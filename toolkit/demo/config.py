@@ -7,6 +7,12 @@ from pathlib import Path
 from typing import Any
 
 
+def _default_checkpoint() -> Path:
+    from b2f.inference import DEFAULT_CHECKPOINT
+
+    return DEFAULT_CHECKPOINT
+
+
 @dataclass
 class DemoConfig:
     """Sizes of the demo (the defaults finish in about 10 minutes on 2 CPU cores)."""
@@ -15,8 +21,12 @@ class DemoConfig:
     seed: int = 0
     train_clips: int = 160
     clip_seconds: float = 10.0
-    train_steps: int = 300
+    #: B2F: the shipped default fine-tuned on the demo's world for ``train_steps`` steps at
+    #: ``finetune_lr`` (``init_from=None``: trained from scratch at the preset's rate)
+    train_steps: int = 120
     train_batch: int = 16
+    finetune_lr: float = 5e-4
+    init_from: Path | None = field(default_factory=lambda: _default_checkpoint())
     arkit_steps: int = 1500
     study_clips: int = 4  # main clips per experiment
     stimulus_seconds: float = 4.0
@@ -44,3 +54,5 @@ class DemoResult:
     simulation: dict[str, Any] = field(default_factory=dict)
     checks: list[dict[str, Any]] = field(default_factory=list)
     demo_report: Path | None = None
+    audit: Path | None = None  # PKG/audit (b2f study audit)
+    prediction: Path | None = None  # prediction.csv (b2f study predict)

@@ -33,7 +33,8 @@ def planted_checks(sim: dict[str, Any], responses: Path, report_dir: Path) -> li
     groups: dict[str, list[str]] = {}
     for participant, wh in parts.items():
         groups.setdefault(kind_of.get(wh, "unknown"), []).append(str(rule.get(participant, "retained")))
-    expect = {"mild": "retained", "catch_failer": "catch", "quitter": "incomplete"}
+    expect = {"observer": "retained", "observer_failed_catch": "catch", "catch_failer": "catch",
+              "quitter": "incomplete"}
     checks = []
     for kind, want in expect.items():
         got = groups.get(kind, [])
@@ -58,14 +59,15 @@ def write_demo_report(res: DemoResult, checks: list[dict[str, Any]]) -> Path:
     flow = pd.read_csv(res.report_dir / "flow.csv", dtype="string").fillna("")
     lines = ["# b2f demo report", "",
              "Everything below was produced by `b2f demo` on the embedded default (synthetic world, "
-             "procedural avatar, a tiny B2F and a converter trained here).", "",
+             "procedural avatar, the shipped tiny B2F fine-tuned here and a converter trained here).", "",
              "## Simulated participants: planted vs found", "",
              "| planted | n planted | n in export | outcome | expected | ok |", "|---|---:|---:|---|---|---|"]
     lines += [f"| {c['planted']} | {c['n_planted']} | {c['n_in_export']} | {c['outcome']} | {c['expected']} | "
               f"{'yes' if c['ok'] else '**NO**'} |" for c in checks]
-    lines += ["", "Simulated preference: on main trials, 22 % strongly and 28 % slightly for the aligned "
-              "face, 30 % no difference, 13 % slightly and 7 % strongly for the baseline "
-              "(expected net preference +30 points).", "",
+    lines += ["", "The retained participants are a **model observer, not people**: each answer is an "
+              "ordinal-logistic function of the stimulus audit's between-side differences (face motion, "
+              "body-face coupling, catch jerk) with observer noise and a per-participant side bias and "
+              "lapse rate (docs/audit.md). The catch-failers, the quitter and the duplicate are planted.", "",
               "## Participant flow (analysis)", "", "| " + " | ".join(flow.columns) + " |",
               "|" + "---|" * len(flow.columns)]
     lines += ["| " + " | ".join(str(v).removesuffix(".0") for v in row) + " |" for row in flow.itertuples(index=False)]
@@ -75,12 +77,47 @@ def write_demo_report(res: DemoResult, checks: list[dict[str, Any]]) -> Path:
         lines.append(f"| {r.experiment} | {r.question} | {r.n_answers} | {r.n_participants} | "
                      f"{r.net:+.1f} ({r.net_ci_low:+.1f}, {r.net_ci_high:+.1f}) | {r.wilcoxon_p_holm:.3g} |")
     ev = pd.read_csv(res.evaluation)
-    lines += ["", "## The model on held-out clips (`b2f evaluate`)", "",
-              "| " + " | ".join(ev.columns) + " |", "|" + "---|" * len(ev.columns)]
+    lines += ["", "## The model on held-out clips, beside the linear anchor (`b2f evaluate`)", ""]
+    lines += anchor_verdict(ev)
+    lines += ["| " + " | ".join(ev.columns) + " |", "|" + "---|" * len(ev.columns)]
     lines += ["| " + " | ".join(f"{v:.4f}" if isinstance(v, float) else str(v) for v in row) + " |"
               for row in ev.itertuples(index=False)]
+    lines += audit_section(res)
     lines += ["", f"Full analysis report: [{res.report_dir / 'report.html'}]({res.report_dir / 'report.html'})",
               f"Contact sheet: {res.package / 'contact_sheet.png'}", ""]
     out = res.out / "demo_report.md"
     out.write_text("\n".join(lines))
     return out
+
+
+def anchor_verdict(ev) -> list[str]:
+    """One sentence comparing the model's row with the ridge anchor's (same clips, same protocol)."""
+    model, ridge = ev[ev.variant != "ridge"], ev[ev.variant == "ridge"]
+    if model.empty or ridge.empty:
+        return []
+    m, r = model.iloc[0], ridge.iloc[0]
+    verdict = "beats" if m.l2_aligned < r.l2_aligned else "does **not** beat"
+    return [f"B2F {verdict} the ridge anchor: ℓ2 aligned {m.l2_aligned:.4f} vs {r.l2_aligned:.4f} "
+            f"({m.l2_aligned / r.l2_aligned:.2f} ×); aligned / deranged {m.l2_aligned / m.l2_deranged:.2f} "
+            f"(ridge {r.l2_aligned / r.l2_deranged:.2f}); motion amplitude {m.amplitude:.2f} "
+            f"(ridge {r.amplitude:.2f}).", ""]
+
+
+def audit_section(res: DemoResult) -> list[str]:
+    """The stimulus audit's summary line and figure, and the model observer's predicted result."""
+    import pandas as pd
+
+    if res.audit is None or res.prediction is None:
+        return []
+    import json
+
+    summary = json.loads((res.audit / "audit.json").read_text())["summary"]
+    pred = pd.read_csv(res.prediction)
+    lines = ["", "## Stimulus audit (`b2f study audit`)", "", summary, "",
+             f"![audit]({res.audit / 'audit.png'})", "",
+             "## Predicted result (`b2f study predict`: the model observer, not people)", "",
+             "| experiment | question | predicted net (95 % CI) | N for 80 % power |", "|---|---|---|---:|"]
+    for r in pred.itertuples(index=False):
+        n = "> 256" if pd.isna(r.n_for_80_power) else str(int(r.n_for_80_power))
+        lines.append(f"| {r.experiment} | {r.question} | {r.net:+.1f} ({r.ci_low:+.1f}, {r.ci_high:+.1f}) | {n} |")
+    return lines

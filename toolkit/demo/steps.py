@@ -32,7 +32,8 @@ def make_worlds(cfg: DemoConfig, cache: StepCache) -> tuple[Path, Path]:
 
 
 def train_models(cfg: DemoConfig, cache: StepCache, world: Path) -> tuple[Path, Path]:
-    """A ``tiny`` B2F and a FLAME->ARKit converter trained on the training world."""
+    """A ``tiny`` B2F (the shipped default fine-tuned on the training world, see
+    :class:`DemoConfig`) and a FLAME->ARKit converter trained on it."""
     from b2f.arkit.train import TrainSettings
     from b2f.arkit.train import run as train_arkit
     from b2f.train import TrainConfig, train
@@ -40,13 +41,16 @@ def train_models(cfg: DemoConfig, cache: StepCache, world: Path) -> tuple[Path, 
     world_stamp = cache.state.get("world", "")
     run_dir = cfg.out / "runs" / "b2f_tiny"
     ckpt = run_dir / "final.pt"
-    stamp = cache.stamp("b2f", world_stamp, cfg.train_steps, cfg.train_batch, cfg.seed)
+    init = cfg.init_from
+    stamp = cache.stamp("b2f", world_stamp, cfg.train_steps, cfg.train_batch, cfg.seed, cfg.finetune_lr,
+                        sha256_file(init) if init else "scratch")
     if not cache.fresh("b2f", stamp, ckpt):
         if run_dir.exists():
             shutil.rmtree(run_dir)
+        overrides = {"batch_size": cfg.train_batch, **({"lr": cfg.finetune_lr} if init else {})}
         ckpt = Path(train(TrainConfig(data=world, out=run_dir, preset="tiny", steps=cfg.train_steps,
                                       seed=cfg.seed, ckpt_every=max(cfg.train_steps, 1), holdout=0.1,
-                                      overrides={"batch_size": cfg.train_batch})))
+                                      overrides=overrides, init_from=init)))
         cache.done("b2f", stamp)
     converter = cfg.out / "runs" / "arkit.ckpt"
     stamp = cache.stamp("arkit", world_stamp, cfg.arkit_steps, cfg.seed)
@@ -147,6 +151,22 @@ def build_package(cfg: DemoConfig, study_toml: Path) -> Path:
     result = build_study(study_toml, package, workers=cfg.workers)
     log.info("study package: %d videos rendered, %d reused", result.rendered, result.reused)
     return package
+
+
+def audit_and_predict(cfg: DemoConfig, package: Path) -> tuple[Path, Path]:
+    """The stimulus audit of the package and the model observer's predicted result (with N for
+    80 % power), written to ``PKG/audit/`` and ``DIR/prediction/prediction.csv``."""
+    from contracts.files import atomic_write_text
+    from study.audit import write_audit
+    from toolkit.predict import format_prediction, predict
+
+    paths = write_audit(package)
+    table = predict(package, participants=cfg.participants_per_experiment * 4, seed=cfg.seed)
+    out = cfg.out / "prediction" / "prediction.csv"
+    atomic_write_text(out, table.to_csv(index=False, lineterminator="\n", float_format="%.4g"))
+    print("\nPredicted by the model observer (not people), from the stimulus audit:")
+    print(format_prediction(table))
+    return paths["csv"].parent, out
 
 
 def analyze(cfg: DemoConfig, responses: Path) -> Path:
