@@ -49,11 +49,12 @@ def _encode(ffmpeg: str, out_dir: Path, count: int, duration_s: float, size: str
 def write_package(root: Path, ffmpeg: str, *, clips: int = 8, duration_s: float = 1.0,
                   study_id: str = "b2f-test", main_trials: int = 8, catch_trials: int = 2,
                   instructed: bool = True, exclude_studies: tuple[str, ...] = (),
-                  size: str = "320x160") -> Path:
+                  size: str = "320x160", posters: bool = False, texts: dict | None = None) -> Path:
     """Write the package into ``root`` (created); returns ``root``.
 
     ``clips`` main clips per experiment, each pair in both side orders; 2 step catch pairs plus an
-    optional instructed catch pair (shared by both experiments); one practice video.
+    optional instructed catch pair (shared by both experiments); one practice video. ``posters``:
+    a PNG of each video's first frame; ``texts``: the manifest's optional ``study.texts``.
     """
     videos = root / "videos"
     videos.mkdir(parents=True, exist_ok=True)
@@ -87,6 +88,13 @@ def write_package(root: Path, ffmpeg: str, *, clips: int = 8, duration_s: float 
             stim("catch:instructed", None, "instructed", "catch_instr", "aligned", "instructed", side,
                  expected=expected)
     sha, nbytes = next(videos_made)
+    if posters:
+        (root / "posters").mkdir(exist_ok=True)
+        for item in [*stimuli, {"sha256": sha}]:
+            png = root / "posters" / f"{item['sha256']}.png"
+            subprocess.run([ffmpeg, "-loglevel", "error", "-y", "-i", str(videos / f"{item['sha256']}.mp4"),
+                            "-frames:v", "1", str(png)], check=True)
+            item["poster"] = f"posters/{item['sha256']}.png"
     manifest = {
         "format": 1,
         "study": {
@@ -98,6 +106,7 @@ def write_package(root: Path, ffmpeg: str, *, clips: int = 8, duration_s: float 
                           "mturk": {"reward": "1.50", "qualifications": {
                               "approval_rate": 95, "number_approved": 100, "locale": ["US", "GB"]}}},
             "exclude_studies": list(exclude_studies),
+            **({"texts": texts} if texts else {}),
         },
         "experiments": [
             {"name": "static", "preset": "static", "method": "aligned", "baseline": "static",
@@ -106,7 +115,8 @@ def write_package(root: Path, ffmpeg: str, *, clips: int = 8, duration_s: float 
              "clips": names, "derangement": derangement},
         ],
         "stimuli": stimuli,
-        "practice": {"id": sha, "file": f"videos/{sha}.mp4", "poster": None, "duration_s": duration_s,
+        "practice": {"id": sha, "file": f"videos/{sha}.mp4",
+                     "poster": f"posters/{sha}.png" if posters else None, "duration_s": duration_s,
                      "frames": round(duration_s * 30), "width": width, "height": height, "sha256": sha},
         "seeds": {"build": 0, "derangement": 7, "presentation": 1234},
         "versions": {"toolkit": "0.1.0"},

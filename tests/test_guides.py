@@ -166,6 +166,27 @@ def test_guide_official_weights(tmp_path: Path, reference_dir: Path, clips_dir: 
     assert len(pd.read_csv(csv)) == face["expression"].shape[0]
 
 
+def test_guide_mocap(tmp_path: Path, clips_dir: Path, monkeypatch) -> None:
+    """Guide 'bring your own mocap': a CMU-style BVH from the tests' generator (120 fps, cm,
+    A-pose) stands in for ``take_01.bvh``; ``b2f render`` gets ``--size 64 --max-frames 12``."""
+    require(shutil.which("ffmpeg") is not None, "ffmpeg is needed to render")
+    from b2f.mocap.synthetic import make_bvh
+
+    monkeypatch.setenv("B2F_CACHE_DIR", str(tmp_path / "cache"))  # the commands' import cache
+    (tmp_path / "take_01.bvh").write_text(make_bvh("cmu", rest="apose", fps=120.0, seconds=1.0).text)
+    shutil.copy(sorted((clips_dir / "motion_data" / "smplx_322").rglob("*.npy"))[0], tmp_path / "style_clip.npy")
+    subs = {"--out pair.mp4": "--out pair.mp4 --size 64 --max-frames 12"}
+    for cmd in guide_commands("mocap"):
+        run(cmd, tmp_path, substitutions=subs)
+    import numpy as np
+
+    assert np.load(tmp_path / "take_01.npy").shape == (31, 322)
+    with np.load(tmp_path / "face.npz") as z:
+        assert z["expression"].shape == (31, 50)
+    assert (tmp_path / "pair.mp4").stat().st_size > 0
+    assert len(list((tmp_path / "cache" / "imports").glob("*.npy"))) == 1  # imported once, then cached
+
+
 def test_guide_train(tmp_path: Path, clips_dir: Path) -> None:
     """Guide 'train on Motion-X', with ``--preset tiny --steps 2 --batch-size 2`` for ``--preset paper --epochs
     300`` and 2 CPU processes (gloo) for 4 GPUs."""

@@ -1,8 +1,10 @@
-"""A real headless Chromium completes a whole HIT from an MTurk-style URL, like a worker: waits for
-every video to end, answers with the mouse and the keys 1-5, reloads mid-study and resumes, loses the connection for a
-trial (answers wait in localStorage and are sent when it is back), and
-submits to a local stand-in for turkSubmitTo that records the POST. The export then holds exactly
-the answers given."""
+"""A real headless Chromium completes a whole HIT from an MTurk-style URL, like a worker: first on
+an iPhone (refused before any allocation: told to return the HIT, no slot taken), then on a
+desktop with a new assignment: waits for every video to end, answers with the mouse and the keys
+1-5, reloads mid-study and resumes, loses the connection for a trial (answers wait in localStorage
+and are sent when it is back), and submits to a local stand-in for turkSubmitTo that records the
+POST; re-opening the completed link shows the code and does not post again. The export then holds
+exactly the answers given."""
 
 from __future__ import annotations
 
@@ -21,6 +23,7 @@ from werkzeug.serving import make_server
 
 from study.server import create_app
 from study.server.export import export_rows
+from study.server.models import Participant, Refusal
 
 pytest_plugins = ("server_fixtures",)
 CHROMIUM = Path("/usr/bin/chromium")
@@ -64,12 +67,28 @@ def test_chromium_completes_a_hit(package_dir, tmp_path):
                                  TURK_SUBMIT_HOSTS=[submit_host]))
     web = make_server("127.0.0.1", 0, app, threaded=True)
     threads = [_thread(submit), _thread(web)]
-    entry = f"http://127.0.0.1:{web.server_port}/?" + urlencode(
-        {"hitId": "HITB", "assignmentId": "ASGB", "workerId": "WORKERB", "turkSubmitTo": submit_host})
+    base = f"http://127.0.0.1:{web.server_port}/?"
+    ids = {"hitId": "HITB", "assignmentId": "ASGB", "workerId": "WORKERB", "turkSubmitTo": submit_host}
+    entry = base + urlencode(ids)
     given: dict[tuple[int, str], str] = {}
+    engine = app.extensions["b2f_study_db.engine"]
+
+    def rows(model) -> int:  # noqa: ANN001
+        with Session(engine) as s:
+            return len(s.query(model).all())
+
     try:
         with sync_playwright() as pw:
             browser = pw.chromium.launch(executable_path=str(CHROMIUM), args=ARGS, headless=True)
+            # the same worker first on a phone, with another assignment: refused, no slot taken
+            phone = browser.new_context(**pw.devices["iPhone 13"])
+            ppage = phone.new_page()
+            ppage.goto(base + urlencode({**ids, "assignmentId": "ASG-PHONE"}))
+            message = ppage.text_content("[data-error=phone]")
+            assert "return this HIT" in message and "computer" in message
+            assert ppage.query_selector("#device-retry") is None  # no "Check again" that cannot succeed
+            phone.close()
+            assert rows(Participant) == 0 and rows(Refusal) == 1
             context = browser.new_context(viewport={"width": 1280, "height": 800})
             page = context.new_page()
             page.set_default_timeout(20_000)
@@ -78,6 +97,7 @@ def test_chromium_completes_a_hit(package_dir, tmp_path):
             assert "WORKERB" not in page.url and "ASGB" not in page.url  # opaque token only
             page.click("#consent-agree")
             page.wait_for_url("**/instructions")
+            page.click("#begin-practice")
 
             def watch(try_seek: bool = False) -> None:
                 page.wait_for_selector("#play:not([disabled])")
@@ -124,6 +144,14 @@ def test_chromium_completes_a_hit(package_dir, tmp_path):
                     assert queued == 3
                     context.set_offline(False)  # back online: the queue is sent, the next video loads
             page.wait_for_selector("#mturk-done", timeout=20_000)  # the stand-in got the form POST
+            # the worker opens the HIT's link again: the code is shown, nothing is posted again
+            again = context.new_page()
+            again.goto(entry)
+            again.wait_for_url("**/complete")
+            assert again.text_content("#completion-code").strip()
+            assert "already submitted" in again.text_content("#submit-status")
+            again.wait_for_timeout(1500)
+            assert len(_Recorder.posts) == 1
             browser.close()
     finally:
         web.shutdown()

@@ -5,7 +5,7 @@ from __future__ import annotations
 import csv
 import io
 
-from server_support import MTURK_QS, SUBMIT_HOST, Walker, count
+from server_support import MTURK_QS, SUBMIT_HOST, Walker, count, passing_catches
 
 from contracts.responses import COLUMNS
 from study.server.lifecycle import Status
@@ -76,15 +76,94 @@ def test_local_link_shows_a_code_at_the_end(app, client):
 def test_device_check(app, client):
     w = Walker(client)
     w.enter()
-    small = w.post("device", {"width": 300, "height": 200})
+    need = w.state["min_viewport"]
+    # the height covers the video, the controls, every question and Next (not only the video)
+    assert need[1] >= 160 + 3 * 60 and need[0] >= 320
+    small = w.post("device", {"width": need[0], "height": need[1] - 1})
     assert small.status_code == 422 and small.get_json()["error"] == "too_small"
-    phone = client.post(f"/api/s/{w.token}/device", json={"width": 1280, "height": 900},
-                        headers={"X-CSRF-Token": w.csrf, "User-Agent": "Mozilla/5.0 (iPhone) Mobile"})
-    assert phone.status_code == 403 and phone.get_json()["error"] == "phone"
     assert w.post("device", {"width": "wide", "height": 900}).status_code == 422
     assert w.refresh()["status"] == "allocated"
-    ok = w.post("device", {"width": 1280, "height": 800})
+    ok = w.post("device", {"width": need[0], "height": need[1]})
     assert ok.status_code == 200 and ok.get_json()["next"].endswith("/consent")
+
+
+IPHONE = "Mozilla/5.0 (iPhone; CPU iPhone OS 17_0 like Mac OS X) AppleWebKit/605.1.15 Mobile/15E148"
+
+
+def test_phone_refused_at_entry_takes_no_slot_and_may_come_back(app, client):
+    from study.server.models import Refusal
+
+    query = {**MTURK_QS, "workerId": "W3", "assignmentId": "ASG3"}
+    phone = client.get("/", query_string=query, headers={"User-Agent": IPHONE})
+    assert phone.status_code == 403 and b'data-error="phone"' in phone.data
+    assert b"return this HIT" in phone.data and b"Check again" not in phone.data
+    assert "Set-Cookie" not in phone.headers
+    assert count(app, Participant) == 0 and count(app, Refusal) == 1
+    hint = client.get("/", query_string=query, headers={"Sec-CH-UA-Mobile": "?1"})  # the client hint alone
+    assert hint.status_code == 403 and count(app, Participant) == 0
+    # the same worker on a computer, the same assignment or a new one: a normal participation
+    w = Walker(client, {**query, "assignmentId": "ASG4"})
+    w.enter()
+    w.to_trials()
+    w.answer_all(passing_catches(app, w.token))
+    assert w.post("complete").status_code == 200
+    summary = client.get("/admin/summary.json", auth=("admin", "admin-pw")).get_json()
+    assert summary["refusals"] == {"phone": 2}
+    assert summary["funnel"]["entered"] == 1 and summary["funnel"]["device_refused"] == 1
+    assert summary["funnel"]["completed"] == 1
+
+
+def test_phone_refused_at_the_device_check_frees_the_slot(app, client):
+    from study.server.models import Refusal
+
+    query = {**MTURK_QS, "workerId": "W3", "assignmentId": "ASG3"}
+    w = Walker(client, query)
+    w.enter()
+    assert count(app, Participant) == 1
+    # a phone whose User-Agent looks like a computer, caught by the page's navigator.userAgentData
+    refused = w.post("device", {"width": 1280, "height": 900, "mobile": True})
+    assert refused.status_code == 403 and refused.get_json()["error"] == "phone"
+    assert "return this HIT" in refused.get_json()["message"]
+    assert count(app, Participant) == 0 and count(app, Refusal) == 1  # the slot is free again
+    page = client.get(f"/s/{w.token}/device")  # a reload says why again, it is not a 404
+    assert page.status_code == 403 and b'data-error="phone"' in page.data
+    summary = client.get("/admin/summary.json", auth=("admin", "admin-pw")).get_json()
+    assert sum(e["allocated"] for e in summary["experiments"].values()) == 0
+    again = Walker(client, query)  # the same assignment, now on a computer
+    again.enter()
+    assert again.token != w.token and again.state["status"] == "allocated"
+    again.to_trials()
+
+
+def test_an_unchecked_allocation_is_not_a_participation(app, client):
+    first = Walker(client, {**MTURK_QS, "workerId": "W5", "assignmentId": "ASG5"})
+    first.enter()  # never passes the device check (a window too small), returns the HIT
+    second = Walker(client, {**MTURK_QS, "workerId": "W5", "assignmentId": "ASG6"})
+    second.enter()  # accepts again: not "already taken part"
+    assert count(app, Participant) == 1
+    second.to_trials()
+    third = app.test_client().get("/", query_string={**MTURK_QS, "workerId": "W5", "assignmentId": "ASG7"})
+    assert third.status_code == 403 and b"already_participated" in third.data  # now it is one
+
+
+def test_funnel_counts_people_who_reached_each_step(app, client):
+    done = Walker(app.test_client(), {**MTURK_QS, "workerId": "F1", "assignmentId": "FA1"})
+    done.enter()
+    done.to_trials()
+    done.answer_all(passing_catches(app, done.token))
+    done.post("complete")
+    started = Walker(app.test_client(), {**MTURK_QS, "workerId": "F2", "assignmentId": "FA2"})
+    started.enter()
+    started.to_trials()
+    declined = Walker(app.test_client(), {**MTURK_QS, "workerId": "F3", "assignmentId": "FA3"})
+    declined.enter()
+    declined.post("device", {"width": 1280, "height": 900})
+    declined.post("consent", {"agree": False})
+    Walker(app.test_client(), {**MTURK_QS, "workerId": "F4", "assignmentId": "FA4"}).enter()
+    app.test_client().get("/", query_string={**MTURK_QS, "workerId": "F5", "assignmentId": "FA5"}, headers={"User-Agent": IPHONE})
+    funnel = client.get("/admin/summary.json", auth=("admin", "admin-pw")).get_json()["funnel"]
+    assert funnel == {"entered": 5, "device_refused": 1, "checked": 3, "consented": 2, "declined": 1,
+                      "started": 2, "completed": 1, "submitted": 0, "credited": 0}
 
 
 def test_consent_decline_ends_politely_and_prolific_asks_to_return(app, client):
@@ -276,3 +355,40 @@ def test_replays_are_counted_by_the_server(app, client):
     w.post("events", {"trial": 1, "type": "play", "key": "replay-0001", "data": {"n": 2}})  # a replay
     resp = w.answer(1, "naturalness", "slightly_a")
     assert resp.status_code == 201 and resp.get_json()["plays"] == 2
+
+
+def test_mturk_preview_shows_pay_duration_and_an_example(app, client):
+    page = client.get("/", query_string={**MTURK_QS, "assignmentId": "ASSIGNMENT_ID_NOT_AVAILABLE"})
+    html = page.get_data(as_text=True)
+    assert "$1.50" in html and "about " in html and "minutes" in html  # the factory's reward
+    assert "10 short videos" in html and "3 questions" in html
+    assert 'rel="icon"' in html and client.get("/favicon.ico").status_code == 301
+
+
+def test_mturk_completion_page_posts_only_once(app, client):
+    w = Walker(client)
+    w.enter()
+    w.to_trials()
+    w.answer_all(passing_catches(app, w.token))
+    w.post("complete")
+    first = client.get(f"/s/{w.token}/complete").get_data(as_text=True)
+    assert 'data-auto="1"' in first and 'id="completion-code"' in first
+    again = client.get("/", query_string=MTURK_QS, follow_redirects=True).get_data(as_text=True)
+    assert 'data-auto' not in again and "already submitted" in again and 'id="completion-code"' in again
+
+
+def test_cookie_is_secure_behind_a_trusted_proxy_only(package_dir, db_url, tmp_path):
+    from server_support import make_config
+
+    from study.server import create_app
+
+    https = {"X-Forwarded-Proto": "https", "X-Forwarded-For": "203.0.113.9"}
+    for hops, secure in ((0, False), (1, True)):
+        a = create_app(make_config(package_dir, db_url, tmp_path / str(hops), PROXY_FIX=hops))
+        try:
+            resp = a.test_client().get("/", query_string={**MTURK_QS, "assignmentId": f"P{hops}"}, headers=https)
+            cookie = resp.headers["Set-Cookie"]
+            assert ("Secure" in cookie and "SameSite=None" in cookie) is secure, cookie
+            assert ("SameSite=Lax" in cookie) is not secure
+        finally:
+            a.extensions["b2f_study_db.engine"].dispose()

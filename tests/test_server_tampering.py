@@ -61,7 +61,9 @@ def test_worker_from_a_listed_other_study(package_dir, db_url, tmp_path):
     from study.server import create_app
 
     first = create_app(make_config(package_dir, db_url, tmp_path))
-    Walker(first.test_client()).enter()  # WORKER1 takes part in b2f-test
+    took_part = Walker(first.test_client())
+    took_part.enter()  # WORKER1 takes part in b2f-test (a participation starts at the device check)
+    assert took_part.post("device", {"width": 1280, "height": 900}).status_code == 200
     first.extensions["b2f_study_db.engine"].dispose()
     pkg2 = tmp_path / "pkg2"  # a follow-up study that lists b2f-test as excluded
     shutil.copytree(package_dir, pkg2, ignore=shutil.ignore_patterns("instance"))

@@ -46,6 +46,13 @@ def test_fill_counts_completed_and_recent_only():
     assert not counts_toward_fill(Status.REFUSED, NOW, NOW, HOUR)
 
 
+def test_an_unchecked_allocation_holds_its_slot_only_for_the_check_timeout():
+    quarter = timedelta(minutes=15)
+    assert counts_toward_fill(Status.ALLOCATED, NOW - timedelta(minutes=10), NOW, HOUR, quarter)
+    assert not counts_toward_fill(Status.ALLOCATED, NOW - timedelta(minutes=20), NOW, HOUR, quarter)
+    assert counts_toward_fill(Status.CHECKED, NOW - timedelta(minutes=20), NOW, HOUR, quarter)  # past the check
+
+
 def test_least_filled_ties_go_to_manifest_order():
     assert least_filled(["static", "misaligned"], {"static": 3, "misaligned": 2}) == "misaligned"
     assert least_filled(["static", "misaligned"], {"static": 2, "misaligned": 2}) == "static"

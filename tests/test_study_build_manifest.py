@@ -93,6 +93,47 @@ def test_invalid_manifests_name_the_field(edit, message):
     assert message in str(err.value) and "pkg/manifest.json" in str(err.value)
 
 
+def _with_clips(d: dict) -> dict:
+    d["clips"] = {
+        "c1": {"source": "mocap/c1.bvh", "sha256": "a" * 64, "format": "bvh",
+               "import": {"skeleton": "auto", "units": "auto", "up": "auto", "importer_version": 1}},
+        "c2": {"source": "/data/c2.npz", "sha256": "b" * 64, "format": "amass",
+               "import": {"skeleton": "auto", "units": "auto", "up": "auto", "importer_version": 1}},
+        "c3": {"source": "clips/c3.npy", "sha256": "c" * 64, "format": "motionx"},
+    }
+    return d
+
+
+def test_clip_sources_round_trip(tmp_path):
+    """``clips`` (issue 15): each clip's source file, its hash, format and import options."""
+    m = manifest_from_dict(_with_clips(sample()))
+    assert m.clips["c1"].format == "bvh" and m.clips["c1"].import_options["importer_version"] == 1
+    assert m.clips["c3"].import_options is None
+    write_manifest(m, tmp_path)
+    assert load_manifest(tmp_path) == m
+    written = json.loads((tmp_path / "manifest.json").read_text())
+    assert written["clips"] == _with_clips(sample())["clips"]  # the documented shape, exactly
+    assert "clips" not in manifest_from_dict(sample()).to_dict()  # optional: absent when unset
+
+
+@pytest.mark.parametrize(
+    ("edit", "message"),
+    [
+        (lambda c: c["c1"].update(sha256="nothex"), "clips.c1.sha256: expected 64 lowercase hex"),
+        (lambda c: c["c2"].update(format="fbx"), "clips.c2.format: expected one of"),
+        (lambda c: c["c3"].pop("source"), "clips.c3.source: missing"),
+        (lambda c: c.pop("c3"), "clips: no record of clip 'c3'"),
+        (lambda c: c["c1"].update({"import": "auto"}), "clips.c1.import: expected dict"),
+    ],
+)
+def test_invalid_clip_sources_name_the_field(edit, message):
+    d = _with_clips(sample())
+    edit(d["clips"])
+    with pytest.raises(ValueError) as err:
+        manifest_from_dict(d, source="pkg/manifest.json")
+    assert message in str(err.value)
+
+
 def test_load_errors_name_the_file(tmp_path):
     with pytest.raises(FileNotFoundError, match="no study manifest"):
         load_manifest(tmp_path)

@@ -3,7 +3,8 @@
 ``build_study`` runs in stages, and validates every input before it renders anything:
 
 1. parse the study file (``study.build.config``), list the clip pool, assign clips to roles;
-2. load every clip and trim it, check the render settings, load the B2F checkpoint and the ARKit
+2. load every clip (``.bvh`` and AMASS ``.npz`` imported on the fly, cached by content hash and
+   import options in ``DIR/.cache/imports``) and trim it, check the render settings, load the B2F checkpoint and the ARKit
    converter, resolve every style reference to an embedding, draw or check the derangements;
 3. generate the B2F face of every clip under every style it is needed with, convert to ARKit
    (cached in ``DIR/faces`` by input key);
@@ -43,6 +44,7 @@ from study.build.hashing import BuildCache, file_matches, input_key, sha256_arra
 from study.build.render_worker import RenderJob, SideArrays, render_job
 from study.build.stimulus_plan import SidePlan, StimulusJob, plan_stimuli
 from study.package.manifest import (
+    ClipRecord,
     Experiment,
     Manifest,
     Practice,
@@ -90,11 +92,12 @@ class _Clip:
 
     id: str
     path: Path
-    key: str  # content hash of the file + trim
+    key: str  # content hash of the file + trim (+ import options and importer version)
     root_orient: np.ndarray  # (T, 3)
     body_pose: np.ndarray  # (T, 21, 3)
     trans: np.ndarray  # (T, 3)
     clip: Any  # b2f.motionx.MotionXClip, trimmed
+    source: Any  # b2f.mocap.cache.ClipSource: the file, its sha256, format and import key
 
     @property
     def n_frames(self) -> int:
@@ -138,21 +141,60 @@ def _pool(config: StudyConfig, out_dir: Path):
     return list_clip_dir(world / "motion_data" / "smplx_322")
 
 
-def _load_clip(ref_id: str, path: Path, config: StudyConfig) -> _Clip:
-    from b2f.motionx import load_clip
+def _import_options(config: StudyConfig) -> Any:
+    """The study's ``[clips.import]`` as ``b2f.mocap.cache.ImportOptions``."""
+    from b2f.mocap.cache import ImportOptions
+
+    o = config.clips.import_options
+    return ImportOptions(skeleton=o.skeleton, units=o.units, up=o.up)
+
+
+def _load_clip(ref_id: str, path: Path, config: StudyConfig, import_cache: Path) -> _Clip:
+    """Load (a ``.bvh`` / AMASS file: import, cached in ``import_cache``) and trim one clip."""
+    from b2f.mocap.cache import clip_source, load_any_clip
 
     offset = int(round(config.clips.offset_s * FPS))
     duration = config.clips.duration_s
     need = offset + (int(round(duration * FPS)) if duration is not None else 2)
-    clip = load_clip(path)
+    options = _import_options(config)
+    clip = load_any_clip(path, import_cache, options)
+    source = clip_source(path, options)
     if clip.n_frames < need:
         raise ValueError(f"{path}: clip {ref_id!r} has {clip.n_frames} frames; the study needs "
                          f"{need} ([clips] offset_s = {config.clips.offset_s}, duration_s = {duration})")
     stop = clip.n_frames if duration is None else offset + int(round(duration * FPS))
     clip = clip.slice(offset, stop)
-    key = input_key(file=sha256_file(path), start=offset, stop=stop)
+    key_fields: dict[str, Any] = dict(file=source.sha256, start=offset, stop=stop)
+    if source.key is not None:  # an import: its options and the importer version matter too
+        key_fields["import"] = source.key
+    key = input_key(**key_fields)
     return _Clip(id=ref_id, path=path, key=key, root_orient=clip.root_orient.astype(np.float32),
-                 body_pose=clip.body_pose.astype(np.float32), trans=clip.trans.astype(np.float32), clip=clip)
+                 body_pose=clip.body_pose.astype(np.float32), trans=clip.trans.astype(np.float32), clip=clip,
+                 source=source)
+
+
+def _shown_path(path: Path, base_dir: Path) -> str:
+    """``path`` relative to ``base_dir`` when inside it, else absolute (POSIX separators)."""
+    path = path.resolve()
+    try:
+        return path.relative_to(base_dir.resolve()).as_posix()
+    except ValueError:
+        return path.as_posix()
+
+
+def _clip_record(clip: _Clip, config: StudyConfig) -> ClipRecord:
+    """The manifest's ``clips.<id>``: the source file, its hash, format and import options."""
+    from b2f.mocap.cache import IMPORTER_VERSION
+
+    src, options = clip.source, None
+    if src.format != "motionx":
+        o = config.clips.import_options
+        skeleton = o.skeleton
+        if skeleton.lower().endswith(".toml"):
+            skeleton = _shown_path(Path(skeleton), config.base_dir)
+        options = {"skeleton": skeleton, "units": o.units, "up": o.up, "importer_version": IMPORTER_VERSION}
+    return ClipRecord(source=_shown_path(clip.path, config.base_dir), sha256=src.sha256, format=src.format,
+                      import_options=options)
 
 
 def _render_settings(config: StudyConfig) -> dict[str, Any]:
@@ -179,7 +221,7 @@ def _render_settings(config: StudyConfig) -> dict[str, Any]:
     return out
 
 
-def _load_models(config: StudyConfig) -> tuple[Any, Any, str, str]:
+def _load_models(config: StudyConfig, generator: Any = None) -> tuple[Any, Any, str, str]:
     from b2f.arkit.converter import ArkitConverter, default_checkpoint_path
     from b2f.inference import FaceGenerator
 
@@ -188,7 +230,8 @@ def _load_models(config: StudyConfig) -> tuple[Any, Any, str, str]:
         if path is not None and not path.is_file():
             raise FileNotFoundError(f"{config.source_path}: [model] {what}: {path} not found")
     try:
-        generator = FaceGenerator.from_checkpoint(ckpt, device=config.model.device)
+        if generator is None:
+            generator = FaceGenerator.from_checkpoint(ckpt, device=config.model.device)
     except (FileNotFoundError, ValueError) as exc:
         raise ValueError(f"{config.source_path}: [model] checkpoint: {exc}") from None
     except Exception as exc:  # noqa: BLE001 - any failure to load means "bad checkpoint"
@@ -234,6 +277,7 @@ def _style_embedding(ref: StyleRef, where: str, config: StudyConfig, clip_paths:
             raise ValueError(f"{src}: {where} embedding: {exc}") from None
     # a clip (by path or by pool id): its face, optionally a frame range; the file, untrimmed
     from b2f.features import face_features
+    from b2f.mocap.cache import needs_import
     from b2f.motionx import load_clip
 
     if ref.clip_id is not None:
@@ -244,6 +288,9 @@ def _style_embedding(ref: StyleRef, where: str, config: StudyConfig, clip_paths:
         path = ref.path
         if not path.is_file():
             raise FileNotFoundError(f"{src}: {where} clip: {path} not found")
+    if needs_import(path):
+        raise ValueError(f"{src}: {where}: {path} is a BVH / AMASS body clip and carries no face to take "
+                         "a style from; give a Motion-X clip with a face or an embedding")
     clip = load_clip(path)
     face = face_features(clip)  # (U, 53)
     if ref.frames is not None:
@@ -255,10 +302,13 @@ def _style_embedding(ref: StyleRef, where: str, config: StudyConfig, clip_paths:
     return np.asarray(generator.style_embedding(face), dtype=np.float32).reshape(-1)
 
 
-def validate_inputs(study_toml_path: str | Path, out_dir: str | Path) -> _Inputs:
-    """Stages 1-2: parse, load and check every input; nothing is written except a synthetic world.
+def validate_inputs(study_toml_path: str | Path, out_dir: str | Path, generator: Any = None) -> _Inputs:
+    """Stages 1-2: parse, load and check every input; nothing is written except a synthetic world
+    and the import cache (``DIR/.cache/imports``, for ``.bvh`` / AMASS clips).
 
-    Raises ``ValueError`` / ``FileNotFoundError`` naming the file and the problem.
+    ``generator`` (a ``b2f.inference.FaceGenerator``) is used instead of loading the ``[model]
+    checkpoint`` when given. Raises ``ValueError`` / ``FileNotFoundError`` naming the file and the
+    problem.
     """
     config = load_study_config(study_toml_path)
     out_dir = Path(out_dir)
@@ -268,9 +318,10 @@ def validate_inputs(study_toml_path: str | Path, out_dir: str | Path) -> _Inputs
     plan = plan_clips(config, _pool(config, out_dir))
 
     needed = {r.id: r for r in (*plan.main, *plan.catch, *plan.instructed, plan.practice)}
-    clips: dict[str, _Clip] = {cid: _load_clip(cid, ref.path, config) for cid, ref in needed.items()}
+    import_cache = out_dir / ".cache" / "imports"
+    clips: dict[str, _Clip] = {cid: _load_clip(cid, ref.path, config, import_cache) for cid, ref in needed.items()}
     clip_paths = {cid: ref.path for cid, ref in plan.all_clips().items()}
-    generator, converter, ckpt_sha, conv_sha = _load_models(config)
+    generator, converter, ckpt_sha, conv_sha = _load_models(config, generator)
     styles = {"study": _style_embedding(config.style, "[style]", config, clip_paths, generator)}
     for i, exp in enumerate(config.experiments):
         if exp.style is not None:
@@ -351,8 +402,9 @@ def _save_npz_atomic(path: Path, **arrays: Any) -> None:
         np.savez(fh, **arrays)
 
 
-def _fit_length(track: np.ndarray, n: int) -> np.ndarray:
-    """Cut or loop (ping-pong, so without a jump) a ``(T, C)`` face track to ``n`` frames."""
+def fit_face_length(track: np.ndarray, n: int) -> np.ndarray:
+    """Cut or loop (ping-pong, so without a jump) a ``(T, C)`` face track to ``n`` frames (as the
+    renderer is given it; the stimulus audit uses the same function)."""
     if track.shape[0] >= n:
         return track[:n]
     cycle = np.concatenate([track, track[::-1][1:-1]]) if track.shape[0] > 2 else track
@@ -370,9 +422,47 @@ def _side_arrays(side: SidePlan, inputs: _Inputs, faces: _Faces) -> tuple[str, S
         arkit, face = np.zeros((n, 51), dtype=np.float32), np.zeros((n, 53), dtype=np.float32)
     else:
         face_key, arkit, face = faces.arkit(side.face_clip, side.style)
-        arkit, face = _fit_length(arkit, n), _fit_length(face, n)
+        arkit, face = fit_face_length(arkit, n), fit_face_length(face, n)
     key = input_key(condition=side.condition, body=clip.key, face=face_key, hold=hold, frames=n)
     return key, SideArrays(clip.root_orient, clip.body_pose, clip.trans, arkit, face, step_hold=hold)
+
+
+def _side_record(side: SidePlan, inputs: _Inputs, faces: _Faces, bodies: dict[str, str]) -> dict[str, Any]:
+    clip = inputs.clips[side.clip]
+    face = None if side.face_clip is None else f"{faces.arkit(side.face_clip, side.style)[0]}.npz"
+    return {"condition": side.condition, "body": bodies[side.clip], "face": face,
+            "face_clip": side.face_clip, "frames": clip.n_frames,
+            "step_hold": inputs.config.catch.hold_frames if side.condition == "step" else 0}
+
+
+def write_audit_inputs(jobs: list[StimulusJob], inputs: _Inputs, faces: _Faces, out_dir: Path) -> Path:
+    """``DIR/faces/sides.json`` and ``DIR/faces/bodies/*.npz``: what each side of each pair shows
+    (its body clip, trimmed, and its face file), so the stimulus audit (``b2f study audit``,
+    ``docs/audit.md``) reads the package alone. Bodies are ``root_orient (T, 3)``, ``body_pose
+    (T, 21, 3)``, ``trans (T, 3)`` float32."""
+    bodies: dict[str, str] = {}
+    for cid in sorted({s.clip for job in jobs for s in (job.side_a, job.side_b)}):
+        clip = inputs.clips[cid]
+        rel = f"bodies/{clip.key[:24]}.npz"
+        path = out_dir / "faces" / rel
+        if not path.is_file():
+            _save_npz_atomic(path, root_orient=clip.root_orient, body_pose=clip.body_pose, trans=clip.trans,
+                             fps=np.int64(FPS), clip=np.str_(cid))
+        bodies[cid] = rel
+    pairs: dict[str, Any] = {}
+    for job in jobs:
+        if job.kind == "practice" or job.pair in pairs:
+            continue
+        method, baseline = (job.side_a, job.side_b) if job.method_side == "A" else (job.side_b, job.side_a)
+        pairs[job.pair] = {"method": _side_record(method, inputs, faces, bodies),
+                           "baseline": _side_record(baseline, inputs, faces, bodies)}
+    import json
+
+    from contracts.files import atomic_write_text
+
+    path = out_dir / "faces" / "sides.json"
+    atomic_write_text(path, json.dumps({"format": 1, "pairs": pairs}, indent=1, sort_keys=True))
+    return path
 
 
 # --- stage 4: rendering ------------------------------------------------------------------------
@@ -558,11 +648,13 @@ def _manifest(inputs: _Inputs, jobs: list[StimulusJob], practice: StimulusJob,
     study = StudyInfo(id=config.id, title=config.title, questions=list(config.questions),
                       scale=list(config.scale), presentation=config.presentation,
                       platforms=config.platforms.to_manifest(),
-                      description=config.description, exclude_studies=list(config.exclude_studies))
+                      description=config.description, exclude_studies=list(config.exclude_studies),
+                      texts=config.texts)
     return Manifest(study=study, experiments=experiments, stimuli=stimuli, practice=practice_rec,
                     seeds=seeds, versions=tool_versions(inputs.render_config.get("ffmpeg")),
                     study_file=config.source_text, contact_sheet="contact_sheet.png",
-                    built_at=datetime.now(timezone.utc).isoformat(timespec="seconds"))
+                    built_at=datetime.now(timezone.utc).isoformat(timespec="seconds"),
+                    clips={cid: _clip_record(c, config) for cid, c in sorted(inputs.clips.items())})
 
 
 def _prune(out_dir: Path, manifest: Manifest) -> int:
@@ -581,7 +673,7 @@ def _prune(out_dir: Path, manifest: Manifest) -> int:
 # --- the entry point ---------------------------------------------------------------------------
 def build_study(study_toml_path: str | Path, out_dir: str | Path, workers: int = 1, *,
                 progress: bool = True, verify: bool = True, prune: bool = True,
-                on_validated: Callable[[], None] | None = None) -> BuildResult:
+                on_validated: Callable[[], None] | None = None, generator: Any = None) -> BuildResult:
     """Build (or bring up to date) the study package described by ``study_toml_path``.
 
     Parameters
@@ -593,6 +685,8 @@ def build_study(study_toml_path: str | Path, out_dir: str | Path, workers: int =
     verify : re-hash cached videos before trusting them (else size only).
     prune : remove videos and posters no longer referenced by the manifest.
     on_validated : called once every input has been validated, before anything is generated.
+    generator : a face generator to use instead of the ``[model] checkpoint``'s (see
+        :func:`validate_inputs`).
 
     Returns
     -------
@@ -605,7 +699,7 @@ def build_study(study_toml_path: str | Path, out_dir: str | Path, workers: int =
     """
     t0 = time.perf_counter()
     out_dir = Path(out_dir).resolve()
-    inputs = validate_inputs(study_toml_path, out_dir)
+    inputs = validate_inputs(study_toml_path, out_dir, generator)
     if on_validated is not None:
         on_validated()
     config = inputs.config
@@ -622,6 +716,7 @@ def build_study(study_toml_path: str | Path, out_dir: str | Path, workers: int =
     faces = _Faces(inputs, out_dir)
     _generate_faces([*jobs, practice], faces, progress)
     keys, pending, products = _plan_renders([*jobs, practice], inputs, faces, out_dir, cache, verify)
+    write_audit_inputs(jobs, inputs, faces, out_dir)
     reused = len(products)
     logger.info("%d videos up to date, %d to render with %d workers", reused, len(pending), workers)
     products.update(_render_all(list(pending.values()), workers, out_dir, cache, progress))

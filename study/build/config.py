@@ -17,7 +17,7 @@ from pathlib import Path
 from typing import Any
 
 from contracts.responses import SCALE_VALUES
-from study.package.manifest import Presentation, Question, ScaleOption
+from study.package.manifest import Presentation, Question, ScaleOption, StudyTexts
 from study.platforms.settings import PlatformSettings
 
 if sys.version_info >= (3, 11):
@@ -47,8 +47,13 @@ DEFAULT_SCALE: tuple[ScaleOption, ...] = tuple(
     ScaleOption(v, lab) for v, lab in zip(SCALE_VALUES, DEFAULT_SCALE_LABELS, strict=True)
 )
 DEFAULT_INSTRUCTION = "Attention check: for this video, please answer \u201c{label}\u201d to every question."
-#: file suffixes of body clips found in a clip folder (Motion-X .npy, or .npz with named keys)
-CLIP_SUFFIXES: tuple[str, ...] = (".npy", ".npz")
+#: file suffixes of body clips found in a clip folder (Motion-X .npy, .npz with named keys or
+#: AMASS .npz, .bvh; BVH and AMASS are imported on the fly, see docs/import.md)
+CLIP_SUFFIXES: tuple[str, ...] = (".npy", ".npz", ".bvh")
+#: ``[clips.import]`` values (b2f import-motion's --skeleton names, --units, --up)
+IMPORT_SKELETONS: tuple[str, ...] = ("auto", "cmu", "bandai", "mixamo", "secondlife", "smplx")
+IMPORT_UNITS: tuple[str, ...] = ("auto", "m", "cm", "inch")
+IMPORT_UP: tuple[str, ...] = ("auto", "y", "z")
 
 
 @dataclass(frozen=True)
@@ -89,6 +94,16 @@ class ClipRef:
 
 
 @dataclass(frozen=True)
+class ClipImport:
+    """``[clips.import]``: how ``.bvh`` / AMASS clips are imported (``b2f import-motion``'s options;
+    ``skeleton`` is a name of :data:`IMPORT_SKELETONS` or a mapping TOML path, resolved)."""
+
+    skeleton: str = "auto"
+    units: str = "auto"
+    up: str = "auto"
+
+
+@dataclass(frozen=True)
 class ClipsConfig:
     """Where the body clips come from and how they are trimmed.
 
@@ -96,7 +111,8 @@ class ClipsConfig:
     relative path (shuffled with the study seed if ``select = "random"``), or a synthetic world
     (``synthetic_clips`` clips from seed ``synthetic_seed``) written into the package's cache.
     The first ``main`` clips of the pool are the main clips; catch, instructed and practice clips
-    come after them unless given explicitly.
+    come after them unless given explicitly. ``.bvh`` and AMASS ``.npz`` clips are imported with
+    ``import_options`` (cached in the package's ``.cache/imports``).
     """
 
     pool: tuple[ClipRef, ...] = ()
@@ -108,6 +124,7 @@ class ClipsConfig:
     select: str = "first"
     duration_s: float | None = 6.0
     offset_s: float = 0.0
+    import_options: ClipImport = ClipImport()
 
 
 @dataclass(frozen=True)
@@ -162,6 +179,27 @@ class PracticeConfig:
 
 
 @dataclass(frozen=True)
+class AuditConfig:
+    """``[audit]``: the thresholds of the stimulus audit's flags (``docs/audit.md``; ARKit weights
+    are 0..1, couplings are correlations, on-screen energies are grey levels per pixel per frame)."""
+
+    #: a static-baseline pair is indistinguishable when the method side's face std exceeds the
+    #: baseline's by less than this
+    min_face_std_difference: float = 0.005
+    #: ... or when the method side's face inset moves on screen by less than this much more
+    min_screen_difference: float = 0.05
+    #: a misaligned-baseline pair is indistinguishable when the method side's body-face coupling
+    #: exceeds the baseline side's by less than this
+    min_coupling_difference: float = 0.05
+    #: a static (or step) side "moves" when its face std exceeds this
+    static_max_face_std: float = 0.002
+    #: a side whose face moves in the data is frozen on screen below this inset motion energy
+    min_screen_energy: float = 0.02
+    #: a catch pair's step side must have at least this many times the method side's pose jerk
+    min_step_jerk_ratio: float = 3.0
+
+
+@dataclass(frozen=True)
 class ModelConfig:
     """B2F and converter checkpoints (``None`` = the embedded default) and the device."""
 
@@ -193,6 +231,8 @@ class StudyConfig:
     platforms: PlatformSettings = field(default_factory=PlatformSettings)
     render: dict[str, Any] = field(default_factory=dict)
     exclude_studies: tuple[str, ...] = ()
+    audit: AuditConfig = field(default_factory=AuditConfig)
+    texts: StudyTexts = field(default_factory=StudyTexts)
 
     @property
     def base_dir(self) -> Path:
@@ -246,9 +286,12 @@ def load_study_config(path: str | Path) -> StudyConfig:
         raise ValueError(f"{path}: [presentation] instructed_trials: more than [instructed] provides")
     platforms = p.parse_platforms(top.sub("platforms"))
     render = p.parse_render(top.sub("render"))
+    audit = p.parse_audit(top.sub("audit"))
+    texts = p.parse_texts(top.sub("texts"))
     top.done()
     return StudyConfig(
         **study, source_path=path, source_text=text, model=model, style=style, clips=clips,
         experiments=experiments, catch=catch, instructed=instructed, practice=practice,
-        questions=questions, scale=scale, presentation=presentation, platforms=platforms, render=render,
+        questions=questions, scale=scale, presentation=presentation, platforms=platforms, render=render, audit=audit,
+        texts=texts,
     )

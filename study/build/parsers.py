@@ -7,6 +7,7 @@ naming the file, the table and the key.
 from __future__ import annotations
 
 import re
+from dataclasses import fields
 from pathlib import Path
 from typing import Any
 
@@ -15,8 +16,13 @@ from study.build.config import (
     CONDITIONS,
     DEFAULT_QUESTIONS,
     DEFAULT_SCALE,
+    IMPORT_SKELETONS,
+    IMPORT_UNITS,
+    IMPORT_UP,
     PRESETS,
+    AuditConfig,
     CatchConfig,
+    ClipImport,
     ClipRef,
     ClipsConfig,
     ExperimentConfig,
@@ -33,7 +39,14 @@ from study.build.tables import (
     ident,
     resolve_path,
 )
-from study.package.manifest import Presentation, Question, ScaleOption
+from study.package.manifest import (
+    CONSENT_KEYS,
+    TEXT_PLACEHOLDERS,
+    Presentation,
+    Question,
+    ScaleOption,
+    StudyTexts,
+)
 from study.platforms.settings import (
     MturkQualifications,
     MturkSettings,
@@ -243,9 +256,33 @@ def parse_clips(t: Table) -> ClipsConfig:
     offset = t.get("offset_s", float, default=0.0)
     if offset < 0:
         raise t.error(f"must be >= 0, got {offset}", "offset_s")
+    imp = parse_clip_import(t.sub("import"))
     t.done()
     return ClipsConfig(pool=pool, directory=directory, synthetic_clips=syn_n, synthetic_seed=syn_seed,
-                       synthetic_duration_s=syn_dur, main=main, select=select, duration_s=duration, offset_s=offset)
+                       synthetic_duration_s=syn_dur, main=main, select=select, duration_s=duration, offset_s=offset,
+                       import_options=imp)
+
+
+def parse_clip_import(t: Table | None) -> ClipImport:
+    """``[clips.import]``: skeleton (a name or a mapping TOML path), units, up (docs/import.md)."""
+    if t is None:
+        return ClipImport()
+    skeleton = t.get("skeleton", str, default="auto")
+    if skeleton.lower().endswith(".toml"):
+        path = resolve_path(t, "skeleton", skeleton)
+        if not path.is_file():
+            raise t.error(f"mapping TOML {path} not found", "skeleton")
+        skeleton = str(path)
+    elif skeleton not in IMPORT_SKELETONS:
+        raise t.error(f"expected one of {', '.join(IMPORT_SKELETONS)} or a mapping .toml, got {skeleton!r}",
+                      "skeleton")
+    values = {}
+    for key, allowed in (("units", IMPORT_UNITS), ("up", IMPORT_UP)):
+        values[key] = t.get(key, str, default="auto")
+        if values[key] not in allowed:
+            raise t.error(f"expected one of {', '.join(allowed)}, got {values[key]!r}", key)
+    t.done()
+    return ClipImport(skeleton=skeleton, **values)
 
 
 def parse_study_table(st: Table) -> dict[str, Any]:
@@ -361,6 +398,67 @@ def parse_scale(sc: Table | None) -> tuple[ScaleOption, ...]:
                        "labels")
     sc.done()
     return tuple(ScaleOption(v, lab) for v, lab in zip(SCALE_VALUES, labels, strict=True))
+
+
+_PLACEHOLDER = re.compile(r"\{([A-Za-z_][A-Za-z0-9_]*)\}")
+
+
+def _text_value(t: Table, key: str) -> str | None:
+    """``key = "Markdown"`` or ``key = {file = "PATH"}`` (read now, UTF-8, embedded in the
+    manifest); only the known ``{placeholders}`` may appear."""
+    if not t.has(key):
+        t.seen.add(key)
+        return None
+    raw = t.get(key, (str, dict))
+    if isinstance(raw, dict):
+        ft = Table(raw, f"{t.name}.{key}", t.source)
+        path = resolve_path(ft, "file", ft.get("file", str))
+        ft.done()
+        if not path.is_file():
+            raise ft.error(f"text file {path} not found", "file")
+        try:
+            raw = path.read_text(encoding="utf-8")
+        except UnicodeDecodeError:
+            raise ft.error(f"{path} is not UTF-8 text", "file") from None
+    if not raw.strip():
+        raise t.error("must not be empty (leave the key out for the default text)", key)
+    unknown = sorted({m for m in _PLACEHOLDER.findall(raw) if m not in TEXT_PLACEHOLDERS})
+    if unknown:
+        raise t.error(f"unknown placeholder {{{unknown[0]}}} (known: "
+                      f"{', '.join('{' + n + '}' for n in TEXT_PLACEHOLDERS)})", key)
+    return raw
+
+
+def parse_texts(tt: Table | None) -> StudyTexts:
+    """``[texts]``: the ad, instructions and debrief, and ``[texts.consent]`` (its parts, or a
+    whole ``text``); each a Markdown string or ``{file = PATH}`` (docs/study_toml.md)."""
+    if tt is None:
+        return StudyTexts()
+    values = {k: _text_value(tt, k) for k in ("ad", "instructions", "debrief")}
+    consent: dict[str, str] = {}
+    ct = tt.sub("consent")
+    if ct is not None:
+        for key in CONSENT_KEYS:
+            value = _text_value(ct, key)
+            if value is not None:
+                consent[key] = value
+        ct.done()
+    tt.done()
+    return StudyTexts(**values, consent=consent)
+
+
+def parse_audit(at: Table | None) -> AuditConfig:
+    """``[audit]``: the stimulus audit's thresholds (every key optional, all >= 0)."""
+    if at is None:
+        return AuditConfig()
+    values = {}
+    for f in fields(AuditConfig):
+        value = at.get(f.name, float, default=f.default)
+        if value < 0:
+            raise at.error(f"must be >= 0, got {value}", f.name)
+        values[f.name] = value
+    at.done()
+    return AuditConfig(**values)
 
 
 def parse_render(rt: Table | None) -> dict[str, Any]:

@@ -23,6 +23,17 @@ from contracts.responses import KINDS, SCALE_VALUES, SIDES
 
 FORMAT_VERSION = 1
 MANIFEST_NAME = "manifest.json"
+#: the participant texts a study may set (``study.texts``; Markdown, rendered safely by the server)
+TEXT_KEYS: tuple[str, ...] = ("ad", "consent", "instructions", "debrief")
+#: the parts of the consent text (``study.texts.consent``); ``text`` replaces the default body
+CONSENT_KEYS: tuple[str, ...] = ("text", "researcher", "contact", "institution", "approval", "pay",
+                                 "duration", "risks", "data_use", "withdrawal")
+#: ``{name}`` placeholders the server fills in every text (from the package and the consent parts)
+TEXT_PLACEHOLDERS: tuple[str, ...] = ("title", "trials", "questions", "question_list", "minutes",
+                                      "pay", "duration", "min_width", "min_height", "researcher",
+                                      "contact", "institution", "approval")
+#: ``clips.<id>.format`` values: a Motion-X clip read as is, or a BVH / AMASS file imported
+CLIP_FORMATS = ("motionx", "bvh", "amass")
 
 
 
@@ -65,6 +76,25 @@ class Presentation:
 
 
 @dataclass(frozen=True)
+class StudyTexts:
+    """The study's own participant texts (Markdown with ``{placeholders}``); ``None`` or a missing
+    consent part means the server's default."""
+
+    ad: str | None = None
+    instructions: str | None = None
+    debrief: str | None = None
+    consent: dict[str, str] = field(default_factory=dict)
+
+    def to_dict(self) -> dict[str, Any]:
+        """Only the texts that are set (an empty dict when none is)."""
+        out: dict[str, Any] = {k: getattr(self, k) for k in ("ad", "instructions", "debrief")
+                               if getattr(self, k) is not None}
+        if self.consent:
+            out["consent"] = dict(self.consent)
+        return out
+
+
+@dataclass(frozen=True)
 class StudyInfo:
     """The study's identity, questions, scale, presentation rules and platform settings.
 
@@ -81,6 +111,7 @@ class StudyInfo:
     platforms: dict[str, dict[str, Any]] = field(default_factory=dict)
     description: str = ""
     exclude_studies: list[str] = field(default_factory=list)
+    texts: StudyTexts = field(default_factory=StudyTexts)
 
 
 @dataclass(frozen=True)
@@ -147,8 +178,31 @@ class Practice:
 
 
 @dataclass(frozen=True)
+class ClipRecord:
+    """Where one body clip came from (``clips.<id>``, an optional format-1 extension).
+
+    ``source`` is the clip file as the build read it (relative to the study file's folder when
+    inside it, else absolute), ``sha256`` its content hash, ``format`` one of
+    :data:`CLIP_FORMATS`; ``import_options`` (``bvh`` / ``amass`` only) the importer's options
+    and version (``skeleton``, ``units``, ``up``, ``importer_version``).
+    """
+
+    source: str
+    sha256: str
+    format: str = "motionx"
+    import_options: dict[str, Any] | None = None
+
+    def to_dict(self) -> dict[str, Any]:
+        d: dict[str, Any] = {"source": self.source, "sha256": self.sha256, "format": self.format}
+        if self.import_options is not None:
+            d["import"] = dict(self.import_options)
+        return d
+
+
+@dataclass(frozen=True)
 class Manifest:
-    """The whole manifest. ``contact_sheet`` and ``built_at`` are optional format-1 extensions."""
+    """The whole manifest. ``contact_sheet``, ``built_at`` and ``clips`` (clip id ->
+    :class:`ClipRecord`) are optional format-1 extensions."""
 
     study: StudyInfo
     experiments: list[Experiment]
@@ -160,6 +214,7 @@ class Manifest:
     format: int = FORMAT_VERSION
     contact_sheet: str | None = None
     built_at: str | None = None
+    clips: dict[str, ClipRecord] | None = None
 
     # --- lookups used by the server and the check ---------------------------------------------
     def experiment(self, name: str) -> Experiment:
@@ -196,9 +251,16 @@ class Manifest:
         d = asdict(self)
         out: dict[str, Any] = {"format": d.pop("format")}
         out.update(d)
-        for key in ("contact_sheet", "built_at"):
+        for key in ("contact_sheet", "built_at", "clips"):
             if out[key] is None:
                 del out[key]
+        if self.clips is not None:
+            out["clips"] = {cid: rec.to_dict() for cid, rec in self.clips.items()}
+        texts = self.study.texts.to_dict()
+        if texts:  # optional: absent when the study sets none (older readers never see it)
+            out["study"]["texts"] = texts
+        else:
+            del out["study"]["texts"]
         for stim in out["stimuli"]:
             for key in ("expected", "instruction"):
                 if stim[key] is None:
@@ -342,6 +404,8 @@ def manifest_from_dict(data: Any, source: str = MANIFEST_NAME) -> Manifest:
     study_file = r.get(top, "study_file", "", str)
     contact_sheet = r.rel_path(top, "contact_sheet", "", nullable=True) if "contact_sheet" in top else None
     built_at = r.get(top, "built_at", "", str, default=None, nullable=True)
+    clips_raw = r.get(top, "clips", "", dict, default=None, nullable=True)
+    clips = None if clips_raw is None else _clips(r, clips_raw, stimuli)
 
     _check_presentation_fits(r, study.presentation, experiments, stimuli)
     return Manifest(
@@ -355,6 +419,7 @@ def manifest_from_dict(data: Any, source: str = MANIFEST_NAME) -> Manifest:
         format=fmt,
         contact_sheet=contact_sheet,
         built_at=built_at,
+        clips=clips,
     )
 
 
@@ -419,7 +484,21 @@ def _study(r: _Reader, d: Mapping[str, Any]) -> StudyInfo:
         platforms=platforms,
         description=r.get(d, "description", "study", str, default=""),
         exclude_studies=_str_list(r, d, "exclude_studies", "study"),
+        texts=_texts(r, r.get(d, "texts", "study", dict, default={})),
     )
+
+
+def _texts(r: _Reader, d: Mapping[str, Any]) -> StudyTexts:
+    """``study.texts``: optional Markdown texts (unknown keys are ignored, as everywhere in format 1)."""
+    where = "study.texts"
+    kw = {k: r.get(d, k, where, str, default=None, nullable=True) for k in ("ad", "instructions", "debrief")}
+    consent = r.obj(r.get(d, "consent", where, dict, default={}), f"{where}.consent")
+    parts = {}
+    for key in CONSENT_KEYS:
+        value = r.get(consent, key, f"{where}.consent", str, default=None, nullable=True)
+        if value is not None:
+            parts[key] = value
+    return StudyTexts(**kw, consent=parts)
 
 
 def _str_list(r: _Reader, d: Mapping[str, Any], key: str, where: str) -> list[str]:
@@ -553,6 +632,27 @@ def _stimuli(r: _Reader, raw: list[Any], experiments: list[Experiment], study: S
                                                     "experiment or baseline")
         if (a.side_a, a.side_b) != (b.side_b, b.side_a):
             raise r.fail(f"stimuli (pair {pair!r})", "the two side orders must swap side_a and side_b")
+    return out
+
+
+def _clips(r: _Reader, raw: Mapping[str, Any], stimuli: list[Stimulus]) -> dict[str, ClipRecord]:
+    """``clips``: one record per clip id; every stimulus's clip must have one."""
+    out: dict[str, ClipRecord] = {}
+    for cid, rec in raw.items():
+        where = f"clips.{cid}"
+        rec = r.obj(rec, where)
+        sha = r.text(rec, "sha256", where)
+        if not _is_sha256(sha):
+            raise r.fail(f"{where}.sha256", f"expected 64 lowercase hex digits, got {sha!r}")
+        fmt = r.text(rec, "format", where)
+        if fmt not in CLIP_FORMATS:
+            raise r.fail(f"{where}.format", f"expected one of {list(CLIP_FORMATS)}, got {fmt!r}")
+        options = r.get(rec, "import", where, dict, default=None, nullable=True)
+        out[cid] = ClipRecord(source=r.text(rec, "source", where), sha256=sha, format=fmt,
+                              import_options=None if options is None else dict(options))
+    missing = sorted({s.clip for s in stimuli} - set(out))
+    if missing:
+        raise r.fail("clips", f"no record of clip {missing[0]!r} (a stimulus shows it)")
     return out
 
 

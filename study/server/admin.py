@@ -1,5 +1,6 @@
 """Admin pages behind a secret (HTTP Basic auth, any user name, the password is ``ADMIN_SECRET``):
-the funnel, counts per experiment, the catch-failure rate and the responses export."""
+the funnel (people who reached each step), counts per experiment, the catch-failure rate, refused
+devices, videos that failed to load, and the responses export."""
 
 from __future__ import annotations
 
@@ -12,7 +13,7 @@ from sqlalchemy import func, select
 from . import context
 from .db import get_session
 from .lifecycle import Status
-from .models import Participant
+from .models import Event, Participant, Refusal
 
 bp = Blueprint("admin", __name__, url_prefix="/admin")
 
@@ -36,11 +37,9 @@ def summary() -> dict:
     rows = session.execute(select(Participant.experiment, Participant.status, Participant.catch_failed,
                                   func.count()).where(Participant.study == pkg.study_id)
                            .group_by(Participant.experiment, Participant.status, Participant.catch_failed)).all()
-    funnel = {s.name.lower(): 0 for s in Status if s != Status.NOT_ACCEPTED}
     per_exp = {e.name: {"allocated": 0, "started": 0, "completed": 0, "catch_failed": 0} for e in pkg.experiments}
     for exp, status, failed, n in rows:
         st = Status(status)
-        funnel[st.name.lower()] += n
         counts = per_exp.setdefault(exp, {"allocated": 0, "started": 0, "completed": 0, "catch_failed": 0})
         counts["allocated"] += n
         counts["started"] += n if st >= Status.STARTED else 0
@@ -48,8 +47,55 @@ def summary() -> dict:
         counts["catch_failed"] += n if st >= Status.COMPLETED and failed else 0
     done = sum(c["completed"] for c in per_exp.values())
     failed = sum(c["catch_failed"] for c in per_exp.values())
-    return {"study": pkg.study_id, "funnel": funnel, "experiments": per_exp,
-            "catch_failure_rate": (failed / done) if done else None, "completed": done}
+    return {"study": pkg.study_id, "funnel": funnel(session, pkg.study_id), "experiments": per_exp,
+            "catch_failure_rate": (failed / done) if done else None, "completed": done,
+            "refusals": refusals(session, pkg.study_id), "video_failures": video_failures(session, pkg.study_id)}
+
+
+def funnel(session, study: str) -> dict[str, int]:  # noqa: ANN001 - Session
+    """People who *reached* each step (not where they are now), in order, with the side exits.
+
+    ``entered``: distinct workers who opened the study (including refused devices);
+    ``device_refused``: distinct workers refused for a phone or tablet (they may have come back);
+    ``checked`` passed the device check, ``consented``, ``declined``, ``started`` (practice done),
+    ``completed`` (every answer held), ``submitted`` / ``credited`` (platform reconciliation).
+    """
+    parts = session.execute(select(Participant.worker_pk, Participant.status, Participant.device,
+                                   Participant.consented_at).where(Participant.study == study)).all()
+    refused = set(session.scalars(select(Refusal.worker_pk).where(Refusal.study == study)).all())
+    anonymous = session.scalar(select(func.count()).select_from(Refusal).where(
+        Refusal.study == study, Refusal.worker_pk.is_(None))) or 0
+    refused.discard(None)
+    status = [Status(s) for _w, s, _d, _c in parts]
+    return {
+        "entered": len({w for w, *_ in parts} | refused) + anonymous,
+        "device_refused": len(refused) + anonymous,
+        "checked": sum(1 for _w, _s, d, _c in parts if d is not None),
+        "consented": sum(1 for *_, c in parts if c is not None),
+        "declined": sum(1 for s in status if s == Status.DECLINED),
+        "started": sum(1 for s in status if s >= Status.STARTED),
+        "completed": sum(1 for s in status if s >= Status.COMPLETED),
+        "submitted": sum(1 for s in status if s >= Status.SUBMITTED),
+        "credited": sum(1 for s in status if s >= Status.CREDITED),
+    }
+
+
+def refusals(session, study: str) -> dict[str, int]:  # noqa: ANN001 - Session
+    """Refused devices by reason (each refusal once: a worker refused twice counts twice)."""
+    rows = session.execute(select(Refusal.reason, func.count()).where(Refusal.study == study)
+                           .group_by(Refusal.reason)).all()
+    return {reason: n for reason, n in rows}
+
+
+def video_failures(session, study: str, limit: int = 50) -> list[dict]:  # noqa: ANN001 - Session
+    """The latest videos a participant's page gave up loading (``video_failed`` events)."""
+    rows = session.execute(select(Event.participant_id, Event.trial, Event.data, Event.at)
+                           .join(Participant, Participant.id == Event.participant_id)
+                           .where(Participant.study == study, Event.type == "video_failed")
+                           .order_by(Event.at.desc()).limit(limit)).all()
+    return [{"participant": pid[:8], "trial": trial, "attempts": (data or {}).get("attempts"),
+             "code": (data or {}).get("code"), "video": str((data or {}).get("video", ""))[-20:],
+             "at": at.isoformat(timespec="seconds")} for pid, trial, data, at in rows]
 
 
 @bp.get("/")

@@ -3,13 +3,13 @@ answers, complete. Every POST needs the page's CSRF token in ``X-CSRF-Token``.""
 
 from __future__ import annotations
 
-import re
 from typing import Any
 
 from flask import Blueprint, current_app, jsonify, request, url_for
 
 from . import context
 from .db import get_session
+from .enrol import device_message, is_phone, refuse_device
 from .errors import StudyError
 from .lifecycle import NEXT_PAGE, Status, advance
 from .models import Participant, utcnow
@@ -17,9 +17,6 @@ from .responses import answered, complete, next_trial, record_answer, record_eve
 from .tokens import check_csrf, csrf_token
 
 bp = Blueprint("api", __name__, url_prefix="/api/s/<token>")
-_PHONE_UA = re.compile(r"Mobi|Android|iPhone|iPad|iPod", re.IGNORECASE)
-#: room needed around the video (questions are below it and may scroll)
-VIEWPORT_MARGIN_PX = (16, 64)
 
 
 def _post(token: str) -> tuple[Participant, dict[str, Any]]:
@@ -69,30 +66,36 @@ def state(token: str):  # noqa: ANN201 - Flask response
         "trials": [{"trial": t["position"], **video(pkg.stimuli[t["stimulus"]])} for t in participant.plan],
         "answered": {str(k): v for k, v in held.items()},
         "next_trial": next_trial(pkg, participant, held),
-        "min_viewport": [pkg.max_width() + VIEWPORT_MARGIN_PX[0], pkg.max_height() + VIEWPORT_MARGIN_PX[1]],
+        "min_viewport": list(context.viewport()),
     })
+
+
+def mobile_hint() -> bool:
+    """The browser's own client hint (``Sec-CH-UA-Mobile: ?1``) that it is a phone or tablet."""
+    return request.headers.get("Sec-CH-UA-Mobile", "").strip() == "?1"
 
 
 @bp.post("/device")
 def device(token: str):  # noqa: ANN201
     participant, payload = _post(token)
-    pkg = context.package()
     width, height = payload.get("width"), payload.get("height")
     if not all(isinstance(v, int) and not isinstance(v, bool) and 0 < v < 100_000 for v in (width, height)):
         raise StudyError("invalid_field", "width and height must be positive integers.", 422)
     ua = request.headers.get("User-Agent", "")
-    phone = bool(payload.get("mobile")) or bool(_PHONE_UA.search(ua))
-    if phone and not current_app.config["ALLOW_PHONES"]:
-        raise StudyError("phone", "This study needs a computer with a larger screen; phones and "
-                         "tablets cannot take part.", 403)
-    need_w, need_h = pkg.max_width() + VIEWPORT_MARGIN_PX[0], pkg.max_height() + VIEWPORT_MARGIN_PX[1]
+    info = {"width": width, "height": height, "user_agent": ua[:300], "touch": bool(payload.get("touch"))}
+    if is_phone(ua, bool(payload.get("mobile")) or mobile_hint()) and not current_app.config["ALLOW_PHONES"]:
+        platform = participant.platform
+        refuse_device(get_session(), context.package(), "phone", info, participant=participant)
+        raise StudyError("phone", device_message(platform), 403)
+    need_w, need_h = context.viewport()
     if width < need_w or height < need_h:
-        raise StudyError("too_small", f"Your browser window is {width}x{height}; the videos need at "
-                         f"least {need_w}x{need_h}. Please enlarge the window or zoom out, then retry.", 422)
+        raise StudyError("too_small", f"Your browser window is {width}\u00d7{height} pixels; the videos "
+                         f"and the questions need at least {need_w}\u00d7{need_h}. Please make the window "
+                         "larger (maximise it, or press F11 for full screen) or zoom out (Ctrl and \u2212, "
+                         "or \u2318 and \u2212 on a Mac); the check runs again by itself.", 422)
     if Status(participant.status) == Status.ALLOCATED:
         _move(participant, Status.CHECKED)
-        participant.device = {"width": width, "height": height, "user_agent": ua[:300],
-                              "touch": bool(payload.get("touch"))}
+        participant.device = info
         get_session().commit()
     return jsonify({"ok": True, "next": _page(token, participant)})
 

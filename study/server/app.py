@@ -2,7 +2,7 @@
 
 Configuration, lowest to highest precedence: the defaults below, ``instance/config.py``, environment
 variables ``B2F_STUDY_PACKAGE``, ``B2F_STUDY_DB``, ``B2F_STUDY_SECRET``, ``B2F_ADMIN_SECRET``,
-``B2F_STRICT_VIEW_TIMING``, and ``test_config``. Without a configured secret one is created once in
+``B2F_STRICT_VIEW_TIMING``, ``B2F_PROXY_FIX``, and ``test_config``. Without a configured secret one is created once in
 the instance folder (so several gunicorn workers share it).
 """
 
@@ -14,7 +14,8 @@ import secrets
 from pathlib import Path
 from typing import Any
 
-from flask import Flask, jsonify, render_template, request
+from flask import Flask, jsonify, redirect, render_template, request, url_for
+from werkzeug.middleware.proxy_fix import ProxyFix
 
 from . import db
 from .errors import StudyError
@@ -28,6 +29,11 @@ DEFAULTS: dict[str, Any] = {
     "SECRET_KEY": None,
     "ADMIN_SECRET": None,  # admin pages are disabled without one
     "START_TIMEOUT_S": 3600,  # an unfinished participant stops filling a slot after this
+    "CHECK_TIMEOUT_S": 900,  # ... one that has not passed the device check, after this
+    # trusted reverse proxies in front of the app (0 = none): with N > 0 the last N hops'
+    # X-Forwarded-Proto/-For/-Host are believed (werkzeug's ProxyFix), so HTTPS ending at nginx
+    # is seen as HTTPS and the session cookie is Secure; SameSite=None (MTurk's iframe)
+    "PROXY_FIX": 0,
     "STRICT_VIEW_TIMING": False,  # True: also time play->ended on the server clock
     "ALLOW_PHONES": False,
     "ALLOW_LOCAL": True,
@@ -74,6 +80,8 @@ def create_app(test_config: dict[str, Any] | None = None) -> Flask:
     for env, key in ENV.items():
         if os.environ.get(env):
             app.config[key] = os.environ[env]
+    if os.environ.get("B2F_PROXY_FIX"):
+        app.config["PROXY_FIX"] = int(os.environ["B2F_PROXY_FIX"])
     if os.environ.get("B2F_STRICT_VIEW_TIMING"):
         app.config["STRICT_VIEW_TIMING"] = os.environ["B2F_STRICT_VIEW_TIMING"] not in ("0", "false", "no")
     app.config.update(cfg)
@@ -85,6 +93,15 @@ def create_app(test_config: dict[str, Any] | None = None) -> Flask:
         app.config["DATABASE_URL"] = f"sqlite:///{Path(app.instance_path) / 'study.sqlite3'}"
     app.extensions["b2f_package"] = load_package(package_dir)
     db.init_app(app)
+    hops = int(app.config["PROXY_FIX"] or 0)
+    if hops < 0:
+        raise ValueError(f"PROXY_FIX must be the number of trusted proxies (>= 0), got {hops}")
+    if hops:
+        app.wsgi_app = ProxyFix(app.wsgi_app, x_for=hops, x_proto=hops, x_host=hops, x_port=hops)
+    consent = app.extensions["b2f_package"].texts.consent
+    if not consent.get("text") and not consent.get("contact"):
+        log.warning("the study sets no researcher contact ([texts.consent] contact); "
+                    "the consent page shows none — set it before a real launch")
 
     from . import admin, api, media, participant
 
@@ -93,11 +110,15 @@ def create_app(test_config: dict[str, Any] | None = None) -> Flask:
     app.register_blueprint(media.bp)
     app.register_blueprint(admin.bp)
 
+    @app.get("/favicon.ico")
+    def _favicon():  # noqa: ANN202 - Flask response
+        return redirect(url_for("static", filename="favicon.svg"), 301)
+
     @app.errorhandler(StudyError)
     def _study_error(exc: StudyError):  # noqa: ANN202 - Flask response
         if request.path.startswith("/api/"):
             return jsonify(exc.to_json()), exc.status
-        return render_template("error.html", error=exc), exc.status
+        return render_template("error.html", error=exc, package=app.extensions["b2f_package"]), exc.status
 
     @app.after_request
     def _headers(resp):  # noqa: ANN001, ANN202 - Flask response

@@ -15,22 +15,25 @@ from .lifecycle import Status
 
 
 def counts_toward_fill(status: Status, started_at: datetime, now: datetime,
-                       timeout: timedelta) -> bool:
-    """A participant fills a slot when finished, or when in progress and started within ``timeout``."""
+                       timeout: timedelta, check_timeout: timedelta | None = None) -> bool:
+    """A participant fills a slot when finished, or when in progress and started within ``timeout``;
+    one that has not passed the device check yet (``ALLOCATED``) only within ``check_timeout``."""
     status = Status(status)
     if status >= Status.COMPLETED:
         return True
     if status < Status.ALLOCATED:
         return False
+    if status == Status.ALLOCATED and check_timeout is not None:
+        timeout = min(timeout, check_timeout)
     return now - started_at <= timeout
 
 
 def fill_counts(experiments: Sequence[str], rows: Iterable[tuple[str, Status, datetime]],
-                now: datetime, timeout: timedelta) -> dict[str, int]:
+                now: datetime, timeout: timedelta, check_timeout: timedelta | None = None) -> dict[str, int]:
     """Count the participants filling each experiment from ``(experiment, status, started_at)`` rows."""
     counts = {name: 0 for name in experiments}
     for name, status, started_at in rows:
-        if name in counts and counts_toward_fill(status, started_at, now, timeout):
+        if name in counts and counts_toward_fill(status, started_at, now, timeout, check_timeout):
             counts[name] += 1
     return counts
 

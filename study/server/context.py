@@ -5,12 +5,15 @@ from __future__ import annotations
 from datetime import timedelta
 
 from flask import current_app
+from sqlalchemy import select
 
 from .db import get_session
+from .enrol import device_message
 from .errors import StudyError
-from .models import Participant
-from .package import Package
+from .models import Participant, Refusal
+from .package import Package, min_viewport
 from .responses import ViewRules
+from .texts import Texts, texts_for
 from .tokens import read_participant_token
 
 
@@ -22,6 +25,23 @@ def start_timeout() -> timedelta:
     return timedelta(seconds=float(current_app.config["START_TIMEOUT_S"]))
 
 
+def check_timeout() -> timedelta:
+    return timedelta(seconds=float(current_app.config["CHECK_TIMEOUT_S"]))
+
+
+def viewport() -> tuple[int, int]:
+    """The minimum viewport the trial page needs (``study.server.package.min_viewport``)."""
+    return min_viewport(package())
+
+
+def texts() -> Texts:
+    """The package's participant texts, rendered once per app."""
+    cached = current_app.extensions.get("b2f_texts")
+    if cached is None:
+        cached = current_app.extensions["b2f_texts"] = texts_for(package(), viewport())
+    return cached
+
+
 def view_rules() -> ViewRules:
     return ViewRules(strict_timing=bool(current_app.config["STRICT_VIEW_TIMING"]))
 
@@ -30,6 +50,10 @@ def participant_for(token: str) -> Participant:
     """The participant of a signed token; 403 for a forged token, 404 for an unknown one."""
     pid = read_participant_token(token)
     participant = get_session().get(Participant, pid)
+    if participant is None:
+        refusal = get_session().scalar(select(Refusal).where(Refusal.participant_id == pid))
+        if refusal is not None:  # a refused phone: its allocation is gone, say why again
+            raise StudyError(refusal.reason, device_message(refusal.platform), 403)
     if participant is None or participant.study != package().study_id:
         raise StudyError("unknown_participant", "This session does not exist (or belongs to another study).", 404)
     return participant

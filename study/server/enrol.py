@@ -3,6 +3,12 @@
 Refused with a clear message (and nothing written): malformed ids, unfilled Prolific placeholders,
 an assignment/session id that arrives with another worker id (ids changed mid-session), a worker
 who already took part in this study or in one of the listed other studies.
+
+A participation starts when the device check passes. Before that an allocation is *provisional*
+(status ``ALLOCATED``): it holds its slot only for ``CHECK_TIMEOUT_S``, a phone or tablet refusal
+deletes it (:func:`refuse_device`, logged as a ``Refusal``), and the same worker entering with
+new ids (a new MTurk assignment, a new Prolific session) replaces it instead of being refused as
+"already taken part".
 """
 
 from __future__ import annotations
@@ -15,14 +21,14 @@ from dataclasses import dataclass
 from datetime import datetime, timedelta
 from urllib.parse import urlsplit
 
-from sqlalchemy import select, update
+from sqlalchemy import delete, select, update
 from sqlalchemy.exc import IntegrityError
 from sqlalchemy.orm import Session
 
 from .assignment import fill_counts, least_filled
 from .errors import StudyError
 from .lifecycle import Status
-from .models import Participant, StudyLock, Worker, utcnow
+from .models import Event, Participant, Refusal, StudyLock, Worker, utcnow
 from .package import Package
 from .plan import make_plan, participant_seed
 
@@ -30,6 +36,39 @@ log = logging.getLogger(__name__)
 PREVIEW_ASSIGNMENT = "ASSIGNMENT_ID_NOT_AVAILABLE"
 _ID = re.compile(r"^[A-Za-z0-9_.:-]{1,128}$")
 _PLACEHOLDER = re.compile(r"[{}%]")
+_PHONE_UA = re.compile(r"Mobi|Android|iPhone|iPad|iPod|Windows Phone|Kindle|Silk", re.IGNORECASE)
+_RETURN = {
+    "mturk": "Please return this HIT on MTurk (the \u201cReturn\u201d button) so that it does not count "
+             "against you; you are welcome to accept it again from a computer.",
+    "prolific": "Please return the study on Prolific (the \u201cReturn\u201d button) so that your place "
+                "is kept free; you are welcome to take part again from a computer.",
+    "local": "Please open the link again on a computer.",
+}
+
+
+def is_phone(user_agent: str, mobile_hint: bool = False) -> bool:
+    """A phone or tablet: the User-Agent says so, or the browser's mobile hint
+    (``Sec-CH-UA-Mobile: ?1`` / ``navigator.userAgentData.mobile``)."""
+    return bool(mobile_hint) or bool(_PHONE_UA.search(user_agent or ""))
+
+
+def device_message(platform: str) -> str:
+    """What a refused phone or tablet user reads: why, and what to do (return, come back)."""
+    ret = _RETURN.get(platform, _RETURN["local"])
+    return ("This study needs a computer (a desktop or laptop) with a large enough screen; it "
+            f"cannot be done on a phone or tablet. Nothing was recorded. {ret}")
+
+
+def is_provisional(participant: Participant) -> bool:
+    """An allocation that never passed the device check (or a refused one): not a participation."""
+    return Status(participant.status) in (Status.ALLOCATED, Status.REFUSED)
+
+
+def _drop(session: Session, participant: Participant) -> None:
+    """Delete a provisional allocation (and its few page events): its slot is free again."""
+    session.execute(delete(Event).where(Event.participant_id == participant.id))
+    session.delete(participant)
+    session.flush()
 
 
 @dataclass(frozen=True)
@@ -84,19 +123,30 @@ def parse_entry(args: Mapping[str, str], allowed_submit_hosts: Sequence[str]) ->
 
 
 def _refusal_for_existing(session: Session, package: Package, ids: EntryIds) -> Participant | None:
-    """The participant to resume for ``ids``, ``None`` for a new one; raise for a refusal."""
+    """The participant to resume for ``ids``, ``None`` for a new one; raise for a refusal.
+
+    A provisional allocation of the same worker under other ids is deleted (it was never a
+    participation), so a worker who was refused or never passed the device check can come back.
+    """
     existing = session.scalar(select(Participant).where(
         Participant.platform == ids.platform, Participant.assignment_id == ids.assignment_id))
     if existing is not None:
         if (existing.worker.worker_id, existing.hit_id, existing.study) != (ids.worker_id, ids.hit_id, package.study_id):
             raise StudyError("ids_changed", "These ids do not match the ones this session started "
                              "with; ids cannot change mid-session.", 409)
-        return existing
+        if Status(existing.status) != Status.REFUSED:
+            return existing
+        _drop(session, existing)
     worker = session.scalar(select(Worker).where(
         Worker.platform == ids.platform, Worker.worker_id == ids.worker_id))
     if worker is None:
         return None
-    studies = session.scalars(select(Participant.study).where(Participant.worker_pk == worker.id)).all()
+    studies = []
+    for other in session.scalars(select(Participant).where(Participant.worker_pk == worker.id)).all():
+        if not is_provisional(other):
+            studies.append(other.study)
+        elif other.study == package.study_id:
+            _drop(session, other)
     if package.study_id in studies:
         raise StudyError("already_participated", "You have already taken part in this study; each "
                          "person can take part only once. Please return this task.", 403)
@@ -107,8 +157,43 @@ def _refusal_for_existing(session: Session, package: Package, ids: EntryIds) -> 
     return None
 
 
+def refuse_device(session: Session, package: Package, reason: str, device: dict, *,
+                  ids: EntryIds | None = None, participant: Participant | None = None) -> Refusal:
+    """Log a refused device and free its slot: the provisional allocation of ``participant`` (or of
+    ``ids``) is deleted. A participant past the device check keeps its participation."""
+    worker_pk, pid = None, None
+    if participant is None and ids is not None:
+        participant = session.scalar(select(Participant).where(
+            Participant.platform == ids.platform, Participant.assignment_id == ids.assignment_id,
+            Participant.study == package.study_id))
+    if participant is not None:
+        worker_pk = participant.worker_pk
+        if is_provisional(participant):
+            pid = participant.id
+            _drop(session, participant)
+    elif ids is not None:
+        worker = session.scalar(select(Worker).where(
+            Worker.platform == ids.platform, Worker.worker_id == ids.worker_id))
+        if worker is None:
+            worker = Worker(platform=ids.platform, worker_id=ids.worker_id)
+            session.add(worker)
+            session.flush()
+        worker_pk = worker.id
+    refusal = Refusal(study=package.study_id, platform=ids.platform if ids else participant.platform,
+                      worker_pk=worker_pk, participant_id=pid, reason=reason, device=device)
+    session.add(refusal)
+    try:
+        session.commit()
+    except IntegrityError:  # a concurrent first entry of the same worker: log it without the link
+        session.rollback()
+        session.add(Refusal(study=package.study_id, platform=refusal.platform, reason=reason, device=device))
+        session.commit()
+    log.info("refused a %s device (%s)", reason, pid or "at entry")
+    return refusal
+
+
 def enrol(session: Session, package: Package, ids: EntryIds, *, timeout: timedelta,
-          now: datetime | None = None) -> tuple[Participant, bool]:
+          check_timeout: timedelta | None = None, now: datetime | None = None) -> tuple[Participant, bool]:
     """Find the participant of ``ids`` or allocate a new one; returns ``(participant, created)``.
 
     The allocation is one transaction that starts by updating the study's lock row, so concurrent
@@ -135,7 +220,7 @@ def enrol(session: Session, package: Package, ids: EntryIds, *, timeout: timedel
             rows = session.execute(select(Participant.experiment, Participant.status, Participant.started_at)
                                    .where(Participant.study == package.study_id)).all()
             rows = [(e, Status(s), t if t.tzinfo else t.replace(tzinfo=now.tzinfo)) for e, s, t in rows]
-            experiment = least_filled(names, fill_counts(names, rows, now, timeout))
+            experiment = least_filled(names, fill_counts(names, rows, now, timeout, check_timeout))
             pid = secrets.token_hex(16)
             seed = participant_seed(package.presentation.seed, pid)
             plan = [t.to_dict() for t in make_plan(package, experiment, seed)]

@@ -7,6 +7,7 @@ Integrity lives in the database, not only in code:
 * ``participants``: one per (study, worker) -- a worker can never take part twice in a study,
   whatever experiment -- and one per (platform, assignment/session id).
 * ``answers``: unique per (participant, trial, question), and per idempotency key.
+* ``refusals``: devices refused before any participation (no slot, not a participation).
 """
 
 from __future__ import annotations
@@ -86,6 +87,24 @@ class Participant(Base):
     worker: Mapped[Worker] = relationship()
 
 
+class Refusal(Base):
+    """A device refused before any participation (a phone or tablet): kept for the admin page.
+
+    It holds no slot and is not a participation: the provisional allocation it replaced (if any,
+    ``participant_id``) was deleted, and the same worker may come back on a computer.
+    """
+
+    __tablename__ = "refusals"
+    id: Mapped[int] = mapped_column(Integer, primary_key=True, autoincrement=True)
+    study: Mapped[str] = mapped_column(String(128), index=True)
+    platform: Mapped[str] = mapped_column(String(16))
+    worker_pk: Mapped[int | None] = mapped_column(ForeignKey("workers.id"), nullable=True)
+    participant_id: Mapped[str | None] = mapped_column(String(32), nullable=True, index=True)
+    reason: Mapped[str] = mapped_column(String(32))
+    device: Mapped[dict | None] = mapped_column(JSON, nullable=True)
+    at: Mapped[datetime] = mapped_column(DateTime(timezone=True), default=utcnow)
+
+
 class Answer(Base):
     __tablename__ = "answers"
     __table_args__ = (
@@ -104,7 +123,8 @@ class Answer(Base):
 
 
 class Event(Base):
-    """Viewing events: play, ended (a full viewing), stall, blur, focus, error, practice."""
+    """Viewing events: play, ended (a full viewing), stall, blur, focus, error, practice,
+    video_failed (a video that could not be loaded after the page's retries), viewport, submit."""
 
     __tablename__ = "events"
     __table_args__ = (UniqueConstraint("idempotency_key", name="uq_event_idempotency_key"),)

@@ -22,12 +22,19 @@ from study.package.manifest import (
     Question,
     ScaleOption,
     Stimulus,
+    StudyTexts,
     load_manifest,
 )
 
 __all__ = ["KINDS", "Experiment", "Package", "Practice", "Presentation", "Question", "ScaleOption",
-           "Stimulus", "load_package"]
+           "Stimulus", "StudyTexts", "load_package", "min_viewport"]
 
+#: the trial page's layout (static/study.css): the video at native size plus this much width, and
+#: below it the title, the controls row and Next (``TRIAL_CHROME_PX``) and one row per question
+VIEWPORT_MARGIN_W_PX = 16
+MIN_PAGE_W_PX = 720  # the five answers of a question on one line
+TRIAL_CHROME_PX = 150
+QUESTION_PX = 66
 _SAFE_FILE = re.compile(r"^(videos|posters)/[A-Za-z0-9_.-]+\.(mp4|png|jpg|webm)$")
 
 
@@ -46,6 +53,7 @@ class Package:
     stimuli: dict[str, Stimulus]
     practice: Stimulus | Practice
     exclude_studies: tuple[str, ...] = ()
+    texts: StudyTexts = StudyTexts()
 
     @property
     def question_ids(self) -> tuple[str, ...]:
@@ -66,6 +74,13 @@ class Package:
 
     def max_height(self) -> int:
         return max(s.height for s in [*self.stimuli.values(), self.practice])
+
+
+def min_viewport(package: Package) -> tuple[int, int]:
+    """The smallest browser viewport ``(width, height)`` in CSS pixels that shows the widest video
+    at native size with every question and the Next button below it, without scrolling."""
+    width = max(package.max_width() + VIEWPORT_MARGIN_W_PX, MIN_PAGE_W_PX)
+    return width, package.max_height() + TRIAL_CHROME_PX + QUESTION_PX * len(package.questions)
 
 
 def load_package(package_dir: str | Path) -> Package:
@@ -109,4 +124,5 @@ def load_package(package_dir: str | Path) -> Package:
         stimuli=stimuli,
         practice=practice,
         exclude_studies=tuple(study.exclude_studies),
+        texts=study.texts,
     )

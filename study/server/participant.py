@@ -14,13 +14,14 @@ from flask import (
     request,
     url_for,
 )
+from sqlalchemy.exc import IntegrityError
 
 from . import context
 from .db import get_session
-from .enrol import enrol, parse_entry
+from .enrol import device_message, enrol, is_phone, is_provisional, parse_entry, refuse_device
 from .errors import StudyError
 from .lifecycle import NEXT_PAGE, Status
-from .models import Participant
+from .models import Event, Participant
 from .tokens import csrf_token, participant_token, read_participant_token
 
 bp = Blueprint("participant", __name__)
@@ -42,26 +43,57 @@ def _check_cookie(ids) -> None:  # noqa: ANN001 - EntryIds
         return
     if not Status.ALLOCATED <= Status(other.status) <= Status.STARTED:
         return
+    if is_provisional(other) and (other.platform, other.worker.worker_id) == (ids.platform, ids.worker_id):
+        return  # the same worker again with new ids: the unchecked allocation is replaced
     if (other.platform, other.worker.worker_id, other.assignment_id) != (ids.platform, ids.worker_id, ids.assignment_id):
         raise StudyError("ids_changed", "This browser is in the middle of another session of this "
                          "study; ids cannot change mid-session. Please finish or return it first.", 409)
 
 
+def _poster_url(pkg) -> str | None:  # noqa: ANN001 - Package
+    poster = pkg.practice.poster
+    return url_for("media.media", kind="posters", name=poster.split("/", 1)[1]) if poster else None
+
+
 @bp.get("/")
 def entry():  # noqa: ANN201 - Flask response
     ids = parse_entry(request.args, current_app.config["TURK_SUBMIT_HOSTS"])
+    pkg = context.package()
     if ids is None:  # MTurk preview: the ad only, nothing written
-        return render_template("ad.html", package=context.package())
+        return render_template("ad.html", package=pkg, texts=context.texts(), poster=_poster_url(pkg),
+                               min_viewport=context.viewport())
     if ids.platform == "local" and not current_app.config["ALLOW_LOCAL"]:
         raise StudyError("local_disabled", "Local links are disabled on this server.", 403)
+    ua = request.headers.get("User-Agent", "")
+    mobile = request.headers.get("Sec-CH-UA-Mobile", "").strip() == "?1"
+    if is_phone(ua, mobile) and not current_app.config["ALLOW_PHONES"]:
+        # refused before any allocation: no slot taken, not a participation; may come back on a computer
+        refuse_device(get_session(), pkg, "phone", {"user_agent": ua[:300], "at": "entry"}, ids=ids)
+        raise StudyError("phone", device_message(ids.platform), 403)
     _check_cookie(ids)
-    participant, _created = enrol(get_session(), context.package(), ids, timeout=context.start_timeout())
+    participant, _created = enrol(get_session(), pkg, ids, timeout=context.start_timeout(),
+                                  check_timeout=context.check_timeout())
     token = participant_token(participant.id)
     resp = redirect(url_for("participant.step", token=token))
-    # MTurk frames the study cross-site: over HTTPS the cookie must be SameSite=None to be sent
+    # MTurk frames the study cross-site: over HTTPS the cookie must be SameSite=None to be sent.
+    # Behind a TLS-terminating proxy request.is_secure needs PROXY_FIX (docs/deploy.md).
     resp.set_cookie(COOKIE, token, httponly=True, secure=request.is_secure,
                     samesite="None" if request.is_secure else "Lax")
     return resp
+
+
+def _first_submit(participant: Participant) -> bool:
+    """True the first time the MTurk completion page is served (it then posts to MTurk by itself);
+    recorded as a ``submit`` event, so re-opening the page never posts a second time."""
+    session = get_session()
+    session.add(Event(participant_id=participant.id, trial=0, type="submit",
+                      data={"to": participant.turk_submit_to}, idempotency_key=f"mturk-submit-{participant.id}"))
+    try:
+        session.commit()
+    except IntegrityError:
+        session.rollback()
+        return False
+    return True
 
 
 @bp.get("/local")
@@ -94,7 +126,9 @@ def page(token: str, name: str):  # noqa: ANN201
             return redirect(current_app.config["PROLIFIC_COMPLETION_URL"].format(code=code))
         if participant.platform == "mturk":
             return render_template("complete_mturk.html", package=pkg, participant=participant,
+                                   texts=context.texts(), auto_submit=_first_submit(participant),
                                    action=f"{participant.turk_submit_to}/mturk/externalSubmit")
     return render_template(f"{name}.html", package=pkg, participant=participant, token=token,
-                           csrf=csrf_token(participant.id),
+                           csrf=csrf_token(participant.id), texts=context.texts(),
+                           min_viewport=context.viewport(), device_message=device_message,
                            api=url_for("api.state", token=token).rsplit("/", 1)[0])

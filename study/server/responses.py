@@ -22,7 +22,7 @@ from .models import Answer, Event, Participant, utcnow
 from .package import Package
 
 _KEY = re.compile(r"^[A-Za-z0-9_-]{8,64}$")
-EVENT_TYPES = ("play", "ended", "stall", "blur", "focus", "error", "practice")
+EVENT_TYPES = ("play", "ended", "stall", "blur", "focus", "error", "practice", "video_failed", "viewport")
 MAX_RT_MS = 3_600_000
 #: a full viewing: this much of the timeline covered ...
 MIN_COVERED = 0.9
