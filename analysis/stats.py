@@ -85,6 +85,8 @@ def _bootstrap_rb(x: np.ndarray, zero_method: str, n_boot: int, rng: np.random.G
         return float("nan"), float("nan")
     idx = rng.integers(0, x.size, size=(n_boot, x.size))
     values = _rank_biserial_rows(x[idx], zero_method)
+    if np.isnan(values).all():  # every resample all zeros (e.g. only "no difference" answers)
+        return float("nan"), float("nan")
     tail = 100 * (1 - ci) / 2
     lo, hi = np.nanpercentile(values, [tail, 100 - tail])
     return float(lo), float(hi)

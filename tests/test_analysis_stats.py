@@ -246,3 +246,11 @@ def test_signed_rank_large_n_uses_the_normal_approximation():
     assert 0.001 < signed_rank_test(y)[1] < 0.5
     assert signed_rank_test(y)[1] == pytest.approx(
         stats.wilcoxon(y, method="asymptotic").pvalue, rel=0.05)
+
+
+def test_wilcoxon_with_only_zero_scores_gives_nan_ci_without_warnings():
+    # every participant answered "no difference": the rank-biserial and its CI are undefined
+    scores = pd.DataFrame({"experiment": "e", "question": "q", "participant": [f"p{i}" for i in range(5)],
+                           "n": 4, "mean_score": 0.0, "n_method": 0, "n_baseline": 0, "net_sign": 0})
+    out = wilcoxon_test(scores, n_boot=50, seed=0)
+    assert np.isnan(out["rb_ci_low"]).all() and np.isnan(out["rb_ci_high"]).all()

@@ -58,8 +58,10 @@ def test_kl_schedule_phase_boundaries(epoch, expected):
 
 def test_schedule_weights_fixed_vs_faithful_slots():
     fixed, faithful = make_config("tiny"), make_config("tiny", "faithful")
-    assert losses.schedule_weights(fixed, 0.3) == pytest.approx((0.3, 1000.0))
-    assert losses.schedule_weights(fixed, 0.0) == pytest.approx((0.0, 1000.0))
+    # fixed: the jaw weight applies to the standardised jaw (F13), the paper's 1000 to radians
+    assert losses.schedule_weights(fixed, 0.3) == pytest.approx((0.3, 1.0))
+    assert losses.schedule_weights(fixed, 0.0) == pytest.approx((0.0, 1.0))
+    assert losses.schedule_weights(make_config("tiny", jaw_weight=1000.0), 0.3)[1] == 1000.0
     # authors' slip: the schedule lands in the jaw slot, KL stays 0.5 (OFFICIAL_B2F.md §4)
     assert losses.schedule_weights(faithful, 0.3) == pytest.approx((0.5, 0.3))
 
