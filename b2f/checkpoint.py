@@ -93,8 +93,16 @@ def model_from_checkpoint(path: str | Path, device: str = "cpu") -> tuple[B2F, d
     except TypeError as exc:
         raise ValueError(f"{path}: model_config does not fit this toolkit ({exc})") from None
     model = B2F(cfg)
+    load_weights(model, ck, path)
+    return model.to(device).eval(), ck
+
+
+def load_weights(model, ck: dict, path: str | Path) -> None:
+    """Load a loaded ``kind="b2f"`` checkpoint's state dict into ``model`` (an ``nn.Module``).
+
+    Raises ``ValueError`` naming ``path`` when the weights do not fit the model's configuration.
+    """
     try:
         model.load_state_dict(ck["model"])
     except RuntimeError as exc:
         raise ValueError(f"{path}: weights do not fit the stored configuration ({str(exc)[:200]})") from None
-    return model.to(device).eval(), ck

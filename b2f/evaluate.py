@@ -28,7 +28,7 @@ import torch
 from b2f.dataset import ClipSet, load_clip_set
 from b2f.face import EXPR_DIM
 from b2f.inference import FaceGenerator
-from b2f.metrics import l2_error, std_difference
+from b2f.metrics import amplitude_ratio, l2_error, std_difference
 from b2f.ridge import RidgeAnchor, fit_ridge
 from b2f.synth.oracle import is_synthetic_world, noise_floor
 from contracts.files import atomic_open
@@ -86,13 +86,6 @@ def clip_labels(data_dir: str | Path, clips: ClipSet) -> list[str | None]:
 
 def _expr(x: np.ndarray) -> np.ndarray:
     return x[:, :EXPR_DIM]
-
-
-def amplitude_ratio(pred: np.ndarray, gt: np.ndarray) -> float:
-    """Temporal std of the generated expression over the truth's (summed over the 50
-    coefficients), ``(T, 53)`` each; NaN when the truth does not move."""
-    den = float(_expr(gt).std(axis=0).sum())
-    return float(_expr(pred).std(axis=0).sum()) / den if den > 0 else float("nan")
 
 
 class RidgeGenerator:
@@ -177,7 +170,7 @@ def evaluate_checkpoint(gen: FaceGenerator, clips: ClipSet, labels: list[str | N
         m["sdd"].append(std_difference(_expr(out_d), _expr(gt[:n])))
         m["l2s"].append(l2_error(_expr(static), _expr(gt)))
         m["sds"].append(std_difference(_expr(static), _expr(gt)))
-        m["amp"].append(amplitude_ratio(out, gt))
+        m["amp"].append(amplitude_ratio(_expr(out), _expr(gt)))
     shift, closer = style_swap(gen, clips, labels, seed, aligned) if labels else (float("nan"),) * 2
     v = {k: float(np.mean(x)) for k, x in m.items()}
     return EvalRow(name, gen.variant, len(clips), v["l2a"], v["l2d"], v["l2s"], v["sda"], v["sdd"], v["sds"],
@@ -198,6 +191,7 @@ def evaluate(ckpts: list[str | Path | None], data_dir: str | Path, split: str = 
     """
     rows = []
     cache: dict[str, ClipSet] = {}
+    fits: dict[tuple, tuple[RidgeGenerator, str]] = {}  # one fit per distinct training set
     anchors_done: set[tuple] = set()
     for ck in ckpts:
         gen = FaceGenerator.from_checkpoint(ck)
@@ -220,8 +214,13 @@ def evaluate(ckpts: list[str | Path | None], data_dir: str | Path, split: str = 
         labels = clip_labels(data_dir, sub)
         rows.append(evaluate_checkpoint(gen, sub, labels, seed, str(ck) if ck else "default"))
         if anchor:
-            fit, desc = anchor_fit_clips(extra, fit_data)
-            key = (desc, tuple(fit.names), tuple(sub.names))
+            source = (str(fit_data),) if fit_data is not None else (
+                extra.get("data"), tuple(sorted(extra.get("train_clips") or [])))
+            if source not in fits:
+                fit, desc = anchor_fit_clips(extra, fit_data)
+                fits[source] = ridge_generator(fit), desc
+            ridge, desc = fits[source]
+            key = (source, tuple(sub.names))
             if key in anchors_done:
                 continue
             anchors_done.add(key)
@@ -230,8 +229,9 @@ def evaluate(ckpts: list[str | Path | None], data_dir: str | Path, split: str = 
             feats = cache["features"]
             by_name = {nm: i for i, nm in enumerate(feats.names)}
             fsub = feats.subset([by_name[nm] for nm in sub.names])
-            rows.append(evaluate_checkpoint(ridge_generator(fit), fsub, labels, seed, desc))
-            if is_synthetic_world(data_dir):
+            rows.append(evaluate_checkpoint(ridge, fsub, labels, seed, desc))
+            if is_synthetic_world(data_dir) and ("floor", key[1]) not in anchors_done:
+                anchors_done.add(("floor", key[1]))  # the floor depends on the clips only
                 rows.append(floor_row(data_dir, fsub))
     return rows
 

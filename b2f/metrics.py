@@ -20,6 +20,14 @@ def std_difference(pred: np.ndarray, gt: np.ndarray) -> float:
     return float(np.abs(pred.std(axis=0) - gt.std(axis=0)).mean())
 
 
+def amplitude_ratio(pred: np.ndarray, gt: np.ndarray) -> float:
+    """Motion amplitude: temporal std of ``pred`` over that of ``gt``, each summed over the
+    dimensions, ``(T, D)`` each; NaN when ``gt`` does not move."""
+    pred, gt = _pair(pred, gt)
+    den = float(gt.std(axis=0).sum())
+    return float(pred.std(axis=0).sum()) / den if den > 0 else float("nan")
+
+
 def jaw_angle_error_percent(pred_jaw: np.ndarray, gt_jaw: np.ndarray) -> float:
     """Mean over frames of ``angle(R_pred R_gt^-1) / (angle(R_gt) + 1e-5) * 100``, axis-angles
     ``(T, 3)`` each."""

@@ -27,7 +27,7 @@ import torch.distributed as dist
 from torch import nn
 from tqdm import tqdm
 
-from b2f.checkpoint import load_checkpoint, save_checkpoint
+from b2f.checkpoint import load_checkpoint, load_weights, save_checkpoint
 from b2f.config import B2FConfig, config_from_dict, make_config
 from b2f.dataset import Batch, ClipSet, PairSampler, load_clip_set, make_segments, split_clips
 from b2f.losses import LossTerms, b2f_loss
@@ -206,15 +206,17 @@ def setup_run(tc: TrainConfig) -> TrainRun:
     total = tc.steps if tc.steps is not None else max(1, int(round((tc.epochs or 1.0) * sampler.steps_per_epoch)))
 
     model = build_model(cfg, tc.seed)
-    if init is not None:
-        init_weights(model, init, tc.init_from)
-    elif cfg.normalize_body:
-        flat = seg.body.reshape(-1, seg.body.shape[-1])
-        model.set_body_stats(flat.mean(0), flat.std(0))
-    if cfg.normalize_face and tc.init_from is None:
-        fflat = seg.face.reshape(-1, seg.face.shape[-1])
-        model.set_face_stats(fflat.mean(0), fflat.std(0))
-    face_mean = seg.face.reshape(-1, seg.face.shape[-1]).mean(0)
+    faces = seg.face.reshape(-1, seg.face.shape[-1])
+    if init is not None:  # fine-tuning keeps the checkpoint's weights and statistics
+        load_weights(model, init, tc.init_from)
+        log.info("fine-tuning from %s (step %s)", tc.init_from, init.get("step"))
+    else:
+        if cfg.normalize_body:
+            flat = seg.body.reshape(-1, seg.body.shape[-1])
+            model.set_body_stats(flat.mean(0), flat.std(0))
+        if cfg.normalize_face:
+            model.set_face_stats(faces.mean(0), faces.std(0))
+    face_mean = faces.mean(0)
     model.to(device)
     opt = torch.optim.AdamW(model.parameters(), lr=cfg.lr, weight_decay=cfg.weight_decay)
     return TrainRun(tc, out, rank, world, device, cfg, clips, train_idx, held_idx, sampler, total, model,
@@ -235,18 +237,6 @@ def run_config(tc: TrainConfig, init: dict | None = None) -> B2FConfig:
         raise ValueError(f"{tc.init_from}: cannot apply the overrides {sorted(tc.overrides)} ({exc})") from None
 
 
-def init_weights(model: B2F, ck: dict, path: str | Path | None = None) -> None:
-    """Load a loaded ``kind="b2f"`` checkpoint's weights (and statistics buffers) into ``model``.
-
-    Raises ``ValueError`` naming the file when its network does not fit ``model``'s configuration.
-    """
-    try:
-        model.load_state_dict(ck["model"])
-    except RuntimeError as exc:
-        raise ValueError(f"{path}: its network does not fit this configuration ({str(exc)[:200]})") from None
-    log.info("fine-tuning from %s (step %s)", path, ck.get("step"))
-
-
 def resume_run(run: TrainRun) -> int:
     """Load ``out/last.pt`` into the model and optimizer when resuming; returns the start step."""
     tc, out = run.tc, run.out
@@ -255,7 +245,7 @@ def resume_run(run: TrainRun) -> int:
     ck = load_checkpoint(out / "last.pt", kind="b2f")
     if ck["model_config"] != run.cfg.to_dict():
         raise ValueError(f"{out / 'last.pt'}: was trained with another configuration")
-    run.model.load_state_dict(ck["model"])
+    load_weights(run.model, ck, out / "last.pt")
     run.opt.load_state_dict(ck["optimizer"])
     start = int(ck["step"])
     log.info("resuming %s at step %d", out, start)

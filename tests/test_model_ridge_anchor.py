@@ -5,7 +5,8 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
-from b2f.evaluate import amplitude_ratio, anchor_fit_clips, evaluate, ridge_generator
+from b2f.evaluate import anchor_fit_clips, evaluate, ridge_generator
+from b2f.metrics import amplitude_ratio
 from b2f.ridge import fit_ridge, window_features
 
 

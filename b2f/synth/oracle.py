@@ -17,7 +17,7 @@ from pathlib import Path
 import numpy as np
 
 from b2f.face import EXPR_DIM
-from b2f.metrics import l2_error
+from b2f.metrics import amplitude_ratio, l2_error
 from b2f.synth.world import synth_clip
 
 
@@ -60,6 +60,5 @@ def noise_floor(world_dir: str | Path, names: list[str], faces: list[np.ndarray]
     for name, gt in zip(names, faces, strict=True):
         o = oracle_face(world_dir, name)[: len(gt)]
         l2.append(l2_error(o[:, :EXPR_DIM], gt[:, :EXPR_DIM]))
-        den = float(gt[:, :EXPR_DIM].std(axis=0).sum())
-        amp.append(float(o[:, :EXPR_DIM].std(axis=0).sum()) / den if den > 0 else float("nan"))
+        amp.append(amplitude_ratio(o[:, :EXPR_DIM], gt[:, :EXPR_DIM]))
     return NoiseFloor(len(names), float(np.mean(l2)), float(np.nanmean(amp)))
