@@ -30,18 +30,35 @@ class NoiseFloor:
     amplitude: float
 
 
-def oracle_face(world_dir: str | Path, name: str) -> np.ndarray:
-    """The oracle's face ``(T, 53)`` of clip ``name`` (``clip_NNNNN``) of a ``b2f synth`` world."""
+@dataclass
+class _WorldSeeds:
+    """What regenerating a ``b2f synth`` world's clips needs (read once per world)."""
+
+    root: Path
+    names: list[str]
+    seeds: list[np.random.SeedSequence]
+    duration_s: float
+    arkit_map: np.ndarray
+
+
+def _world_seeds(world_dir: str | Path) -> _WorldSeeds:
     root = Path(world_dir)
     world = json.loads((root / "world.json").read_text())
-    names = world["clip_names"]
-    if name not in names:
-        raise ValueError(f"{root / 'world.json'}: no clip named {name!r}")
-    seqs = np.random.SeedSequence(world["seed"]).spawn(world["clips"])
-    arkit_map = np.load(root / world["arkit_to_flame"]["file"])
-    sc = synth_clip(np.random.default_rng(seqs[names.index(name)]), world["duration_s"],
-                    arkit_map=arkit_map, name=name, unpredictable=False)
+    return _WorldSeeds(root, world["clip_names"], np.random.SeedSequence(world["seed"]).spawn(world["clips"]),
+                       world["duration_s"], np.load(root / world["arkit_to_flame"]["file"]))
+
+
+def _oracle_face(w: _WorldSeeds, name: str) -> np.ndarray:
+    if name not in w.names:
+        raise ValueError(f"{w.root / 'world.json'}: no clip named {name!r}")
+    sc = synth_clip(np.random.default_rng(w.seeds[w.names.index(name)]), w.duration_s,
+                    arkit_map=w.arkit_map, name=name, unpredictable=False)
     return np.concatenate([sc.clip.face_expr, sc.clip.pose_jaw], axis=1)
+
+
+def oracle_face(world_dir: str | Path, name: str) -> np.ndarray:
+    """The oracle's face ``(T, 53)`` of clip ``name`` (``clip_NNNNN``) of a ``b2f synth`` world."""
+    return _oracle_face(_world_seeds(world_dir), name)
 
 
 def is_synthetic_world(data_dir: str | Path) -> bool:
@@ -56,9 +73,10 @@ def is_synthetic_world(data_dir: str | Path) -> bool:
 def noise_floor(world_dir: str | Path, names: list[str], faces: list[np.ndarray]) -> NoiseFloor:
     """The oracle's mean expression ℓ2 and amplitude on the given clips (their true faces
     ``(T, 53)`` in ``faces``)."""
+    world = _world_seeds(world_dir)
     l2, amp = [], []
     for name, gt in zip(names, faces, strict=True):
-        o = oracle_face(world_dir, name)[: len(gt)]
+        o = _oracle_face(world, name)[: len(gt)]
         l2.append(l2_error(o[:, :EXPR_DIM], gt[:, :EXPR_DIM]))
         amp.append(amplitude_ratio(o[:, :EXPR_DIM], gt[:, :EXPR_DIM]))
     return NoiseFloor(len(names), float(np.mean(l2)), float(np.nanmean(amp)))
