@@ -160,10 +160,6 @@ def test_observer_prediction_follows_the_stimuli(packages, predictions) -> None:
     assert (static["ci_low"] > 0).all(), static.to_string()  # a moving face beats a frozen one
 
 
-@pytest.mark.xfail(strict=True, reason=(
-    "known gap (issue 14 stays open): on 3-s stimuli the coupling measure does not separate the good "
-    "model's aligned faces from its misaligned ones (measured 0.10-0.76 vs 0.09-0.92), so the observer "
-    "predicts no reliable misaligned preference; strict, so a fix that makes it pass is noticed"))
 def test_observer_prefers_the_good_models_aligned_face(packages, predictions) -> None:
     good = predictions["good"]
     mis_good = good[good["experiment"] == "misaligned"]

@@ -40,6 +40,19 @@ def test_coupling_is_high_for_a_face_driven_by_its_body_and_zero_for_a_still_fac
     assert coupling(bodies["c0"], still) == 0.0
 
 
+def test_coupling_counts_only_a_face_that_reacts_after_the_body_and_rises_with_it() -> None:
+    rng = np.random.default_rng(1)
+    body = _signals(rng, 150)
+    s = body["s0"]
+    causal = {"f": np.roll(s, 6)}       # the face follows the body 0.2 s later
+    leading = {"f": np.roll(s, -6)}     # the face moves 0.2 s before the body
+    inverted = {"f": -np.roll(s, 6)}    # the face falls when the body's signal rises
+    c = coupling(body, causal)
+    assert c > 0.95
+    assert coupling(body, leading) < c - 0.4
+    assert coupling(body, inverted) < c - 0.4
+
+
 def test_flags_follow_the_thresholds() -> None:
     cfg = AuditConfig()
     row = {"baseline": "misaligned", "face_std_method": 0.03, "face_std_baseline": 0.03,

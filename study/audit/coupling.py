@@ -2,10 +2,16 @@
 short lags, and the distribution of that number under random pairings of bodies and faces
 (``docs/audit.md``).
 
-``coupling(body, face)`` is, for each face signal, the strongest |Pearson r| with any body
-signal at any lag within ``±MAX_LAG_S``; the mean of those over the face signals that move.
-A face made for this body scores high, a face made for another body (a derangement) scores like
-the random-pairing null, a static face scores 0.
+``coupling(body, face)`` is, for each face signal, the strongest Pearson r (signed) with any body
+signal at a lag from 0 to ``MAX_LAG_S`` with the face *after* the body; the mean of those over the
+face signals that move. A face made for this body scores high, a face made for another body (a
+derangement) scores like the random-pairing null, a static face scores 0.
+
+Causal and signed on purpose: a face reacts to the body after it, and its action signals are
+activations that rise with the body's activity. Measured on fresh synthetic worlds (40 clips,
+3-s excerpts, the shipped model's faces), the share of bodies whose own face out-scores a
+deranged one was 0.75-0.82 with this definition and 0.55-0.72 with the strongest |r| over
+lags of either sign, which a pair of smooth 3-s signals reaches by chance (``docs/audit.md``).
 """
 
 from __future__ import annotations
@@ -16,7 +22,7 @@ import numpy as np
 
 from contracts.face import FPS
 
-#: lags searched, seconds either way (face after body is a positive lag)
+#: lags searched, seconds: the face 0 .. MAX_LAG_S after the body
 MAX_LAG_S = 0.5
 #: a signal whose std is below this does not move (it is left out; a face with none scores 0)
 STILL_STD = 1e-6
@@ -36,25 +42,23 @@ def _z(x: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
 
 
 def correlation_by_lag(body: np.ndarray, face: np.ndarray, max_lag: int) -> np.ndarray:
-    """``(2L+1, Kb, Kf)`` |r| of body ``(Kb, T)`` and face ``(Kf, T)`` rows at lags ``-L..L`` frames
-    (a positive lag compares the face ``lag`` frames after the body; overlap only; 0 where a row is
-    constant over the overlap)."""
+    """``(L+1, Kb, Kf)`` Pearson r of body ``(Kb, T)`` and face ``(Kf, T)`` rows with the face
+    ``0..L`` frames after the body (overlap only; 0 where a row is constant over the overlap)."""
     n = min(body.shape[1], face.shape[1])
-    out = np.zeros((2 * max_lag + 1, body.shape[0], face.shape[0]))
-    for i, lag in enumerate(range(-max_lag, max_lag + 1)):
-        b, f = (body[:, : n - lag], face[:, lag:n]) if lag >= 0 else (body[:, -lag:n], face[:, : n + lag])
+    out = np.zeros((max_lag + 1, body.shape[0], face.shape[0]))
+    for lag in range(max_lag + 1):
+        b, f = body[:, : n - lag], face[:, lag:n]
         if b.shape[1] < MIN_OVERLAP:
             continue
         zb, mb = _z(b)
         zf, mf = _z(f)
-        r = np.abs(zb @ zf.T) / b.shape[1]  # (Kb, Kf)
-        out[i] = r * mb[:, None] * mf[None, :]
+        out[lag] = (zb @ zf.T) / b.shape[1] * mb[:, None] * mf[None, :]
     return out
 
 
 def coupling(body: Mapping[str, np.ndarray], face: Mapping[str, np.ndarray],
              max_lag_s: float = MAX_LAG_S) -> float:
-    """Body-face coupling in [0, 1] (module docstring); 0 for a face that does not move."""
+    """Body-face coupling in [-1, 1] (module docstring); 0 for a face that does not move."""
     n = min(len(next(iter(body.values()))), len(next(iter(face.values()))))
     fb, ff = _matrix(body, n), _matrix(face, n)
     moving = ff.std(axis=1) > STILL_STD
