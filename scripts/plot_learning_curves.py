@@ -44,16 +44,18 @@ def main(argv: list[str] | None = None) -> int:
     p = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     p.add_argument("--run", action="append", required=True, metavar="LABEL=GLOB")
     p.add_argument("--out", type=Path, required=True)
+    p.add_argument("--logx", action="store_true", help="log-scale steps (runs of very different lengths)")
     a = p.parse_args(argv)
     runs = []
     for item in a.run:
         label, _, pattern = item.partition("=")
         runs.append((label, load_run(pattern)))
-    fig, axes = plt.subplots(1, 3, figsize=(15, 4.2))
+    fig, axes = plt.subplots(1, 3, figsize=(15, 5.2))
     for i, (label, df) in enumerate(runs):
         c = f"C{i}"
-        axes[0].plot(df.step, df.l2_aligned, "-o", color=c, ms=3, label=f"{label}: aligned")
-        axes[0].plot(df.step, df.l2_deranged, ":", color=c, label=f"{label}: deranged body")
+        axes[0].plot(df.step, df.l2_aligned, "-o", color=c, ms=3, label=label)
+        axes[0].plot(df.step, df.l2_deranged, ":", color=c,
+                     label="dotted: the same run, deranged body" if i == 0 else None)
         axes[1].plot(df.step, df.amplitude, "-o", color=c, ms=3, label=label)
         axes[2].plot(df.step, df.style_shift, "-o", color=c, ms=3, label=label)
     first = runs[0][1]
@@ -64,9 +66,13 @@ def main(argv: list[str] | None = None) -> int:
     axes[1].set(title="motion amplitude (generated std / truth's)", xlabel="optimiser steps")
     axes[2].set(title="style shift (1 = full persona change)", xlabel="optimiser steps")
     for ax in axes:
+        if a.logx:
+            ax.set_xscale("log")
         ax.grid(alpha=0.3)
-        ax.legend(fontsize=7)
-    fig.tight_layout()
+    axes[1].set_ylim(bottom=0)
+    handles, labels = axes[0].get_legend_handles_labels()
+    fig.legend(handles, labels, loc="lower center", ncol=4, fontsize=8, frameon=False)
+    fig.tight_layout(rect=(0, 0.14, 1, 1))
     a.out.parent.mkdir(parents=True, exist_ok=True)
     fig.savefig(a.out, dpi=110)
     print(a.out)
