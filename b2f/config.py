@@ -70,6 +70,11 @@ class B2FConfig:
     decoder_axis: str = "time"
     bias_period: int = 30
     bias_max_len: int = 3000
+    #: F17: 0 = off (encoders attend over the whole input). > 0: the streaming-exact causal model
+    #: of the fixed family: E_b, E_f and the decoder attend only to the last ``causal_window``
+    #: frames (themselves included), the content encoders take ALiBi biases instead of absolute
+    #: positions, so a streamed frame needs only its own keys/values per layer (``b2f.model.stepper``)
+    causal_window: int = 0
     # --- inputs
     normalize_body: bool = True
     #: F13: faces are standardised per coefficient (training mean/std) at every face input
@@ -125,6 +130,11 @@ class B2FConfig:
             raise ValueError(f"unknown lr_schedule {self.lr_schedule!r}")
         if self.style_infer_mode not in ("argmax", "sample"):
             raise ValueError(f"unknown style_infer_mode {self.style_infer_mode!r}")
+        if self.causal_window < 0:
+            raise ValueError(f"causal_window must be >= 0, got {self.causal_window}")
+        if self.causal_window and (self.decoder_axis != "time" or self.content_positions != "time"):
+            raise ValueError("causal_window > 0 is an option of the fixed family (decoder_axis and "
+                             "content_positions 'time')")
         for name in ("face_content_width", "body_content_width"):
             if getattr(self, name) % self.content_heads:
                 raise ValueError(f"{name}={getattr(self, name)} is not divisible by content_heads")
@@ -182,7 +192,8 @@ ABLATIONS: dict[str, dict] = {
 #: fields added after checkpoints were first written, with the value that reproduces the networks
 #: of those checkpoints (a stored ``model_config`` without them is rebuilt with these)
 LEGACY_FIELDS: dict = {"normalize_face": False, "critic_consistency": False,
-                       "lr_schedule": "constant", "lr_warmup": 0.0, "lr_final": 1.0}
+                       "lr_schedule": "constant", "lr_warmup": 0.0, "lr_final": 1.0,
+                       "causal_window": 0}
 
 
 def config_from_dict(d: dict) -> B2FConfig:

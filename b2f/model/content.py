@@ -2,6 +2,8 @@
 
 ``(B, T, in_dim)`` -> optional Linear to ``width`` -> + positions -> 8 post-norm transformer
 encoder layers (4 heads, GELU) -> Linear to ``content_dim`` -> unit length per frame.
+With ``cfg.causal_window > 0`` (F17) no absolute positions are added and every layer attends to
+the last ``causal_window`` frames only, with an ALiBi bias (``layers.alibi_band_mask``).
 """
 
 from __future__ import annotations
@@ -11,7 +13,16 @@ import torch.nn.functional as F
 from torch import nn
 
 from b2f.config import B2FConfig
-from b2f.model.layers import SinusoidalPositions
+from b2f.model.layers import SinusoidalPositions, alibi_band_mask
+
+
+def _post_norm_layer(layer: nn.TransformerEncoderLayer, h: torch.Tensor, mask: torch.Tensor) -> torch.Tensor:
+    """``layer(h, src_mask=mask)`` spelled out, the same in training and eval: the layer's eval
+    fast path (torch 2.13) gives wrong results for a per-head float mask ``(B*H, T, T)``."""
+    a = layer.self_attn(h, h, h, attn_mask=mask, need_weights=False)[0]
+    h = layer.norm1(h + layer.dropout1(a))
+    f = layer.linear2(layer.dropout(layer.activation(layer.linear1(h))))
+    return layer.norm2(h + layer.dropout2(f))
 
 
 class ContentEncoder(nn.Module):
@@ -36,13 +47,22 @@ class ContentEncoder(nn.Module):
         """Project and add positions: ``(B, T, in_dim)`` -> ``(B, T, width)``."""
         if self.in_proj is not None:
             x = self.in_proj(x)
+        if self.cfg.causal_window:  # F17: order comes from the ALiBi bias, positions never shift
+            return x
         if self.cfg.content_positions == "batch_slot":
             return x + self.positions.table(x.shape[0])[:, None, :]
         return x + self.positions.table(x.shape[1])[None]
 
     def trunk(self, x: torch.Tensor) -> torch.Tensor:
         """Transformer stack output before the projection, ``(B, T, width)``."""
-        return self.encoder(self.add_positions(x))
+        h = self.add_positions(x)
+        if not self.cfg.causal_window:
+            return self.encoder(h)
+        mask = alibi_band_mask(self.cfg.content_heads, h.shape[1], self.cfg.causal_window)
+        mask = mask.to(h.device).repeat(h.shape[0], 1, 1)  # (B*H, T, T)
+        for layer in self.encoder.layers:
+            h = _post_norm_layer(layer, h, mask)
+        return h
 
     def project(self, h: torch.Tensor) -> torch.Tensor:
         return F.normalize(self.out_proj(h), dim=-1)
@@ -53,6 +73,8 @@ class ContentEncoder(nn.Module):
     def forward_last(self, x: torch.Tensor) -> torch.Tensor:
         """Embedding of the last frame only, ``(B, 1, content_dim)``, equal to
         ``forward(x)[:, -1:]``: the last layer is evaluated for the last query only."""
+        if self.cfg.causal_window:
+            return self.forward(x)[:, -1:]
         h = self.add_positions(x)
         layers = self.encoder.layers
         for layer in layers[:-1]:

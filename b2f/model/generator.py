@@ -31,7 +31,8 @@ class Generator(nn.Module):
     FaceFormer's biased causal mask (period ``bias_period``), cross-attention is causal in time.
     With ``decoder_axis == "batch"`` the authors' layout is reproduced: attention runs across the
     samples of the batch (the mask's axis), with cross-attention limited to the same sample, so
-    at B=1 the decoder is a per-frame function.
+    at B=1 the decoder is a per-frame function. With ``causal_window > 0`` (F17) both attentions
+    also stop ``causal_window`` frames back.
     """
 
     def __init__(self, cfg: B2FConfig) -> None:
@@ -62,10 +63,13 @@ class Generator(nn.Module):
         return torch.cat([s, content], dim=-1), self.memory_proj(content)
 
     def _masks(self, n: int, length: int, device: torch.device) -> tuple[torch.Tensor, torch.Tensor]:
-        heads = self.cfg.decoder_heads
-        self_mask = biased_causal_mask(heads, length, self.cfg.bias_period).to(device)
+        heads, window = self.cfg.decoder_heads, self.cfg.causal_window
+        self_mask = biased_causal_mask(heads, length, self.cfg.bias_period, window).to(device)
         self_mask = self_mask.repeat(n, 1, 1)  # (n * heads, L, L)
-        cross = diagonal_block_mask(length) if self.cfg.decoder_axis == "batch" else causal_block_mask(length)
+        if self.cfg.decoder_axis == "batch":
+            cross = diagonal_block_mask(length)
+        else:
+            cross = causal_block_mask(length, window)
         return self_mask, cross.to(device)
 
     def forward(self, content: torch.Tensor, style: torch.Tensor) -> GeneratorOutput:

@@ -38,14 +38,34 @@ def alibi_slopes(n_heads: int) -> torch.Tensor:
     return torch.tensor([start ** (h + 1) for h in range(n_heads)], dtype=torch.float32)
 
 
-def biased_causal_mask(n_heads: int, length: int, period: int) -> torch.Tensor:
+def _outside(length: int, window: int) -> torch.Tensor:
+    """Boolean ``(length, length)``: True where key j is in the future of query i or, with
+    ``window > 0``, ``window`` or more frames in its past."""
+    i = torch.arange(length)[:, None]
+    j = torch.arange(length)[None, :]
+    out = j > i
+    return out | (i - j >= window) if window > 0 else out
+
+
+def biased_causal_mask(n_heads: int, length: int, period: int, window: int = 0) -> torch.Tensor:
     """FaceFormer biased causal mask ``(n_heads, length, length)``: ``-inf`` above the diagonal,
-    ``-slope_h * floor((i - j) / period)`` on and below it."""
+    ``-slope_h * floor((i - j) / period)`` on and below it; with ``window > 0`` also ``-inf``
+    where ``i - j >= window`` (F17: each query sees its last ``window`` frames)."""
     i = torch.arange(length)[:, None]
     j = torch.arange(length)[None, :]
     steps = torch.div(i - j, period, rounding_mode="floor").clamp(min=0).float()
     mask = -alibi_slopes(n_heads)[:, None, None] * steps  # (H, L, L)
-    return mask.masked_fill((j > i)[None], float("-inf"))
+    return mask.masked_fill(_outside(length, window)[None], float("-inf"))
+
+
+def alibi_band_mask(n_heads: int, length: int, window: int) -> torch.Tensor:
+    """ALiBi bias of the causal content encoders (F17), ``(n_heads, length, length)``:
+    ``-slope_h * (i - j)`` for ``0 <= i - j < window``, ``-inf`` elsewhere. It depends on
+    ``i - j`` only, so a frame's keys and values never change once computed (streaming cache)."""
+    i = torch.arange(length)[:, None]
+    j = torch.arange(length)[None, :]
+    mask = -alibi_slopes(n_heads)[:, None, None] * (i - j).clamp(min=0).float()  # (H, L, L)
+    return mask.masked_fill(_outside(length, window)[None], float("-inf"))
 
 
 def diagonal_block_mask(length: int) -> torch.Tensor:
@@ -53,6 +73,7 @@ def diagonal_block_mask(length: int) -> torch.Tensor:
     return ~torch.eye(length, dtype=torch.bool)
 
 
-def causal_block_mask(length: int) -> torch.Tensor:
-    """Boolean ``(length, length)``, True (blocked) above the diagonal."""
-    return torch.ones(length, length, dtype=torch.bool).triu(1)
+def causal_block_mask(length: int, window: int = 0) -> torch.Tensor:
+    """Boolean ``(length, length)``, True (blocked) above the diagonal and, with ``window > 0``,
+    where ``i - j >= window``."""
+    return _outside(length, window)
