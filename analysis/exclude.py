@@ -102,6 +102,17 @@ def _straight_line(data: pd.DataFrame, param: float | None) -> set[str]:
     return set(stats.index[(stats["nunique"] == 1) & (stats["size"] >= minimum)])
 
 
+def _server_timing(data: pd.DataFrame, param: float | None) -> set[str]:
+    """The server's own clock says the trials were answered faster than their videos play
+    (``timing_flag`` true; docs/participant_api.md, "Server-side timing evidence"). Participants
+    not judged (``timing_flag`` empty: an older server) pass."""
+    if "timing_flag" not in data.columns:
+        log.warning("server_timing rule: no timing_flag column, nobody judged")
+        return set()
+    flagged = data["timing_flag"].astype("boolean").fillna(False).astype(bool)
+    return set(data.loc[flagged, "participant"])
+
+
 #: one-line descriptions used in the report's methods text
 DESCRIPTIONS: dict[str, str] = {
     "incomplete": "did not finish all trials",
@@ -113,6 +124,8 @@ DESCRIPTIONS: dict[str, str] = {
     "speeder": "total answering time below {param} of the median",
     "early": "answered before the video's first full viewing ended, or without playing it",
     "straight_line": "the same button on every main answer (at least {param} answers)",
+    "server_timing": "answered faster than the videos could have been watched, by the server's "
+                     "receipt times",
 }
 _DEFAULT_PARAMS = {"speeder": SPEEDER_FRACTION, "straight_line": 4}
 
@@ -134,6 +147,7 @@ RULES: dict[str, Callable[[pd.DataFrame, float | None], set[str]]] = {
     "speeder": _speeder,
     "early": _early,
     "straight_line": _straight_line,
+    "server_timing": _server_timing,
 }
 
 
@@ -210,7 +224,7 @@ def apply_exclusions(data: pd.DataFrame, rules: Sequence[str] = DEFAULT_RULES) -
     data : validated responses (all rows, catch trials included).
     rules : rule specs in order, from :data:`RULES`: ``incomplete``, ``catch``,
         ``catch_no_difference``, ``instructed``, ``duplicate_worker``, ``speeder[:fraction]``,
-        ``early``, ``straight_line[:min_answers]``.
+        ``early``, ``straight_line[:min_answers]``, ``server_timing`` (not in the default set).
 
     Returns
     -------

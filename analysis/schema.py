@@ -16,6 +16,7 @@ import pandas as pd
 from contracts.responses import (
     COLUMNS,
     KINDS,
+    LATER_COLUMNS,
     PLATFORMS,
     SCALE_VALUES,
     SIDES,
@@ -29,7 +30,7 @@ RESPONSES: tuple[str, ...] = SCALE_VALUES
 _TRUE = {"true", "1", "yes", "t", "y"}
 _FALSE = {"false", "0", "no", "f", "n"}
 #: columns that must be the same on every row of one participant
-_PER_PARTICIPANT = ("study", "platform", "worker_hash", "completed")
+_PER_PARTICIPANT = ("study", "platform", "worker_hash", "completed", "timing_flag")
 #: at most this many problems are listed in the message (all are kept in ``.problems``)
 _MAX_LISTED = 5
 
@@ -123,6 +124,25 @@ def _boolean(df: pd.DataFrame, column: str, problems: list[Problem]) -> pd.Serie
     return pd.Series(out, index=df.index, dtype=bool)
 
 
+def _optional_boolean(df: pd.DataFrame, column: str, problems: list[Problem]) -> pd.Series:
+    """A nullable boolean (``boolean`` dtype): empty cells are ``<NA>`` (not judged)."""
+    out = []
+    for row, value in enumerate(df[column].tolist()):
+        if isinstance(value, (bool, np.bool_)):
+            out.append(bool(value))
+            continue
+        text = "" if value is None or value is pd.NA or (isinstance(value, float) and np.isnan(value)) else str(value)
+        text = text.strip().lower()
+        if text in _TRUE or text in _FALSE:
+            out.append(text in _TRUE)
+        elif text:
+            problems.append(Problem(row, column, f"not a boolean: {value!r} (use true/false or empty)"))
+            out.append(pd.NA)
+        else:
+            out.append(pd.NA)
+    return pd.Series(out, index=df.index, dtype="boolean")
+
+
 def _timestamp(df: pd.DataFrame, column: str, problems: list[Problem]) -> pd.Series:
     raw = df[column]
     try:  # fast path: every value parses (strings with mixed offsets, or datetimes)
@@ -160,7 +180,9 @@ def validate_responses(data: pd.DataFrame, *, source: str | None = None) -> pd.D
     -------
     DataFrame with the columns :data:`COLUMNS` (plus any others, kept as they were), a fresh
     ``RangeIndex``; ``trial``/``plays`` as ``Int64``, ``rt_ms`` float (NaN where unknown),
-    ``completed`` bool, ``answered_at`` UTC timestamps, ``experiment`` ``None`` where empty.
+    ``completed`` bool, ``answered_at`` UTC timestamps, ``experiment`` ``None`` where empty,
+    ``timing_flag`` nullable ``boolean`` (``<NA>``: not judged; a table without the column, e.g.
+    an export of an older server, gets it all ``<NA>``).
 
     Raises
     ------
@@ -170,11 +192,14 @@ def validate_responses(data: pd.DataFrame, *, source: str | None = None) -> pd.D
     ``platform``, ``worker_hash`` or ``completed`` differs between rows, or a main trial without
     an experiment.
     """
-    missing = [c for c in COLUMNS if c not in data.columns]
+    missing = [c for c in COLUMNS if c not in data.columns and c not in LATER_COLUMNS]
     if missing:
         raise ResponseSchemaError(
             [Problem(None, c, "missing column") for c in missing], source)
     df = data.reset_index(drop=True)
+    for column in LATER_COLUMNS:
+        if column not in df.columns:
+            df[column] = None
     problems: list[Problem] = []
     out = df.copy()
     for column in ("study", "participant", "stimulus", "clip", "baseline", "question"):
@@ -190,6 +215,7 @@ def validate_responses(data: pd.DataFrame, *, source: str | None = None) -> pd.D
     out["rt_ms"] = _number(df, "rt_ms", problems, integer=False, minimum=None, required=False)
     out["completed"] = _boolean(df, "completed", problems)
     out["answered_at"] = _timestamp(df, "answered_at", problems)
+    out["timing_flag"] = _optional_boolean(df, "timing_flag", problems)
     if "expected" in df.columns:
         out["expected"] = _text(df, "expected", problems, required=False, allowed=RESPONSES)
 

@@ -63,16 +63,25 @@ def main(argv: list[str] | None = None) -> int:
     load0 = os.getloadavg()[0]
     rows: list[tuple[str, str, str]] = []
 
-    st = run("bench_streaming.py", "--threads", "2", "--frames", "150" if a.quick else "300",
-             "--windows", "50", "90", "--variants", "fixed", "faithful").get("results", [])
+    st = run("bench_streaming.py", "--threads", "2", "--frames", "1000" if a.quick else "5000",
+             "--windows", "50", "90", "--variants", "fixed", "faithful", "--modes", "last", "causal", "onnx").get("results", [])
     for preset in ("paper", "tiny"):
         for variant in ("fixed", "faithful"):
             for w in (50, 90):
-                r = pick(st, preset=preset, variant=variant, window=w, mode="last")
-                if r:
-                    rows.append((f"B2F streaming, {preset}/{variant}, window {w}: ms/frame median / p99 (peak RSS)",
-                                 f"{r['median_ms']:.2f} / {r['p99_ms']:.2f} ms ({r['peak_rss_mb']:.0f} MB)",
+                base = pick(st, preset=preset, variant=variant, window=w, mode="last")
+                if base:
+                    rows.append((f"B2F streaming, {preset}/{variant}, window {w}: ms/frame median / p99 / p99.9 (RSS)",
+                                 f"{base['median_ms']:.2f} / {base['p99_ms']:.2f} / {base['p999_ms']:.2f} ms "
+                                 f"({base['rss_mb']:.0f} MB)",
                                  "paper: 10.3-13.3 ms/frame on an RTX 4090; target here <= 2 / 5 ms"))
+                for mode, label in (("causal", "torch"), ("onnx", "ONNX Runtime")):
+                    r = pick(st, preset=preset, variant=variant, window=w, mode=mode)
+                    if r and base:
+                        rows.append((f"  causal streaming (F17, cached, {label}), {preset}, window {w}: "
+                                     "median / p99 / p99.9 (RSS)",
+                                     f"{r['median_ms']:.2f} / {r['p99_ms']:.2f} / {r['p999_ms']:.2f} ms "
+                                     f"({r['rss_mb']:.0f} MB), {r['ratio_to_last']:.1f}x faster",
+                                     f"same run, row above: {base['median_ms']:.2f} ms median; target <= 2 / 5 ms"))
     gen = run("bench_generate.py", "--threads", "2", "--frames", "5000").get("results", [])
     for r in gen:
         rows.append((f"offline generation, {r['preset']}/{r['variant']}, 5,000 frames",
@@ -90,10 +99,33 @@ def main(argv: list[str] | None = None) -> int:
     if not a.no_server:
         sv = run("bench_server.py", "--participants", "50" if a.quick else "200", "--db", "both").get("results", [])
         for r in sv:
-            rows.append((f"HIT server, {r['participants']} participants at once, gunicorn, {r['backend']}",
+            rows.append((f"HIT server, {r['participants']} participants at once, closed loop (old anchor), gunicorn, {r['backend']}",
                          f"{r['answers_per_s']:.0f} answers/s, p50 {r['p50_ms']:.0f} ms, p99 {r['p99_ms']:.0f} ms, "
                          f"lost {r['lost']}, duplicated {r['duplicated']}",
                          "zero lost / duplicated"))
+        ld = run("bench_load.py", "--participants", "50" if a.quick else "200", "--db", "both",
+                 *(["--saturation"] if a.quick else []), timeout=3600)
+        for r in ld.get("results", []):
+            if r.get("saturation_step"):
+                continue
+            load = f"load {r['load_before'][0]:.1f}->{r['load_after'][0]:.1f}"
+            for ep in ("POST answers", "POST events", "GET media (range)", "GET state"):
+                s = r["stats"].get(ep)
+                if s:
+                    rows.append((f"HIT server, locust, {r['participants']} participants at x{r['pace']:g} pace, "
+                                 f"{r['backend']}: {ep} p50 / p95 / p99",
+                                 f"{s['p50_ms']:.0f} / {s['p95_ms']:.0f} / {s['p99_ms']:.0f} ms ({load})",
+                                 "answers, events p99 <= 25 ms (x1), <= 150 ms (x10)" if ep.startswith("POST") else ""))
+            pg = f" + PostgreSQL {r['postgres_cpu_ms_per_answer']:.2f}" if r.get("postgres_cpu_ms_per_answer") else ""
+            rows.append((f"  x{r['pace']:g}, {r['backend']}: server CPU per answer, lost / duplicated",
+                         f"{r['server_cpu_ms_per_answer']:.2f} ms{pg}, {r['answers_per_s']:.0f} answers/s, "
+                         f"lost {r['lost']}, duplicated {r['duplicated']}", "zero lost / duplicated"))
+        for s in ld.get("saturation", []):
+            nxt = (f"; x{s['next_pace']:g}: {s['next_answers_per_s']:.0f} answers/s, p99 {s['next_p99_ms']:.0f} ms"
+                   if s.get("next_pace") else "")
+            rows.append((f"HIT server, locust saturation, {s['backend']}",
+                         f"{s['answers_per_s']:.0f} answers/s at x{s['pace']:g} (answers p99 {s['p99_ms']:.0f} ms){nxt}",
+                         "answers/s while answers p99 <= 250 ms"))
     if not a.no_demo:
         import tempfile
 

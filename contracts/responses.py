@@ -10,8 +10,11 @@ from __future__ import annotations
 COLUMNS: tuple[str, ...] = (
     "study", "experiment", "participant", "platform", "worker_hash", "trial", "kind", "stimulus",
     "clip", "method_side", "baseline", "question", "response", "rt_ms", "plays", "completed",
-    "answered_at",
+    "answered_at", "timing_flag",
 )
+#: columns of COLUMNS added after the first release: a file without them is still read (the
+#: column is then empty, i.e. "not judged")
+LATER_COLUMNS: tuple[str, ...] = ("timing_flag",)
 #: optional columns understood when present (others are kept and ignored)
 OPTIONAL_COLUMNS: tuple[str, ...] = ("expected",)
 #: the five-point A/B scale, from "A is much better" to "B is much better" (fixed values; the

@@ -1,7 +1,8 @@
 """Fixtures of the ``test_server_*`` files, loaded with ``pytest_plugins = ("server_fixtures",)``.
 
 ``db_url`` is parametrized over SQLite and a real PostgreSQL server (``B2F_TEST_POSTGRES_URL`` or a
-throwaway cluster, see ``pg_cluster.py``), so every route test runs on both.
+throwaway cluster, see ``pg_cluster.py``), so every route test runs on both. The ``app``'s test client checks every ``/api/`` response against
+``docs/openapi.yaml`` (``server_contract.py``).
 """
 
 from __future__ import annotations
@@ -13,6 +14,7 @@ from pathlib import Path
 import pg_cluster
 import pytest
 from conftest import require
+from server_contract import ContractClient
 from server_support import make_config
 from study_package_factory import write_package
 
@@ -60,6 +62,7 @@ def db_url(request: pytest.FixtureRequest, tmp_path: Path):
 @pytest.fixture
 def app(package_dir: Path, db_url: str, tmp_path: Path):
     app = create_app(make_config(package_dir, db_url, tmp_path))
+    app.test_client_class = ContractClient  # every /api/ response is checked against docs/openapi.yaml
     yield app
     app.extensions["b2f_study_db.engine"].dispose()
 

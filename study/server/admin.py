@@ -1,6 +1,7 @@
 """Admin pages behind a secret (HTTP Basic auth, any user name, the password is ``ADMIN_SECRET``):
 the funnel (people who reached each step), counts per experiment, the catch-failure rate, refused
-devices, videos that failed to load, and the responses export."""
+devices, videos that failed to load, participants with server-side timing evidence against them
+(study.server.timing), and the responses export."""
 
 from __future__ import annotations
 
@@ -49,7 +50,8 @@ def summary() -> dict:
     failed = sum(c["catch_failed"] for c in per_exp.values())
     return {"study": pkg.study_id, "funnel": funnel(session, pkg.study_id), "experiments": per_exp,
             "catch_failure_rate": (failed / done) if done else None, "completed": done,
-            "refusals": refusals(session, pkg.study_id), "video_failures": video_failures(session, pkg.study_id)}
+            "refusals": refusals(session, pkg.study_id), "video_failures": video_failures(session, pkg.study_id),
+            "timing_flags": timing_flags(session, pkg.study_id)}
 
 
 def funnel(session, study: str) -> dict[str, int]:  # noqa: ANN001 - Session
@@ -96,6 +98,17 @@ def video_failures(session, study: str, limit: int = 50) -> list[dict]:  # noqa:
     return [{"participant": pid[:8], "trial": trial, "attempts": (data or {}).get("attempts"),
              "code": (data or {}).get("code"), "video": str((data or {}).get("video", ""))[-20:],
              "at": at.isoformat(timespec="seconds")} for pid, trial, data, at in rows]
+
+
+def timing_flags(session, study: str, limit: int = 200) -> list[dict]:  # noqa: ANN001 - Session
+    """Participants flagged by the server's timing rule (``timing_flag``), latest start first."""
+    rows = session.execute(select(Participant.id, Participant.platform, Participant.status,
+                                  Participant.trials_started_at, Participant.timing_flag)
+                           .where(Participant.study == study, Participant.timing_flag.is_not(None))
+                           .order_by(Participant.trials_started_at.desc()).limit(limit)).all()
+    return [{"participant": pid, "platform": platform, "status": Status(status).name.lower(),
+             "started": started.isoformat(timespec="seconds") if started else None, "reason": reason}
+            for pid, platform, status, started, reason in rows]
 
 
 @bp.get("/")

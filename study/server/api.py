@@ -81,6 +81,8 @@ def device(token: str):  # noqa: ANN201
     width, height = payload.get("width"), payload.get("height")
     if not all(isinstance(v, int) and not isinstance(v, bool) and 0 < v < 100_000 for v in (width, height)):
         raise StudyError("invalid_field", "width and height must be positive integers.", 422)
+    if any(not isinstance(payload.get(k, False), bool) for k in ("mobile", "touch")):
+        raise StudyError("invalid_field", "mobile and touch must be true or false.", 422)
     ua = request.headers.get("User-Agent", "")
     info = {"width": width, "height": height, "user_agent": ua[:300], "touch": bool(payload.get("touch"))}
     if is_phone(ua, bool(payload.get("mobile")) or mobile_hint()) and not current_app.config["ALLOW_PHONES"]:
@@ -121,6 +123,7 @@ def start(token: str):  # noqa: ANN201
     participant, _payload = _post(token)
     if Status(participant.status) < Status.STARTED:
         _move(participant, Status.STARTED)
+        participant.trials_started_at = utcnow()  # the trials' clock (study.server.timing)
         get_session().commit()
     return jsonify({"ok": True, "next": _page(token, participant)})
 

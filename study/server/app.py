@@ -15,6 +15,8 @@ from pathlib import Path
 from typing import Any
 
 from flask import Flask, jsonify, redirect, render_template, request, url_for
+from flask.json.provider import DefaultJSONProvider
+from werkzeug.exceptions import HTTPException
 from werkzeug.middleware.proxy_fix import ProxyFix
 
 from . import db
@@ -50,6 +52,24 @@ ENV = {
 }
 
 
+#: error codes of werkzeug's HTTP errors under /api/ (docs/openapi.yaml, Error)
+HTTP_ERROR_CODES = {400: "bad_request", 404: "not_found", 405: "method_not_allowed", 413: "too_large",
+                    500: "server_error"}
+
+
+def _no_constant(name: str) -> float:
+    raise ValueError(f"{name} is not valid JSON")
+
+
+class StrictJSONProvider(DefaultJSONProvider):
+    """Flask's JSON, refusing ``NaN``/``Infinity`` in request bodies (PostgreSQL's JSON cannot
+    store them; such a body is answered 400 ``invalid_json``)."""
+
+    def loads(self, s: str | bytes, **kwargs: Any) -> Any:
+        kwargs.setdefault("parse_constant", _no_constant)
+        return super().loads(s, **kwargs)
+
+
 def _instance_secret(instance: Path) -> str:
     path = instance / "secret_key"
     try:
@@ -75,6 +95,7 @@ def create_app(test_config: dict[str, Any] | None = None) -> Flask:
     instance = Path(cfg.get("INSTANCE_PATH") or os.environ.get("B2F_STUDY_INSTANCE")
                     or Path(package_dir).resolve() / "instance")
     app = Flask(__name__, instance_path=str(instance.resolve()), instance_relative_config=True)
+    app.json = StrictJSONProvider(app)
     app.config.from_mapping(DEFAULTS)
     app.config.from_pyfile("config.py", silent=True)
     for env, key in ENV.items():
@@ -103,12 +124,13 @@ def create_app(test_config: dict[str, Any] | None = None) -> Flask:
         log.warning("the study sets no researcher contact ([texts.consent] contact); "
                     "the consent page shows none — set it before a real launch")
 
-    from . import admin, api, media, participant
+    from . import admin, api, media, openapi, participant
 
     app.register_blueprint(participant.bp)
     app.register_blueprint(api.bp)
     app.register_blueprint(media.bp)
     app.register_blueprint(admin.bp)
+    app.register_blueprint(openapi.bp)
 
     @app.get("/favicon.ico")
     def _favicon():  # noqa: ANN202 - Flask response
@@ -119,6 +141,13 @@ def create_app(test_config: dict[str, Any] | None = None) -> Flask:
         if request.path.startswith("/api/"):
             return jsonify(exc.to_json()), exc.status
         return render_template("error.html", error=exc, package=app.extensions["b2f_package"]), exc.status
+
+    @app.errorhandler(HTTPException)
+    def _http_error(exc: HTTPException):  # noqa: ANN202 - Flask response
+        if not request.path.startswith("/api/"):
+            return exc
+        code = HTTP_ERROR_CODES.get(exc.code or 500, "http_error")
+        return jsonify({"ok": False, "error": code, "message": exc.description or exc.name}), exc.code
 
     @app.after_request
     def _headers(resp):  # noqa: ANN001, ANN202 - Flask response

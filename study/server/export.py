@@ -34,6 +34,14 @@ def _iso(t: datetime) -> str:
     return t.astimezone(timezone.utc).isoformat(timespec="milliseconds")
 
 
+def _timing_flag(part: Participant) -> str:
+    """``true`` (server-side timing evidence, study.server.timing), ``false``, or empty: not judged
+    (the participant started before the server kept the trials' start time)."""
+    if part.timing_flag is not None:
+        return "true"
+    return "" if part.trials_started_at is None else "false"
+
+
 def export_rows(session: Session, study: str | None = None) -> list[dict[str, object]]:
     """Every answer as a dict keyed by :data:`COLUMNS`, ordered by participant, trial, question."""
     salt = worker_hash_salt(session)
@@ -55,6 +63,7 @@ def export_rows(session: Session, study: str | None = None) -> list[dict[str, ob
             "rt_ms": answer.rt_ms, "plays": answer.plays,
             "completed": str(Status(part.status) >= Status.COMPLETED).lower(),
             "answered_at": _iso(answer.answered_at),
+            "timing_flag": _timing_flag(part),
         })
     return rows
 

@@ -1,11 +1,15 @@
-"""``b2f study init-db``: create the study database's tables (idempotent)."""
+"""``b2f study init-db``: create the study database's tables, or upgrade an older database (idempotent).
+
+An older database gets the columns added since it was created (``ALTER TABLE ... ADD COLUMN``,
+nullable; see ``study.server.db``); nothing is dropped or rewritten.
+"""
 
 from __future__ import annotations
 
 import argparse
 from collections.abc import Sequence
 
-from .db import init_db, make_engine
+from .db import init_db, make_engine, missing_columns
 
 
 def main(argv: Sequence[str] | None = None) -> int:
@@ -14,8 +18,11 @@ def main(argv: Sequence[str] | None = None) -> int:
     args = parser.parse_args(argv)
     engine = make_engine(args.db)
     try:
+        added = missing_columns(engine)
         init_db(engine)
     finally:
         engine.dispose()
+    if added:
+        print("upgraded: added columns " + ", ".join(f"{t}.{c}" for t, c in added))
     print(f"tables ready in {engine.url.render_as_string(hide_password=True)}")
     return 0

@@ -8,6 +8,9 @@ Integrity lives in the database, not only in code:
   whatever experiment -- and one per (platform, assignment/session id).
 * ``answers``: unique per (participant, trial, question), and per idempotency key.
 * ``refusals``: devices refused before any participation (no slot, not a participation).
+
+Times (``events.at``, ``answers.answered_at``, ``participants.trials_started_at``) are the server's
+own clock when the request was first received, never the page's.
 """
 
 from __future__ import annotations
@@ -84,6 +87,11 @@ class Participant(Base):
     started_at: Mapped[datetime] = mapped_column(DateTime(timezone=True), default=utcnow)
     consented_at: Mapped[datetime | None] = mapped_column(DateTime(timezone=True), nullable=True)
     completed_at: Mapped[datetime | None] = mapped_column(DateTime(timezone=True), nullable=True)
+    # the server's receipt time of POST /start (the trials' clock, study.server.timing); added
+    # after the first release: NULL for participants who started before it
+    trials_started_at: Mapped[datetime | None] = mapped_column(DateTime(timezone=True), nullable=True)
+    # the first piece of timing evidence against the participant (study.server.timing), or NULL
+    timing_flag: Mapped[str | None] = mapped_column(Text, nullable=True)
     worker: Mapped[Worker] = relationship()
 
 

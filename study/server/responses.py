@@ -12,7 +12,7 @@ from dataclasses import dataclass
 from datetime import datetime, timezone
 from typing import Any
 
-from sqlalchemy import func, select
+from sqlalchemy import and_, case, func, null, or_, select, union_all
 from sqlalchemy.exc import IntegrityError
 from sqlalchemy.orm import Session
 
@@ -20,14 +20,14 @@ from .errors import StudyError
 from .lifecycle import Status, advance
 from .models import Answer, Event, Participant, utcnow
 from .package import Package
+from .timing import MIN_WALL_FRACTION, flag_text, too_fast, watch_floor_s
 
 _KEY = re.compile(r"^[A-Za-z0-9_-]{8,64}$")
 EVENT_TYPES = ("play", "ended", "stall", "blur", "focus", "error", "practice", "video_failed", "viewport")
 MAX_RT_MS = 3_600_000
-#: a full viewing: this much of the timeline covered ...
+#: a full viewing: this much of the timeline covered and wall time of at least
+#: MIN_WALL_FRACTION (study.server.timing) of the duration (timer granularity)
 MIN_COVERED = 0.9
-#: ... and wall time of at least this fraction of the duration (timer granularity)
-MIN_WALL_FRACTION = 0.95
 
 
 @dataclass(frozen=True)
@@ -42,6 +42,10 @@ def _int(payload: dict, name: str, lo: int, hi: int) -> int:
     if not lo <= value <= hi:
         raise StudyError("out_of_range", f"{name} must be between {lo} and {hi}.", 422)
     return value
+
+
+def _number(value: Any, lo: float, hi: float) -> bool:
+    return isinstance(value, (int, float)) and not isinstance(value, bool) and lo <= value <= hi
 
 
 def _key(payload: dict) -> str:
@@ -74,6 +78,15 @@ def next_trial(package: Package, participant: Participant, held: dict[int, dict[
     return None
 
 
+def _judge_timing(package: Package, participant: Participant, what: str, trial: int, now: datetime) -> None:
+    """Flag the participant (first evidence only) if this receipt came too early (``timing``)."""
+    if participant.timing_flag is not None or participant.trials_started_at is None:
+        return
+    floor = watch_floor_s(package, participant.plan, trial)
+    if too_fast(participant.trials_started_at, now, floor):
+        participant.timing_flag = flag_text(what, trial, participant.trials_started_at, now, floor)
+
+
 def _require_started(participant: Participant) -> None:
     status = Status(participant.status)
     if status >= Status.COMPLETED:
@@ -82,9 +95,40 @@ def _require_started(participant: Participant) -> None:
         raise StudyError("not_started", "The trials have not started yet.", 409)
 
 
+def _event_by_key(session: Session, participant: Participant, key: str) -> Event | None:
+    """The stored event of ``key`` (``None`` if there is none); 409 if another participant's."""
+    old = session.scalar(select(Event).where(Event.idempotency_key == key))
+    if old is not None and old.participant_id != participant.id:
+        raise StudyError("conflict", "This key was used by another request.", 409)
+    return old
+
+
+def _full_view(session: Session, package: Package, participant: Participant, trial: int, data: dict,
+               rules: ViewRules, now: datetime) -> bool:
+    """Whether an ``ended`` event of ``trial`` is a full viewing (docs/participant_api.md)."""
+    _require_started(participant)
+    stim = package.stimuli[participant.plan[trial - 1]["stimulus"]]
+    covered, wall_ms = data.get("covered"), data.get("wall_ms")
+    if not _number(covered, 0, 1) or not _number(wall_ms, 0, float("inf")):
+        raise StudyError("invalid_field", "an ended event needs data.covered (0-1) and data.wall_ms (>= 0).", 422)
+    full = covered >= MIN_COVERED and wall_ms >= MIN_WALL_FRACTION * stim.duration_s * 1000
+    if full and rules.strict_timing:
+        first_play = session.scalar(select(func.min(Event.at)).where(
+            Event.participant_id == participant.id, Event.trial == trial, Event.type == "play"))
+        full = first_play is not None and (
+            (now - _aware(first_play)).total_seconds() >= MIN_WALL_FRACTION * stim.duration_s - 0.25)
+    if full:
+        _judge_timing(package, participant, "full viewing", trial, now)
+    return full
+
+
 def record_event(session: Session, package: Package, participant: Participant, payload: Any,
                  rules: ViewRules, now: datetime | None = None) -> tuple[Event, bool]:
-    """Store one viewing event; an ``ended`` event says whether it was a full viewing."""
+    """Store one viewing event; an ``ended`` event says whether it was a full viewing.
+
+    A new key is inserted at once (the unique key settles retries and races); a retry is
+    acknowledged with the stored event, even if the participant has moved on since.
+    """
     if not isinstance(payload, dict):
         raise StudyError("invalid_json", "The body must be a JSON object.", 400)
     now = now or utcnow()
@@ -98,42 +142,68 @@ def record_event(session: Session, package: Package, participant: Participant, p
     data = payload.get("data") or {}
     if not isinstance(data, dict) or len(str(data)) > 2000:
         raise StudyError("invalid_field", "data must be a small JSON object.", 422)
-    old = session.scalar(select(Event).where(Event.idempotency_key == key))
-    if old is not None:
-        if old.participant_id != participant.id:
-            raise StudyError("conflict", "This key was used by another request.", 409)
-        return old, False
     full = False
     if etype == "ended" and trial > 0:
-        _require_started(participant)
-        stim = package.stimuli[participant.plan[trial - 1]["stimulus"]]
-        covered = data.get("covered")
-        wall_ms = data.get("wall_ms")
-        if not isinstance(covered, (int, float)) or not isinstance(wall_ms, (int, float)):
-            raise StudyError("invalid_field", "an ended event needs data.covered and data.wall_ms.", 422)
-        full = covered >= MIN_COVERED and wall_ms >= MIN_WALL_FRACTION * stim.duration_s * 1000
-        if full and rules.strict_timing:
-            first_play = session.scalar(select(func.min(Event.at)).where(
-                Event.participant_id == participant.id, Event.trial == trial, Event.type == "play"))
-            full = first_play is not None and (
-                (now - _aware(first_play)).total_seconds() >= MIN_WALL_FRACTION * stim.duration_s - 0.25)
+        try:
+            full = _full_view(session, package, participant, trial, data, rules, now)
+        except StudyError:
+            old = _event_by_key(session, participant, key)  # a retry after the participant moved on
+            if old is not None:
+                return old, False
+            raise
     event = Event(participant_id=participant.id, trial=trial, type=etype, data=data,
                   full_view=full, idempotency_key=key, at=now)
     session.add(event)
     try:
         session.commit()
-    except IntegrityError:
+    except IntegrityError:  # the key is stored already: a retry (or another participant's key)
         session.rollback()
-        old = session.scalar(select(Event).where(Event.idempotency_key == key))
-        if old is None or old.participant_id != participant.id:
-            raise StudyError("conflict", "This key was used by another request.", 409) from None
+        old = _event_by_key(session, participant, key)
+        if old is None:
+            raise
         return old, False
     return event, True
+
+
+def _held_upto(session: Session, participant: Participant, trial: int, key: str) -> tuple[list[Any], int, int]:
+    """One statement (one round trip): the participant's answers of trials ``<= trial`` and any
+    answer of ``key``, plus the trial's full viewings and plays; returns ``(answers, viewed, plays)``."""
+    held = (select(Answer.id, Answer.participant_id, Answer.trial, Answer.question, Answer.response,
+                   Answer.idempotency_key, null().label("viewed"), null().label("plays"))
+            .where(or_(Answer.idempotency_key == key,
+                       and_(Answer.participant_id == participant.id, Answer.trial <= trial))))
+    views = (select(null(), null(), null(), null(), null(), null(),
+                    func.count(case((Event.full_view.is_(True), 1))), func.count(case((Event.type == "play", 1))))
+             .where(Event.participant_id == participant.id, Event.trial == trial))
+    rows = session.execute(union_all(held, views)).all()
+    counts = next(r for r in rows if r.id is None)  # the aggregate row (exactly one)
+    return [r for r in rows if r.id is not None], int(counts.viewed or 0), int(counts.plays or 0)
+
+
+def _held_match(rows: list[Any], key: str, mine: tuple) -> Any | None:
+    """The held answer a new one repeats: the one of the same key, else the same trial+question."""
+    return (next((r for r in rows if r.idempotency_key == key), None)
+            or next((r for r in rows if (r.participant_id, r.trial, r.question) == mine[:3]), None))
+
+
+def _trial_order(package: Package, participant: Participant, trial: int, rows: list[Any]) -> None:
+    """409 ``trial_order`` unless every question of every earlier trial is answered."""
+    held: dict[int, set[str]] = {}
+    for row in rows:
+        if row.participant_id == participant.id:
+            held.setdefault(row.trial, set()).add(row.question)
+    needed = set(package.question_ids)
+    for t in participant.plan[: trial - 1]:
+        if held.get(t["position"], set()) != needed:
+            raise StudyError("trial_order", f"Trial {t['position']} must be answered before trial {trial}.", 409)
 
 
 def record_answer(session: Session, package: Package, participant: Participant, payload: Any,
                   now: datetime | None = None) -> tuple[Answer, bool]:
     """Validate and store one answer; returns ``(answer, created)`` (``created`` False for a retry).
+
+    Two statements on the way to a new answer (besides loading the participant): what is held
+    (:func:`_held_upto`) and the insert.
 
     Raises
     ------
@@ -152,40 +222,30 @@ def record_answer(session: Session, package: Package, participant: Participant, 
     if response not in package.scale_values:
         raise StudyError("out_of_range", f"response must be one of {', '.join(package.scale_values)}.", 422)
     rt_ms = _int(payload, "rt_ms", 0, MAX_RT_MS)
+    mine = (participant.id, trial, question, response)
 
-    def same(old: Answer) -> tuple[Answer, bool]:
-        if (old.participant_id, old.trial, old.question, old.response) != (participant.id, trial, question, response):
+    def same(row: Any) -> tuple[Answer, bool]:
+        if (row.participant_id, row.trial, row.question, row.response) != mine:
             raise StudyError("conflict", "This answer was already given differently; answers cannot be changed.", 409)
-        return old, False
+        return session.get(Answer, row.id), False
 
-    old = session.scalar(select(Answer).where(Answer.idempotency_key == key))
-    if old is not None:
-        return same(old)
-    old = session.scalar(select(Answer).where(Answer.participant_id == participant.id,
-                                              Answer.trial == trial, Answer.question == question))
+    rows, viewed, plays = _held_upto(session, participant, trial, key)
+    old = _held_match(rows, key, mine)
     if old is not None:
         return same(old)
     _require_started(participant)
-    held = answered(session, participant)
-    first_open = next_trial(package, participant, held)
-    if first_open is not None and trial > first_open:
-        raise StudyError("trial_order", f"Trial {first_open} must be answered before trial {trial}.", 409)
-    viewed = session.scalar(select(func.count()).select_from(Event).where(
-        Event.participant_id == participant.id, Event.trial == trial, Event.full_view.is_(True)))
+    _trial_order(package, participant, trial, rows)
     if not viewed:
         raise StudyError("not_viewed", "Please watch the whole video before answering.", 409)
-    plays = session.scalar(select(func.count()).select_from(Event).where(
-        Event.participant_id == participant.id, Event.trial == trial, Event.type == "play"))
     answer = Answer(participant_id=participant.id, trial=trial, question=question, response=response,
-                    rt_ms=rt_ms, plays=max(1, int(plays or 0)), idempotency_key=key, answered_at=now)
+                    rt_ms=rt_ms, plays=max(1, plays), idempotency_key=key, answered_at=now)
+    _judge_timing(package, participant, "answer", trial, now)
     session.add(answer)
     try:
         session.commit()
     except IntegrityError:  # a concurrent duplicate in another process
         session.rollback()
-        old = session.scalar(select(Answer).where(Answer.idempotency_key == key)) or session.scalar(
-            select(Answer).where(Answer.participant_id == participant.id, Answer.trial == trial,
-                                 Answer.question == question))
+        old = _held_match(_held_upto(session, participant, trial, key)[0], key, mine)
         if old is None:
             raise
         return same(old)

@@ -1,0 +1,273 @@
+"""Paced load benchmark of the HIT server with locust (``bench/locust_participant.py``).
+
+200 participants of a study package with 4 s videos (10 trials x 3 questions) arrive over 10 s and
+take part like people (think times from the video durations, divided by the pace: 1 = real pace).
+gunicorn (4 workers x 4 threads) serves SQLite or PostgreSQL; locust runs in its own process.
+Reported per run: p50/p95/p99 per endpoint, answers/s, the server's CPU ms per answer (CPU time
+of the gunicorn workers, and of the PostgreSQL backends, over the run, divided by the answers
+stored), the load generator's CPU, and 0 lost / 0 duplicated (every acknowledged answer is in
+the database exactly once; every 5th answer is resent). Then the pace is raised step by step
+until the answers' p99 passes 250 ms: the saturation throughput is the answers/s of the last pace
+that stayed under it. Loopback only; every run is bounded by --run-time.
+
+    .venv/bin/python bench/bench_load.py --db both --paces 1 10 --saturation 2 3 4 6 8 12 16
+"""
+
+from __future__ import annotations
+
+import argparse
+import csv
+import json
+import os
+import shutil
+import subprocess
+import sys
+import tempfile
+import time
+from pathlib import Path
+
+import bench_server  # the closed-loop benchmark's helpers: gunicorn, the test modules
+from sqlalchemy import create_engine, func, select
+from sqlalchemy.orm import Session
+
+from study.server.models import Answer
+
+REPO = Path(__file__).resolve().parents[1]
+LOCUSTFILE = REPO / "bench" / "locust_participant.py"
+SECRET = "bench-secret"
+SATURATION_P99_MS = 250.0
+ENDPOINTS = ("POST answers", "POST events", "GET media (range)", "GET state", "GET page", "GET entry",
+             "POST device", "POST consent", "POST start", "POST complete", "retry (connection error)")
+TICK = os.sysconf("SC_CLK_TCK")
+
+
+def _cpu_s(pid: int) -> float:
+    """User + system CPU seconds of one process (``/proc/PID/stat``; 0 once it has exited)."""
+    try:
+        fields = Path(f"/proc/{pid}/stat").read_text().rsplit(")", 1)[1].split()
+    except FileNotFoundError:
+        return 0.0
+    return (int(fields[11]) + int(fields[12])) / TICK
+
+
+def _children(pid: int) -> list[int]:
+    out = []
+    for task in Path(f"/proc/{pid}/task").iterdir():
+        try:
+            out += [int(p) for p in (task / "children").read_text().split()]
+        except FileNotFoundError:
+            continue
+    return out
+
+
+def _tree_cpu_s(pid: int) -> float:
+    """CPU seconds of ``pid``'s live children (gunicorn's workers, a postmaster's backends)."""
+    return sum(_cpu_s(c) for c in _children(pid))
+
+
+def _postmaster(port: int) -> int | None:
+    for proc in Path("/proc").iterdir():
+        if proc.name.isdigit():
+            try:
+                cmd = (proc / "cmdline").read_bytes().split(b"\0")
+            except OSError:
+                continue
+            if cmd and cmd[0].endswith(b"postgres") and f"-p {port}".encode() in b" ".join(cmd):
+                return int(proc.name)
+    return None
+
+
+def _held(db_url: str) -> tuple[set, int, list]:
+    """Answers held ``(participant, trial, question, response)``, their count, duplicate groups."""
+    engine = create_engine(db_url)
+    with Session(engine) as s:
+        held = set(s.execute(select(Answer.participant_id, Answer.trial, Answer.question, Answer.response)).all())
+        dups = s.execute(select(Answer.participant_id, Answer.trial, Answer.question)
+                         .group_by(Answer.participant_id, Answer.trial, Answer.question).having(func.count() > 1)).all()
+        n = s.scalar(select(func.count()).select_from(Answer))
+    engine.dispose()
+    return held, n, dups
+
+
+def _answer_span_s(db_url: str, pids: set[str]) -> float:
+    """Seconds between the first and the last answer of ``pids`` (the server's receipt times)."""
+    if not pids:
+        return float("nan")
+    engine = create_engine(db_url)
+    with Session(engine) as s:
+        first, last = s.execute(select(func.min(Answer.answered_at), func.max(Answer.answered_at))
+                                .where(Answer.participant_id.in_(pids))).one()
+    engine.dispose()
+    return (last - first).total_seconds() if first is not None else float("nan")
+
+
+def _stats(prefix: Path) -> dict[str, dict]:
+    out = {}
+    with open(f"{prefix}_stats.csv", newline="") as fh:
+        for row in csv.DictReader(fh):
+            if row["Name"] == "Aggregated":
+                continue
+            out[row["Name"]] = {"n": int(row["Request Count"]), "failures": int(row["Failure Count"]),
+                                "p50_ms": float(row["50%"]), "p95_ms": float(row["95%"]),
+                                "p99_ms": float(row["99%"]), "max_ms": float(row["Max Response Time"])}
+    return out
+
+
+def run_pace(name: str, db_url: str, base: str, gunicorn_pid: int, pg_port: int | None, pace: float,
+             args: argparse.Namespace, tmp: Path) -> dict:
+    """One locust run of ``args.participants`` at ``pace``; every figure of that run."""
+    from itsdangerous import URLSafeSerializer
+
+    acks, prefix = tmp / f"acks-{name}-{pace:g}.jsonl", tmp / f"locust-{name}-{pace:g}"
+    acks.unlink(missing_ok=True)
+    held0, n0, _ = _held(db_url)  # the database is shared by the runs: count this run's rows
+    pm = _postmaster(pg_port) if pg_port else None
+    cpu0, pg0 = _tree_cpu_s(gunicorn_pid), (_tree_cpu_s(pm) if pm else 0.0)
+    load0 = os.getloadavg()
+    env = dict(os.environ, B2F_PACE=str(pace), B2F_USERS=str(args.participants), B2F_ACK_FILE=str(acks),
+               B2F_RESEND_EVERY=str(args.resend_every))
+    exe = shutil.which("locust", path=str(Path(sys.executable).parent)) or "locust"
+    spawn = args.participants / args.arrival_s * pace
+    cmd = [exe, "-f", str(LOCUSTFILE), "--headless", "-u", str(args.participants), "-r", f"{spawn:g}",
+           "-H", base, "--csv", str(prefix), "--only-summary", "--loglevel", "WARNING",
+           "--run-time", f"{int(args.run_time_s)}s", "--stop-timeout", "30", "--exit-code-on-error", "0"]
+    t0 = time.perf_counter()
+    log = prefix.with_suffix(".log")
+    with open(log, "w") as err:  # a file, not a pipe: nothing can block the load generator
+        proc = subprocess.Popen(cmd, env=env, stdout=subprocess.DEVNULL, stderr=err)
+        _, status, usage = os.wait4(proc.pid, 0)
+    proc.returncode = os.waitstatus_to_exitcode(status)
+    wall = time.perf_counter() - t0
+    cpu1, pg1 = _tree_cpu_s(gunicorn_pid), (_tree_cpu_s(pm) if pm else 0.0)
+    load1 = os.getloadavg()
+    held, n1, dups = _held(db_url)
+    signer = URLSafeSerializer(SECRET, salt="b2f-participant")
+    acked = set()
+    if acks.is_file():
+        for line in acks.read_text().splitlines():
+            token, trial, question, response = json.loads(line)
+            acked.add((signer.loads(token), trial, question, response))
+    new = held - held0
+    span = _answer_span_s(db_url, {a[0] for a in acked})
+    stats = _stats(prefix)
+    answers = n1 - n0
+    return {"backend": name, "pace": pace, "participants": args.participants, "wall_s": wall,
+            "stats": stats, "answers": answers, "answers_per_s": answers / span if span else float("nan"),
+            "server_cpu_ms_per_answer": 1000 * (cpu1 - cpu0) / answers if answers else float("nan"),
+            "postgres_cpu_ms_per_answer": 1000 * (pg1 - pg0) / answers if (answers and pm) else None,
+            "locust_cpu_s": usage.ru_utime + usage.ru_stime,
+            "acked": len(acked), "lost": len(acked - held), "duplicated": len(dups),
+            "unacked_rows": len(new - acked), "failures": sum(v["failures"] for v in stats.values()),
+            "load_before": load0, "load_after": load1, "locust_exit": proc.returncode,
+            "locust_stderr": log.read_text()[-500:]}
+
+
+def run_backend(name: str, db_url: str, package: Path, args: argparse.Namespace, tmp: Path,
+                pg_port: int | None = None) -> list[dict]:
+    subprocess.run([sys.executable, "-m", "toolkit.cli", "study", "init-db", "--db", db_url], check=True,
+                   capture_output=True, cwd=REPO)
+    os.environ["B2F_STUDY_SECRET"] = SECRET
+    proc, base = bench_server._gunicorn(package, db_url, args.workers, args.threads, tmp / f"instance-{name}")
+    results = []
+    try:
+        if args.warmup:  # every worker loads its templates and connections before the figures
+            warm = argparse.Namespace(**{**vars(args), "participants": args.warmup})
+            run_pace(f"{name}-warmup", db_url, base, proc.pid, pg_port, 50.0, warm, tmp)
+        for pace in args.paces:
+            results.append(run_pace(name, db_url, base, proc.pid, pg_port, pace, args, tmp))
+            print(_line(results[-1]), flush=True)
+        for pace in args.saturation:
+            r = run_pace(name, db_url, base, proc.pid, pg_port, pace, args, tmp)
+            r["saturation_step"] = True
+            results.append(r)
+            print(_line(r), flush=True)
+            if r["stats"].get("POST answers", {}).get("p99_ms", 0) > SATURATION_P99_MS:
+                break
+    finally:
+        proc.terminate()
+        proc.wait(30)
+    return results
+
+
+def saturation(results: list[dict]) -> dict | None:
+    """The last saturation step (or pace) whose answers p99 stayed <= 250 ms, and the first above."""
+    steps = sorted((r for r in results), key=lambda r: r["pace"])
+    under = [r for r in steps if r["stats"].get("POST answers", {}).get("p99_ms", 1e9) <= SATURATION_P99_MS]
+    over = [r for r in steps if r["stats"].get("POST answers", {}).get("p99_ms", 0) > SATURATION_P99_MS]
+    if not under:
+        return None
+    return {"backend": steps[0]["backend"], "pace": under[-1]["pace"], "answers_per_s": under[-1]["answers_per_s"],
+            "p99_ms": under[-1]["stats"]["POST answers"]["p99_ms"],
+            "next_pace": over[0]["pace"] if over else None,
+            "next_answers_per_s": over[0]["answers_per_s"] if over else None,
+            "next_p99_ms": over[0]["stats"]["POST answers"]["p99_ms"] if over else None}
+
+
+def _line(r: dict) -> str:
+    a, e = r["stats"].get("POST answers", {}), r["stats"].get("POST events", {})
+    return (f"{r['backend']:>8} x{r['pace']:<4g} answers p50/p95/p99 {a.get('p50_ms')}/{a.get('p95_ms')}/"
+            f"{a.get('p99_ms')} ms, events {e.get('p50_ms')}/{e.get('p95_ms')}/{e.get('p99_ms')} ms, "
+            f"{r['answers_per_s']:.0f} answers/s, CPU {r['server_cpu_ms_per_answer']:.2f} ms/answer"
+            + (f" (+ PostgreSQL {r['postgres_cpu_ms_per_answer']:.2f})" if r["postgres_cpu_ms_per_answer"] else "")
+            + f", lost {r['lost']}, duplicated {r['duplicated']}, failures {r['failures']}, "
+            f"load {r['load_before'][0]:.2f}->{r['load_after'][0]:.2f}")
+
+
+def main(argv: list[str] | None = None) -> int:
+    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    parser.add_argument("--participants", type=int, default=200)
+    parser.add_argument("--arrival-s", type=float, default=10.0, help="participants arrive over this (real pace)")
+    parser.add_argument("--paces", type=float, nargs="*", default=[1.0, 10.0], help="paces reported per endpoint")
+    parser.add_argument("--saturation", type=float, nargs="*", default=[2, 3, 4, 6, 8, 12, 16],
+                        help="paces tried in turn until the answers' p99 passes 250 ms")
+    parser.add_argument("--workers", type=int, default=4)
+    parser.add_argument("--threads", type=int, default=4)
+    parser.add_argument("--db", choices=["sqlite", "postgres", "both"], default="both")
+    parser.add_argument("--duration-s", type=float, default=4.0, help="video duration of the package")
+    parser.add_argument("--resend-every", type=int, default=5)
+    parser.add_argument("--warmup", type=int, default=20, help="participants of an unreported warm-up run")
+    parser.add_argument("--run-time-s", type=float, default=400, help="limit of one locust run")
+    parser.add_argument("--ffmpeg", default=shutil.which("ffmpeg"), help="ffmpeg to build the package with")
+    parser.add_argument("--json", type=Path, default=None)
+    args = parser.parse_args(argv)
+    factory, pg = bench_server._load("study_package_factory"), bench_server._load("pg_cluster")
+    ffmpeg = args.ffmpeg
+    if ffmpeg is None:
+        raise SystemExit("ffmpeg is needed to build the benchmark package")
+    results: list[dict] = []
+    with tempfile.TemporaryDirectory(prefix="b2f-load-") as tmpdir:
+        tmp = Path(tmpdir)
+        package = factory.write_package(tmp / "package", ffmpeg, duration_s=args.duration_s)
+        if args.db in ("sqlite", "both"):
+            results += run_backend("sqlite", f"sqlite:///{tmp / 'load.sqlite3'}", package, args, tmp)
+        if args.db in ("postgres", "both"):
+            ok, why = pg.can_start()
+            if not ok:
+                raise SystemExit(f"postgres: {why}")
+            with pg.throwaway_cluster() as admin:
+                url = pg.create_database(admin, "load")
+                port = int(admin.rsplit(":", 1)[1].split("/", 1)[0])
+                results += run_backend("postgres", url, package, args, tmp, pg_port=port)
+    sat = [s for s in (saturation([r for r in results if r["backend"] == b])
+                       for b in ("sqlite", "postgres")) if s]
+    print(f"\n{args.participants} participants arriving over {args.arrival_s:g} s / pace, gunicorn -w "
+          f"{args.workers} --threads {args.threads}; load average {os.getloadavg()}")
+    for r in results:
+        print(f"\n{r['backend']} x{r['pace']:g}: {r['answers']} answers, lost {r['lost']}, duplicated "
+              f"{r['duplicated']}, failures {r['failures']}, load {r['load_before'][0]:.2f}->{r['load_after'][0]:.2f}")
+        for ep in ENDPOINTS:
+            s = r["stats"].get(ep)
+            if s:
+                print(f"  {ep:<20} n={s['n']:>6} p50 {s['p50_ms']:>6.0f}  p95 {s['p95_ms']:>6.0f}  p99 {s['p99_ms']:>6.0f} ms")
+    for s in sat:
+        print(f"saturation {s}")
+    if args.json:
+        args.json.parent.mkdir(parents=True, exist_ok=True)
+        args.json.write_text(json.dumps({"args": {k: str(v) for k, v in vars(args).items()},
+                                         "results": results, "saturation": sat}, indent=2, default=str))
+    bad = [r for r in results if r["lost"] or r["duplicated"]]
+    return 1 if bad else 0
+
+
+if __name__ == "__main__":
+    raise SystemExit(main())

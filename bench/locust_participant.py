@@ -1,0 +1,128 @@
+"""Locust scenario of one study participant (``bench/bench_load.py`` runs it; not a test).
+
+Each simulated participant does what the participant's page does, paced like a person: entry,
+device check, consent, the practice video, then every trial -- the video fetched with an HTTP
+Range request, ``play``, the video's duration, ``ended`` (full viewing), 1.5 s of thought per
+question, the answers -- and ``complete``. Every think time is divided by ``B2F_PACE`` (1 = real
+pace). Every ``B2F_RESEND_EVERY``-th answer is sent twice (the second must be a duplicate). Each
+acknowledged answer is appended to ``B2F_ACK_FILE`` (JSON lines) for the lost/duplicated check.
+When ``B2F_USERS`` participants have finished, locust stops by itself.
+
+    B2F_PACE=10 B2F_USERS=200 B2F_ACK_FILE=acks.jsonl \\
+        locust -f bench/locust_participant.py --headless -u 200 -r 200 -H http://127.0.0.1:PORT
+"""
+
+from __future__ import annotations
+
+import json
+import os
+import secrets
+
+import gevent
+from locust import FastHttpUser, events, task
+from locust.exception import StopUser
+
+PACE = float(os.environ.get("B2F_PACE", "1"))
+USERS = int(os.environ.get("B2F_USERS", "200"))
+RESEND_EVERY = int(os.environ.get("B2F_RESEND_EVERY", "5"))
+ACK_FILE = os.environ.get("B2F_ACK_FILE", "")
+#: seconds a person takes per question (the issue's paced probe)
+ANSWER_THINK_S = 1.5
+VIEWPORT = (1600, 1000)
+_finished = {"n": 0}
+
+
+@events.test_start.add_listener
+def _reset(**_kw) -> None:  # noqa: ANN003 - locust's event arguments
+    _finished["n"] = 0
+
+
+class Participant(FastHttpUser):
+    """One participant from entry to completion, then it stops."""
+
+    def think(self, seconds: float) -> None:
+        gevent.sleep(seconds / PACE)
+
+    def expect(self, method: str, path: str, name: str, codes: tuple[int, ...], **kw):  # noqa: ANN003, ANN201
+        """One request; a connection error (status 0: e.g. the server closed an idle keep-alive
+        connection just as it was reused) is resent up to 3 times with the same body, as the page's
+        queue does, and counted under ``retry (connection error)``; anything else unexpected fails."""
+        for attempt in range(4):
+            with self.client.request(method, path, name=name if attempt == 0 else "retry (connection error)",
+                                     catch_response=True, allow_redirects=False, **kw) as resp:
+                if resp.status_code == 0 and attempt < 3:
+                    resp.success()  # counted by its own name; the resend below is the real request
+                    continue
+                if resp.status_code not in codes:
+                    resp.failure(f"{name}: HTTP {resp.status_code} {str(resp.text)[:120]}")
+                    raise StopUser()
+                resp.success()
+                return resp
+        raise StopUser()
+
+    def api(self, path: str, body: dict, codes: tuple[int, ...] = (200,)):  # noqa: ANN201
+        resp = self.expect("POST", f"{self.base}/{path}", f"POST {path}", codes, json=body,
+                           headers={"X-CSRF-Token": self.csrf})
+        return resp.json()
+
+    def page(self, name: str) -> None:
+        self.expect("GET", f"/s/{self.token}/{name}", "GET page", (200,))
+
+    def watch(self, trial: int, spec: dict) -> None:
+        self.expect("GET", spec["video"], "GET media (range)", (206, 200), headers={"Range": "bytes=0-"})
+        self.api("events", {"trial": trial, "type": "play", "key": secrets.token_hex(12), "data": {"n": 1}})
+        self.think(spec["duration_s"])
+        ms = int(spec["duration_s"] * 1000) + 20
+        reply = self.api("events", {"trial": trial, "type": "ended", "key": secrets.token_hex(12),
+                                    "data": {"covered": 1.0, "wall_ms": ms, "n": 1}})
+        if trial and not reply["full_view"]:
+            raise RuntimeError(f"trial {trial}: the full viewing was not accepted")
+
+    @task
+    def take_part(self) -> None:
+        self.acked: list[list] = []
+        try:
+            self._take_part()
+        finally:  # finished or gave up: locust quits once every participant has
+            if ACK_FILE and self.acked:
+                with open(ACK_FILE, "a", encoding="utf-8") as fh:
+                    fh.write("".join(json.dumps(a) + "\n" for a in self.acked))
+            _finished["n"] += 1
+            if _finished["n"] >= USERS:
+                gevent.spawn_later(0.5, self.environment.runner.quit)
+        raise StopUser()
+
+    def _take_part(self) -> None:
+        resp = self.expect("GET", f"/?local=load-{secrets.token_hex(8)}", "GET entry", (302,))
+        self.token = resp.headers["Location"].split("/")[2]
+        self.base = f"/api/s/{self.token}"
+        self.page("device")
+        state = self.expect("GET", f"{self.base}/state", "GET state", (200,)).json()
+        self.csrf = state["csrf_token"]
+        self.api("device", {"width": VIEWPORT[0], "height": VIEWPORT[1], "mobile": False, "touch": False})
+        self.page("consent")
+        self.think(5.0)  # reading the consent form
+        self.api("consent", {"agree": True})
+        self.page("instructions")
+        self.expect("GET", f"{self.base}/state", "GET state", (200,))
+        self.think(5.0)  # reading the instructions
+        self.watch(0, state["practice"])
+        self.think(ANSWER_THINK_S * len(state["questions"]))
+        self.api("events", {"trial": 0, "type": "practice", "key": secrets.token_hex(12), "data": {}})
+        self.api("start", {})
+        self.page("trials")
+        state = self.expect("GET", f"{self.base}/state", "GET state", (200,)).json()
+        n = 0
+        for spec in state["trials"]:
+            self.watch(spec["trial"], spec)
+            self.think(ANSWER_THINK_S * len(state["questions"]))
+            for q in state["questions"]:  # the page sends a trial's answers together (Next)
+                body = {"trial": spec["trial"], "question": q["id"], "response": "slightly_a",
+                        "rt_ms": 1500, "key": secrets.token_hex(12)}
+                self.api("answers", body, (201,))
+                self.acked.append([self.token, spec["trial"], q["id"], "slightly_a"])
+                n += 1
+                if RESEND_EVERY and n % RESEND_EVERY == 0 and not self.api("answers", body, (200,))["duplicate"]:
+                    raise RuntimeError("a resent answer was not recognised as a duplicate")
+        self.api("complete", {})
+        self.page("complete")

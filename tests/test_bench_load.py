@@ -1,0 +1,27 @@
+"""The paced load benchmark stays runnable: a few locust participants (its own process) against
+real gunicorn on SQLite, every acknowledged answer stored once, the per-endpoint figures read."""
+
+from __future__ import annotations
+
+import json
+import subprocess
+import sys
+
+import pytest
+from conftest import REPO_ROOT
+
+
+@pytest.mark.slow
+def test_bench_load_runs_a_small_paced_study(tmp_path, ffmpeg_exe):
+    out = tmp_path / "load.json"
+    proc = subprocess.run([sys.executable, str(REPO_ROOT / "bench" / "bench_load.py"), "--db", "sqlite",
+                           "--participants", "4", "--paces", "40", "--saturation", "--warmup", "0",
+                           "--duration-s", "1", "--ffmpeg", ffmpeg_exe, "--workers", "2", "--threads", "2", "--run-time-s", "60",
+                           "--json", str(out)], capture_output=True, text=True, timeout=300, cwd=REPO_ROOT)
+    assert proc.returncode == 0, proc.stdout[-2000:] + proc.stderr[-2000:]
+    (run,) = json.loads(out.read_text())["results"]
+    assert run["lost"] == 0 and run["duplicated"] == 0 and run["failures"] == 0
+    assert run["acked"] == run["answers"] == 4 * 10 * 3  # 10 trials x 3 questions each
+    answers = run["stats"]["POST answers"]
+    assert answers["n"] == 4 * 10 * 3 + 4 * 6  # every 5th answer resent once
+    assert 0 < answers["p50_ms"] <= answers["p99_ms"] and run["server_cpu_ms_per_answer"] > 0
