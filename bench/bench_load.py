@@ -77,18 +77,6 @@ def _postmaster(port: int) -> int | None:
     return None
 
 
-def _held(db_url: str) -> tuple[set, int, list]:
-    """Answers held ``(participant, trial, question, response)``, their count, duplicate groups."""
-    engine = create_engine(db_url)
-    with Session(engine) as s:
-        held = set(s.execute(select(Answer.participant_id, Answer.trial, Answer.question, Answer.response)).all())
-        dups = s.execute(select(Answer.participant_id, Answer.trial, Answer.question)
-                         .group_by(Answer.participant_id, Answer.trial, Answer.question).having(func.count() > 1)).all()
-        n = s.scalar(select(func.count()).select_from(Answer))
-    engine.dispose()
-    return held, n, dups
-
-
 def _answer_span_s(db_url: str, pids: set[str]) -> float:
     """Seconds between the first and the last answer of ``pids`` (the server's receipt times)."""
     if not pids:
@@ -120,7 +108,7 @@ def run_pace(name: str, db_url: str, base: str, gunicorn_pid: int, pg_port: int 
 
     acks, prefix = tmp / f"acks-{name}-{pace:g}.jsonl", tmp / f"locust-{name}-{pace:g}"
     acks.unlink(missing_ok=True)
-    held0, n0, _ = _held(db_url)  # the database is shared by the runs: count this run's rows
+    held0, n0, _ = bench_server.held_answers(db_url)  # the database is shared by the runs: count this run's rows
     pm = _postmaster(pg_port) if pg_port else None
     cpu0, pg0 = _tree_cpu_s(gunicorn_pid), (_tree_cpu_s(pm) if pm else 0.0)
     load0 = os.getloadavg()
@@ -140,7 +128,7 @@ def run_pace(name: str, db_url: str, base: str, gunicorn_pid: int, pg_port: int 
     wall = time.perf_counter() - t0
     cpu1, pg1 = _tree_cpu_s(gunicorn_pid), (_tree_cpu_s(pm) if pm else 0.0)
     load1 = os.getloadavg()
-    held, n1, dups = _held(db_url)
+    held, n1, dups = bench_server.held_answers(db_url)
     signer = URLSafeSerializer(SECRET, salt="b2f-participant")
     acked = set()
     if acks.is_file():

@@ -67,6 +67,19 @@ def _gunicorn(package: Path, db_url: str, workers: int, threads: int, instance: 
     raise RuntimeError("gunicorn did not start")
 
 
+def held_answers(db_url: str) -> tuple[set, int, list]:
+    """Answers held ``(participant, trial, question, response)``, the row count, and the
+    ``(participant, trial, question)`` groups stored more than once (duplicates)."""
+    engine = create_engine(db_url)
+    with Session(engine) as s:
+        held = set(s.execute(select(Answer.participant_id, Answer.trial, Answer.question, Answer.response)).all())
+        n = s.scalar(select(func.count()).select_from(Answer))
+        dups = s.execute(select(Answer.participant_id, Answer.trial, Answer.question)
+                         .group_by(Answer.participant_id, Answer.trial, Answer.question).having(func.count() > 1)).all()
+    engine.dispose()
+    return held, n, dups
+
+
 def run_backend(name: str, db_url: str, package: Path, args: argparse.Namespace, tmp: Path) -> dict:
     subprocess.run([sys.executable, "-c", "import sys; from toolkit.cli import main; sys.exit(main())",
                     "study", "init-db", "--db", db_url], check=True, capture_output=True)
@@ -95,13 +108,9 @@ def run_backend(name: str, db_url: str, package: Path, args: argparse.Namespace,
     finally:
         proc.terminate()
         proc.wait(30)
+    held, n_rows, dup_groups = held_answers(db_url)
     engine = create_engine(db_url)
     with Session(engine) as s:
-        held = set(s.execute(select(Answer.participant_id, Answer.trial, Answer.question, Answer.response)).all())
-        n_rows = s.scalar(select(func.count()).select_from(Answer))
-        dup_groups = s.execute(select(Answer.participant_id, Answer.trial, Answer.question)
-                               .group_by(Answer.participant_id, Answer.trial, Answer.question)
-                               .having(func.count() > 1)).all()
         experiments = dict(s.execute(select(Participant.experiment, func.count()).group_by(Participant.experiment)).all())
     engine.dispose()
     from itsdangerous import URLSafeSerializer
