@@ -100,6 +100,11 @@ class B2FConfig:
     #: face (their weights get no gradient from these terms, the reference-side targets are
     #: detached), so the terms train the generator and cannot be met by collapsing the encoders
     critic_consistency: bool = True
+    #: F18: weight of the motion-amplitude term, ``mean over (sample, coefficient) of
+    #: (std_t(generated) - std_t(truth))^2`` in standard units (with ``normalize_face``): the
+    #: reconstruction MSE alone is minimised by a face that moves less than the truth (it shrinks
+    #: towards the conditional mean); 0 = off (the paper's objective)
+    w_motion: float = 0.0
     # --- training
     batch_size: int = 32
     lr: float = 1e-4
@@ -130,6 +135,8 @@ class B2FConfig:
             raise ValueError(f"unknown lr_schedule {self.lr_schedule!r}")
         if self.style_infer_mode not in ("argmax", "sample"):
             raise ValueError(f"unknown style_infer_mode {self.style_infer_mode!r}")
+        if self.w_motion < 0:
+            raise ValueError(f"w_motion must be >= 0, got {self.w_motion}")
         if self.causal_window < 0:
             raise ValueError(f"causal_window must be >= 0, got {self.causal_window}")
         if self.causal_window and (self.decoder_axis != "time" or self.content_positions != "time"):
@@ -193,7 +200,7 @@ ABLATIONS: dict[str, dict] = {
 #: of those checkpoints (a stored ``model_config`` without them is rebuilt with these)
 LEGACY_FIELDS: dict = {"normalize_face": False, "critic_consistency": False,
                        "lr_schedule": "constant", "lr_warmup": 0.0, "lr_final": 1.0,
-                       "causal_window": 0}
+                       "causal_window": 0, "w_motion": 0.0}
 
 
 def config_from_dict(d: dict) -> B2FConfig:

@@ -10,6 +10,13 @@ lengths like its training crops (60-90 frames) — positions beyond those are ne
 Defaults: window 90, overlap 30. ``window=0`` runs one forward over the whole sequence, as the
 authors' CLI does (quadratic memory in T).
 
+A causal model (F17, ``causal_window`` W > 0) is generated exactly instead: a frame's face
+depends only on the last ``(content_layers + decoder_layers) * (W - 1)`` body frames (its
+receptive field), so the sequence is run in chunks of ``CAUSAL_CHUNK`` output frames, each
+preceded by that many frames of context whose outputs are dropped; the result equals one
+forward over the whole sequence and the stream (``b2f.streaming``), with bounded memory.
+(With per-frame style codes a causal model is windowed like the others.)
+
 The ``faithful`` variant's decoder mixes the samples of a batch (the authors' bug), so its
 windows are always run one at a time (B=1, where it is exact).
 
@@ -37,6 +44,8 @@ log = logging.getLogger(__name__)
 
 DEFAULT_WINDOW = 90
 DEFAULT_OVERLAP = 30
+#: output frames per forward of the exact causal path (plus the receptive field as context)
+CAUSAL_CHUNK = 512
 #: the embedded default checkpoint (tiny preset trained on ``b2f synth`` data)
 DEFAULT_CHECKPOINT = Path(__file__).resolve().parent / "data" / "default_b2f.pt"
 
@@ -102,6 +111,8 @@ def generate_sequence(model: B2F, body: np.ndarray, style_embedding: np.ndarray,
     if emb.shape[-1] != cfg.style_dim or (per_frame and emb.shape[0] != n):
         raise ValueError(f"style embedding must be ({cfg.style_dim},) or ({n}, {cfg.style_dim}), got {emb.shape}")
     device = next(model.parameters()).device
+    if cfg.causal_window and not per_frame:
+        return _generate_causal(model, body, emb, device)
     win = n if window <= 0 else min(window, n)
     starts = window_starts(n, win, overlap)
     acc = np.zeros((n, cfg.face_dim), np.float64)
@@ -117,6 +128,27 @@ def generate_sequence(model: B2F, body: np.ndarray, style_embedding: np.ndarray,
             acc[s:s + win] += w[:, None] * y[k]
             wsum[s:s + win] += w
     return (acc / wsum[:, None]).astype(np.float32)
+
+
+def receptive_field(cfg) -> int:  # noqa: ANN001 - B2FConfig
+    """Body frames before frame t that a causal model's face at t depends on (F17)."""
+    return (cfg.content_layers + cfg.decoder_layers) * (cfg.causal_window - 1)
+
+
+@torch.inference_mode()
+def _generate_causal(model: B2F, body: np.ndarray, emb: np.ndarray, device: torch.device,
+                     chunk: int = CAUSAL_CHUNK, context: int | None = None) -> np.ndarray:
+    """Exact whole-sequence faces of a causal model: chunks with their receptive field (or
+    ``context`` frames) as context."""
+    n = body.shape[0]
+    ctx = receptive_field(model.cfg) if context is None else context
+    code = _as_tensor(emb[None], device)
+    out = np.empty((n, model.cfg.face_dim), np.float32)
+    for s in range(0, n, chunk):
+        lo, hi = max(0, s - ctx), min(n, s + chunk)
+        y = model(_as_tensor(body[None, lo:hi], device), style_embedding=code).face[0]
+        out[s:hi] = y[s - lo:].cpu().numpy()
+    return out
 
 
 class FaceGenerator:

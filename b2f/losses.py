@@ -35,6 +35,15 @@ def recon_loss(pred: torch.Tensor, target: torch.Tensor, jaw_weight: float,
     return expr + jaw_weight * jaw
 
 
+def motion_loss(pred: torch.Tensor, target: torch.Tensor,
+                scale: torch.Tensor | None = None) -> torch.Tensor:
+    """F18: ``mean over (B, 53) of (std_t(pred) - std_t(target))^2`` over ``(B, T, 53)`` (population
+    std over time; with ``scale`` in its units)."""
+    if scale is not None:
+        pred, target = pred / scale, target / scale
+    return (pred.std(dim=1, unbiased=False) - target.std(dim=1, unbiased=False)).pow(2).mean()
+
+
 def align_loss(face_content: torch.Tensor, body_content: torch.Tensor) -> torch.Tensor:
     """``1 - mean cos(E_f(F), E_b(B))`` over frames, ``(B, T, C)`` each."""
     return 1.0 - F.cosine_similarity(face_content, body_content, dim=-1, eps=1e-8).mean()
@@ -90,6 +99,7 @@ class LossTerms:
     consi_style: torch.Tensor
     cross_content: torch.Tensor
     cross_style: torch.Tensor
+    motion: torch.Tensor
     w_kl: float
     w_jaw: float
 
@@ -144,7 +154,10 @@ def b2f_loss(cfg: B2FConfig, face: torch.Tensor, own: B2FOutput, crossed: B2FOut
         x_content = l2_distance(fc_target, crossed.output_face_content)
         x_style = l2_distance(target(crossed.style),
                               _style_target(crossed.output_style, on_probs))
+    motion = motion_loss(own.face, face, face_scale) if cfg.w_motion else zero
     total = (cfg.w_recon * recon + cfg.w_align * align + w_kl * kl
              + cfg.w_consi_content * c_content + cfg.w_consi_style * c_style
-             + cfg.w_cross_content * x_content + cfg.w_cross_style * x_style)
-    return LossTerms(total, recon, expr, jaw, align, kl, c_content, c_style, x_content, x_style, w_kl, w_jaw)
+             + cfg.w_cross_content * x_content + cfg.w_cross_style * x_style
+             + cfg.w_motion * motion)
+    return LossTerms(total, recon, expr, jaw, align, kl, c_content, c_style, x_content, x_style,
+                     motion, w_kl, w_jaw)

@@ -36,7 +36,7 @@ from b2f.model import B2F, B2FOutput
 log = logging.getLogger(__name__)
 
 LOG_FIELDS = ["step", "update", "epoch", "lr", "total", "recon", "recon_expr", "recon_jaw", "align",
-              "kl", "consi_content", "consi_style", "cross_content", "cross_style", "w_kl", "w_jaw",
+              "kl", "consi_content", "consi_style", "cross_content", "cross_style", "motion", "w_kl", "w_jaw",
               "seconds"]
 
 

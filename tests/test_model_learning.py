@@ -28,10 +28,13 @@ MIN_STYLE_SHIFT = 0.5
 MIN_AMPLITUDE = 0.3
 #: ... and for the shipped default model on unseen clips (ridge: the anchor fit on the fixture's
 #: training clips, scored on the same clips)
-DEFAULT_MAX_OVER_RIDGE = 1.15
-DEFAULT_MAX_RATIO = 0.6
+#: (measured: 0.80 x the ridge, aligned/deranged 0.35, amplitude 0.86, shift 1.02 with 100 % closer)
+DEFAULT_MAX_OVER_RIDGE = 0.95
+DEFAULT_MAX_RATIO = 0.45
 DEFAULT_MIN_SHIFT = 0.7
-DEFAULT_MIN_AMPLITUDE = 0.5
+DEFAULT_MIN_CLOSER = 0.9
+#: issue 13's band: the default must move at least 0.8 x as much as the truth
+DEFAULT_MIN_AMPLITUDE = 0.8
 
 
 @pytest.fixture(scope="session")
@@ -97,6 +100,7 @@ def test_default_model_on_unseen_world(trained):
     assert row.l2_aligned < DEFAULT_MAX_RATIO * row.l2_static, row
     assert row.amplitude > DEFAULT_MIN_AMPLITUDE, row
     assert row.style_shift > DEFAULT_MIN_SHIFT, row
+    assert row.style_closer >= DEFAULT_MIN_CLOSER, row
 
 
 def test_margins_reject_broken_generators(trained):

@@ -3,6 +3,7 @@ Gumbel sampling modes."""
 
 from __future__ import annotations
 
+import dataclasses
 import math
 
 import pytest
@@ -79,10 +80,20 @@ def test_total_is_the_weighted_sum():
     with torch.no_grad():
         t = Objective(m)(b, torch.randn(3, 60, 53), 0.5)
     c = m.cfg
-    expected = (c.w_recon * (t.recon_expr + t.w_jaw * t.recon_jaw) + c.w_align * t.align + t.w_kl * t.kl
+
+    def weighted(t):  # noqa: ANN001, ANN202 - LossTerms -> tensor
+        return (c.w_recon * (t.recon_expr + t.w_jaw * t.recon_jaw) + c.w_align * t.align + t.w_kl * t.kl
                 + c.w_consi_content * t.consi_content + c.w_consi_style * t.consi_style
                 + c.w_cross_content * t.cross_content + c.w_cross_style * t.cross_style)
-    assert float(t.total) == pytest.approx(float(expected), rel=1e-5)
+
+    assert float(t.total) == pytest.approx(float(weighted(t)), rel=1e-5)
+    assert float(t.motion) == 0.0  # F18 off by default: the paper's objective
+    m.cfg = dataclasses.replace(c, w_motion=2.0)
+    with torch.no_grad():
+        t2 = Objective(m)(b, torch.randn(3, 60, 53), 0.5)
+    assert float(t2.motion) > 0
+    assert float(t2.total) == pytest.approx(float(weighted(t2)) + 2.0 * float(t2.motion), rel=1e-5)
+    m.cfg = c
     # the fused (one call per module) and the plain objective agree
     with torch.no_grad():
         torch.manual_seed(1)
@@ -90,6 +101,23 @@ def test_total_is_the_weighted_sum():
         a, u = Objective(m, fuse=True)(b, s, 0.5), Objective(m, fuse=False)(b, s, 0.5)
     for k, v in a.as_floats().items():
         assert v == pytest.approx(u.as_floats()[k], rel=1e-5, abs=1e-7), k
+
+
+def test_motion_loss_by_hand():
+    # F18: squared differences of the per-coefficient temporal std (population), in scale units
+    t = torch.zeros(1, 4, 53)
+    t[0, :, 0] = torch.tensor([1.0, -1.0, 1.0, -1.0])  # std 1
+    p = torch.zeros(1, 4, 53)
+    p[0, :, 0] = torch.tensor([0.5, -0.5, 0.5, -0.5])  # std 0.5
+    p[0, :, 1] = torch.tensor([0.0, 2.0, 0.0, 2.0])  # std 1 where the truth is still
+    assert float(losses.motion_loss(p, t)) == pytest.approx((0.25 + 1.0) / 53)
+    scale = torch.ones(53)
+    scale[0] = 0.5
+    assert float(losses.motion_loss(p, t, scale)) == pytest.approx((1.0 + 1.0) / 53)
+    # a constant offset does not move a face: no motion penalty
+    assert float(losses.motion_loss(t + 3.0, t)) == pytest.approx(0.0, abs=1e-7)
+    with pytest.raises(ValueError, match="w_motion"):
+        make_config("tiny", w_motion=-1.0)
 
 
 def test_gumbel_hard_gives_exact_onehots_with_soft_gradient():

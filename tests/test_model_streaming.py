@@ -150,12 +150,20 @@ def test_causal_config_field():
     assert dataclasses.replace(make_config("paper"), causal_window=90).causal_window == 90
 
 
-def test_shipped_default_is_not_causal():
+def test_shipped_default_is_causal_and_streams_exactly():
+    # the shipped default is the streaming-exact model (F17, W 50, with F18): its stream equals
+    # its offline generation
     from b2f.checkpoint import model_from_checkpoint
-    from b2f.inference import DEFAULT_CHECKPOINT
+    from b2f.inference import DEFAULT_CHECKPOINT, generate_sequence
 
     model, _ = model_from_checkpoint(DEFAULT_CHECKPOINT)
-    assert model.cfg.causal_window == 0
+    assert model.cfg.causal_window == 50 and model.cfg.w_motion > 0
+    body = np.random.default_rng(0).normal(size=(140, 144)).astype(np.float32)
+    code = _code(model.cfg)
+    offline = generate_sequence(model, body, code[0].numpy())
+    gen = StreamingGenerator(model, code[0].numpy(), window=50)
+    streamed = np.stack([gen.push(f) for f in body])
+    np.testing.assert_allclose(streamed, offline, atol=2e-5)
 
 
 @pytest.mark.parametrize("preset, window, frames, overrides", [
@@ -190,3 +198,22 @@ def test_streaming_generator_backends():
         StreamingGenerator(m, code, backend="tensorrt")
     with pytest.raises(ValueError, match="needs a causal model"):
         StreamingGenerator(B2F(make_config("tiny")).eval(), code, backend="onnx")
+
+
+def test_whole_sequence_generation_of_a_causal_model_is_exact():
+    # chunks with the receptive field as context equal one forward over the whole sequence
+    from b2f import inference
+
+    m = _model("tiny", window=8)
+    assert inference.receptive_field(m.cfg) == 3 * 7
+    body = torch.randn(230, 144)
+    e = _code(m.cfg)
+    full = _full(m, body, e).numpy()
+    got = inference._generate_causal(m, body.numpy(), e[0].numpy(), torch.device("cpu"), chunk=50)
+    np.testing.assert_allclose(got, full, atol=2e-5)
+    got = inference.generate_sequence(m, body.numpy(), e[0].numpy())  # the default entry point
+    np.testing.assert_allclose(got, full, atol=2e-5)
+    # one frame too little context is not exact: the receptive field is not overstated
+    short = inference._generate_causal(m, body.numpy(), e[0].numpy(), torch.device("cpu"), chunk=50,
+                                       context=inference.receptive_field(m.cfg) - 1)
+    assert np.abs(short - full).max() > 1e-4

@@ -14,6 +14,7 @@ from __future__ import annotations
 
 import json
 import os
+from pathlib import Path
 
 import pytest
 import schemathesis
@@ -91,6 +92,19 @@ def test_openapi_is_served_and_well_formed(client):
     assert set(PARTICIPANT_OPS) == {f"{m} /api/s/{{token}}/{p}" for m, p in [
         ("GET", "state"), ("POST", "device"), ("POST", "consent"), ("POST", "start"),
         ("POST", "events"), ("POST", "answers"), ("POST", "complete")]}
+
+
+def test_openapi_ships_with_the_package():
+    # served from package data (a wheel has it); docs/openapi.yaml is the same file
+    import tomllib
+
+    import study.server
+
+    assert SPEC_PATH.parent == Path(study.server.__file__).resolve().parent
+    repo = Path(__file__).resolve().parents[1]
+    assert (repo / "docs" / "openapi.yaml").resolve() == SPEC_PATH
+    data = tomllib.loads((repo / "pyproject.toml").read_text(encoding="utf-8"))
+    assert "*.yaml" in data["tool"]["setuptools"]["package-data"]["*"]
 
 
 def test_contract_client_checks_responses_and_can_fail(app, client):

@@ -204,9 +204,14 @@ def test_step_holds_each_pose_for_30_frames(built):
     # the jump shows the pose of frame 30: about as far from frame 0 as the animated side moved
     anim = frames[:, :, SIDE + 2 :]
     assert d[29] > 0.5 * np.abs(anim[30] - anim[0]).mean(), (d[29], np.abs(anim[30] - anim[0]).mean())
-    # while the animated side moves within the holds
-    anim_d = np.abs(np.diff(anim, axis=0)).mean(axis=(1, 2, 3))
-    assert np.median(anim_d) > within.max()
+    # while the animated side moves within the holds: over each 30-frame hold it travels far
+    # more than the held side (codec noise only; per-frame changes of a slow clip are about
+    # the size of that noise, so whole holds are compared)
+    holds = [(s, s + 29) for s in range(0, len(frames) - 29, 30)]
+    anim_travel = np.mean([np.abs(anim[b] - anim[a]).mean() for a, b in holds])
+    held_travel = np.mean([np.abs(step_side[b] - step_side[a]).mean() for a, b in holds])
+    print("travel over a hold: animated", anim_travel, "held", held_travel)
+    assert anim_travel > 4 * max(held_travel, 0.05), (anim_travel, held_travel)
 
 
 def test_instructed_catch_carries_the_instruction_and_expected_answer(built):

@@ -1,6 +1,9 @@
 """The participant API's OpenAPI 3.1 description (``docs/openapi.yaml``), served at
 ``/api/openapi.json``.
 
+The file ships inside the package (``study/server/openapi.yaml``, so a wheel serves it too);
+``docs/openapi.yaml`` is a link to it.
+
 The file is YAML in its JSON-compatible style, so it is read with the standard library; the
 tests validate every API response against it and fuzz the API from it.
 """
@@ -15,13 +18,13 @@ from flask import Blueprint, current_app, jsonify
 from .errors import StudyError
 
 bp = Blueprint("openapi", __name__, url_prefix="/api")
-SPEC_PATH = Path(__file__).resolve().parents[2] / "docs" / "openapi.yaml"
+SPEC_PATH = Path(__file__).resolve().with_name("openapi.yaml")
 
 
 def load_spec(path: Path = SPEC_PATH) -> dict:
     """The description as a dict; raises ``FileNotFoundError`` naming the path."""
     if not path.is_file():
-        raise FileNotFoundError(f"{path}: the OpenAPI description is missing (run from a checkout)")
+        raise FileNotFoundError(f"{path}: the OpenAPI description is missing (a broken install: reinstall the package)")
     return json.loads(path.read_text(encoding="utf-8"))
 
 
