@@ -101,8 +101,37 @@ def _stats(prefix: Path) -> dict[str, dict]:
     return out
 
 
+def _endpoint(method: str, path: str) -> str:
+    """The locust name of a request (``ENDPOINTS``) from its method and path."""
+    if path.startswith("/media/"):
+        return "GET media (range)"
+    if path.startswith("/api/s/"):
+        return f"{method} {path.rsplit('/', 1)[1]}"
+    if path.startswith("/s/"):
+        return "GET page"
+    return "GET entry" if path == "/" else f"{method} other"
+
+
+def _server_times(log: Path, offset: int) -> dict[str, dict]:
+    """p50/p95/p99 per endpoint of the gunicorn access log from byte ``offset`` on: the worker's
+    own time per request (parse to response written), without the load generator's scheduling."""
+    times: dict[str, list[float]] = {}
+    with open(log, "rb") as fh:
+        fh.seek(offset)
+        for line in fh.read().decode("utf-8", "replace").splitlines():
+            parts = line.split()
+            if len(parts) == 4 and parts[3].isdigit():
+                times.setdefault(_endpoint(parts[0], parts[1]), []).append(int(parts[3]) / 1000.0)
+    out = {}
+    for name, ms in times.items():
+        ms.sort()
+        out[name] = {"n": len(ms), **{f"p{round(100 * p)}_ms": ms[min(len(ms) - 1, int(p * len(ms)))]
+                                      for p in (0.50, 0.95, 0.99)}, "max_ms": ms[-1]}
+    return out
+
+
 def run_pace(name: str, db_url: str, base: str, gunicorn_pid: int, pg_port: int | None, pace: float,
-             args: argparse.Namespace, tmp: Path) -> dict:
+             args: argparse.Namespace, tmp: Path, access_log: Path | None = None) -> dict:
     """One locust run of ``args.participants`` at ``pace``; every figure of that run."""
     from itsdangerous import URLSafeSerializer
 
@@ -112,6 +141,7 @@ def run_pace(name: str, db_url: str, base: str, gunicorn_pid: int, pg_port: int 
     pm = _postmaster(pg_port) if pg_port else None
     cpu0, pg0 = _tree_cpu_s(gunicorn_pid), (_tree_cpu_s(pm) if pm else 0.0)
     load0 = os.getloadavg()
+    log_offset = access_log.stat().st_size if access_log and access_log.exists() else 0
     env = dict(os.environ, B2F_PACE=str(pace), B2F_USERS=str(args.participants), B2F_ACK_FILE=str(acks),
                B2F_RESEND_EVERY=str(args.resend_every))
     exe = shutil.which("locust", path=str(Path(sys.executable).parent)) or "locust"
@@ -139,8 +169,9 @@ def run_pace(name: str, db_url: str, base: str, gunicorn_pid: int, pg_port: int 
     span = _answer_span_s(db_url, {a[0] for a in acked})
     stats = _stats(prefix)
     answers = n1 - n0
+    server = _server_times(access_log, log_offset) if access_log and access_log.exists() else {}
     return {"backend": name, "pace": pace, "participants": args.participants, "wall_s": wall,
-            "stats": stats, "answers": answers, "answers_per_s": answers / span if span else float("nan"),
+            "stats": stats, "server_stats": server, "answers": answers, "answers_per_s": answers / span if span else float("nan"),
             "server_cpu_ms_per_answer": 1000 * (cpu1 - cpu0) / answers if answers else float("nan"),
             "postgres_cpu_ms_per_answer": 1000 * (pg1 - pg0) / answers if (answers and pm) else None,
             "locust_cpu_s": usage.ru_utime + usage.ru_stime,
@@ -155,17 +186,19 @@ def run_backend(name: str, db_url: str, package: Path, args: argparse.Namespace,
     subprocess.run([sys.executable, "-m", "toolkit.cli", "study", "init-db", "--db", db_url], check=True,
                    capture_output=True, cwd=REPO)
     os.environ["B2F_STUDY_SECRET"] = SECRET
-    proc, base = bench_server._gunicorn(package, db_url, args.workers, args.threads, tmp / f"instance-{name}")
+    access_log = tmp / f"access-{name}.log"
+    proc, base = bench_server._gunicorn(package, db_url, args.workers, args.threads, tmp / f"instance-{name}",
+                                        access_log=access_log)
     results = []
     try:
         if args.warmup:  # every worker loads its templates and connections before the figures
             warm = argparse.Namespace(**{**vars(args), "participants": args.warmup})
-            run_pace(f"{name}-warmup", db_url, base, proc.pid, pg_port, 50.0, warm, tmp)
+            run_pace(f"{name}-warmup", db_url, base, proc.pid, pg_port, 50.0, warm, tmp, access_log)
         for pace in args.paces:
-            results.append(run_pace(name, db_url, base, proc.pid, pg_port, pace, args, tmp))
+            results.append(run_pace(name, db_url, base, proc.pid, pg_port, pace, args, tmp, access_log))
             print(_line(results[-1]), flush=True)
         for pace in args.saturation:
-            r = run_pace(name, db_url, base, proc.pid, pg_port, pace, args, tmp)
+            r = run_pace(name, db_url, base, proc.pid, pg_port, pace, args, tmp, access_log)
             r["saturation_step"] = True
             results.append(r)
             print(_line(r), flush=True)
@@ -243,10 +276,14 @@ def main(argv: list[str] | None = None) -> int:
     for r in results:
         print(f"\n{r['backend']} x{r['pace']:g}: {r['answers']} answers, lost {r['lost']}, duplicated "
               f"{r['duplicated']}, failures {r['failures']}, load {r['load_before'][0]:.2f}->{r['load_after'][0]:.2f}")
+        print("  (client side: locust's response times; server side: the worker's own time per request)")
         for ep in ENDPOINTS:
-            s = r["stats"].get(ep)
+            s, w = r["stats"].get(ep), r.get("server_stats", {}).get(ep)
             if s:
-                print(f"  {ep:<20} n={s['n']:>6} p50 {s['p50_ms']:>6.0f}  p95 {s['p95_ms']:>6.0f}  p99 {s['p99_ms']:>6.0f} ms")
+                line = f"  {ep:<20} n={s['n']:>6} p50 {s['p50_ms']:>6.0f}  p95 {s['p95_ms']:>6.0f}  p99 {s['p99_ms']:>6.0f} ms"
+                if w:
+                    line += f"  | server p50 {w['p50_ms']:>6.1f}  p95 {w['p95_ms']:>6.1f}  p99 {w['p99_ms']:>6.1f} ms"
+                print(line)
     for s in sat:
         print(f"saturation {s}")
     if args.json:

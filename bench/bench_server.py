@@ -47,13 +47,20 @@ def _free_port() -> int:
         return s.getsockname()[1]
 
 
-def _gunicorn(package: Path, db_url: str, workers: int, threads: int, instance: Path) -> tuple[subprocess.Popen, str]:
+#: gunicorn access-log line of ``bench_load.py``'s server-side times: method, path, status, microseconds
+ACCESS_FORMAT = "%(m)s %(U)s %(s)s %(D)s"
+
+
+def _gunicorn(package: Path, db_url: str, workers: int, threads: int, instance: Path,
+              access_log: Path | None = None) -> tuple[subprocess.Popen, str]:
     port = _free_port()
     env = dict(os.environ, B2F_STUDY_PACKAGE=str(package), B2F_STUDY_DB=db_url, B2F_STUDY_SECRET="bench-secret",
                B2F_STUDY_INSTANCE=str(instance))
     exe = shutil.which("gunicorn", path=str(Path(sys.executable).parent)) or "gunicorn"
     proc = subprocess.Popen([exe, "-w", str(workers), "-k", "gthread", "--threads", str(threads),
                              "-b", f"127.0.0.1:{port}", "--backlog", "2048", "--log-level", "warning",
+                             *(["--access-logfile", str(access_log), "--access-logformat", ACCESS_FORMAT]
+                               if access_log else []),
                              "study.server:create_app()"], env=env)
     base = f"http://127.0.0.1:{port}"
     deadline = time.monotonic() + 60

@@ -110,11 +110,13 @@ def main(argv: list[str] | None = None) -> int:
                 continue
             load = f"load {r['load_before'][0]:.1f}->{r['load_after'][0]:.1f}"
             for ep in ("POST answers", "POST events", "GET media (range)", "GET state"):
-                s = r["stats"].get(ep)
+                s, w = r["stats"].get(ep), r.get("server_stats", {}).get(ep)
                 if s:
+                    server = (f"; in the worker {w['p50_ms']:.1f} / {w['p95_ms']:.1f} / {w['p99_ms']:.1f} ms"
+                              if w else "")
                     rows.append((f"HIT server, locust, {r['participants']} participants at x{r['pace']:g} pace, "
                                  f"{r['backend']}: {ep} p50 / p95 / p99",
-                                 f"{s['p50_ms']:.0f} / {s['p95_ms']:.0f} / {s['p99_ms']:.0f} ms ({load})",
+                                 f"{s['p50_ms']:.0f} / {s['p95_ms']:.0f} / {s['p99_ms']:.0f} ms{server} ({load})",
                                  "answers, events p99 <= 25 ms (x1), <= 150 ms (x10)" if ep.startswith("POST") else ""))
             pg = f" + PostgreSQL {r['postgres_cpu_ms_per_answer']:.2f}" if r.get("postgres_cpu_ms_per_answer") else ""
             rows.append((f"  x{r['pace']:g}, {r['backend']}: server CPU per answer, lost / duplicated",

@@ -25,3 +25,8 @@ def test_bench_load_runs_a_small_paced_study(tmp_path, ffmpeg_exe):
     answers = run["stats"]["POST answers"]
     assert answers["n"] == 4 * 10 * 3 + 4 * 6  # every 5th answer resent once
     assert 0 < answers["p50_ms"] <= answers["p99_ms"] and run["server_cpu_ms_per_answer"] > 0
+    # the server's own times from gunicorn's access log: every answer request, no slower than
+    # the client saw it (client time = server time + the network and the load generator)
+    server = run["server_stats"]["POST answers"]
+    assert server["n"] == answers["n"]
+    assert 0 < server["p50_ms"] <= server["p99_ms"] and server["p50_ms"] <= answers["p50_ms"] + 1

@@ -6,7 +6,7 @@ from __future__ import annotations
 import csv
 import threading
 from collections import Counter
-from datetime import timedelta
+from datetime import timedelta, timezone
 
 from server_support import MTURK_QS, Walker, passing_catches
 from sqlalchemy import select
@@ -55,6 +55,39 @@ def test_abandoned_sessions_stop_filling_after_the_timeout(app):
         got = dict(s.execute(select(Participant.assignment_id, Participant.experiment)).all())
     # W1 no longer fills 'static' (START_TIMEOUT_S = 1 h), so the tie goes to the first experiment
     assert got == {"A1": "static", "A2": "static"}
+
+
+def test_fill_counts_in_the_database_equal_the_rule_over_every_row(app):
+    # enrol counts finished participants in SQL and fetches only those in progress; the result is
+    # assignment.fill_counts over all rows, for every status and both sides of the timeouts
+    from study.server.assignment import fill_counts
+    from study.server.context import package
+    from study.server.enrol import _fill
+    from study.server.lifecycle import Status
+
+    for i in range(10):
+        Walker(app.test_client(), {**MTURK_QS, "workerId": f"F{i}", "assignmentId": f"F{i}"}).enter()
+    timeout, check = timedelta(hours=1), timedelta(minutes=10)
+    with Session(app.extensions["b2f_study_db.engine"]) as s:
+        people = s.scalars(select(Participant).order_by(Participant.id)).all()
+        statuses = [Status.DECLINED, Status.REFUSED, Status.ALLOCATED, Status.ALLOCATED, Status.CHECKED,
+                    Status.STARTED, Status.COMPLETED, Status.SUBMITTED, Status.CREDITED, Status.STARTED]
+        ages = [timedelta(0), timedelta(hours=3), timedelta(minutes=5), timedelta(minutes=30),
+                timedelta(minutes=59), timedelta(hours=2), timedelta(hours=5), timedelta(0), timedelta(days=2),
+                timedelta(minutes=1)]
+        for p, st, age in zip(people, statuses, ages, strict=True):
+            p.status, p.started_at = int(st), p.started_at - age
+        s.commit()
+        with app.app_context():
+            pkg = package()
+            names = [e.name for e in pkg.experiments]
+            now = max(p.started_at for p in people) + timedelta(seconds=1)
+            now = now if now.tzinfo else now.replace(tzinfo=timezone.utc)
+            rows = [(p.experiment, Status(p.status),
+                     p.started_at if p.started_at.tzinfo else p.started_at.replace(tzinfo=now.tzinfo)) for p in people]
+            expected = fill_counts(names, rows, now, timeout, check)
+            assert _fill(s, pkg, names, now, timeout, check) == expected
+    assert sum(expected.values()) == 6  # 3 finished + ALLOCATED 5 min, CHECKED 59 min, STARTED 1 min
 
 
 def test_export_holds_exactly_the_answers(app, db_url, tmp_path):

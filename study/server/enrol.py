@@ -21,7 +21,7 @@ from dataclasses import dataclass
 from datetime import datetime, timedelta
 from urllib.parse import urlsplit
 
-from sqlalchemy import delete, select, update
+from sqlalchemy import delete, func, select, update
 from sqlalchemy.exc import IntegrityError
 from sqlalchemy.orm import Session
 
@@ -192,6 +192,23 @@ def refuse_device(session: Session, package: Package, reason: str, device: dict,
     return refusal
 
 
+def _fill(session: Session, package: Package, names: list[str], now: datetime, timeout: timedelta,
+          check_timeout: timedelta | None) -> dict[str, int]:
+    """The participants filling each experiment (``assignment.fill_counts``) in two statements whose
+    cost does not grow with the finished participants: finished ones counted by the database, only
+    those in progress (at most the concurrent ones) fetched to apply the timeouts."""
+    finished = dict(session.execute(
+        select(Participant.experiment, func.count()).where(
+            Participant.study == package.study_id, Participant.status >= int(Status.COMPLETED))
+        .group_by(Participant.experiment)).all())
+    rows = session.execute(select(Participant.experiment, Participant.status, Participant.started_at).where(
+        Participant.study == package.study_id, Participant.status >= int(Status.ALLOCATED),
+        Participant.status < int(Status.COMPLETED))).all()
+    rows = [(e, Status(s), t if t.tzinfo else t.replace(tzinfo=now.tzinfo)) for e, s, t in rows]
+    counts = fill_counts(names, rows, now, timeout, check_timeout)
+    return {name: counts[name] + int(finished.get(name, 0)) for name in names}
+
+
 def enrol(session: Session, package: Package, ids: EntryIds, *, timeout: timedelta,
           check_timeout: timedelta | None = None, now: datetime | None = None) -> tuple[Participant, bool]:
     """Find the participant of ``ids`` or allocate a new one; returns ``(participant, created)``.
@@ -217,10 +234,7 @@ def enrol(session: Session, package: Package, ids: EntryIds, *, timeout: timedel
                 session.add(worker)
                 session.flush()
             names = [e.name for e in package.experiments]
-            rows = session.execute(select(Participant.experiment, Participant.status, Participant.started_at)
-                                   .where(Participant.study == package.study_id)).all()
-            rows = [(e, Status(s), t if t.tzinfo else t.replace(tzinfo=now.tzinfo)) for e, s, t in rows]
-            experiment = least_filled(names, fill_counts(names, rows, now, timeout, check_timeout))
+            experiment = least_filled(names, _fill(session, package, names, now, timeout, check_timeout))
             pid = secrets.token_hex(16)
             seed = participant_seed(package.presentation.seed, pid)
             plan = [t.to_dict() for t in make_plan(package, experiment, seed)]

@@ -12,7 +12,7 @@ from dataclasses import dataclass
 from datetime import datetime, timezone
 from typing import Any
 
-from sqlalchemy import and_, case, func, null, or_, select, union_all
+from sqlalchemy import and_, bindparam, case, func, null, or_, select, union_all
 from sqlalchemy.exc import IntegrityError
 from sqlalchemy.orm import Session
 
@@ -165,17 +165,26 @@ def record_event(session: Session, package: Package, participant: Participant, p
     return event, True
 
 
-def _held_upto(session: Session, participant: Participant, trial: int, key: str) -> tuple[list[Any], int, int]:
-    """One statement (one round trip): the participant's answers of trials ``<= trial`` and any
-    answer of ``key``, plus the trial's full viewings and plays; returns ``(answers, viewed, plays)``."""
+def _held_upto_statement():  # noqa: ANN202 - a SQLAlchemy statement
+    """The statement of :func:`_held_upto`, built once (building it costs more than running it)."""
+    pid, trial, key = bindparam("pid"), bindparam("trial"), bindparam("key")
     held = (select(Answer.id, Answer.participant_id, Answer.trial, Answer.question, Answer.response,
                    Answer.idempotency_key, null().label("viewed"), null().label("plays"))
             .where(or_(Answer.idempotency_key == key,
-                       and_(Answer.participant_id == participant.id, Answer.trial <= trial))))
+                       and_(Answer.participant_id == pid, Answer.trial <= trial))))
     views = (select(null(), null(), null(), null(), null(), null(),
                     func.count(case((Event.full_view.is_(True), 1))), func.count(case((Event.type == "play", 1))))
-             .where(Event.participant_id == participant.id, Event.trial == trial))
-    rows = session.execute(union_all(held, views)).all()
+             .where(Event.participant_id == pid, Event.trial == trial))
+    return union_all(held, views)
+
+
+_HELD_UPTO = _held_upto_statement()
+
+
+def _held_upto(session: Session, participant: Participant, trial: int, key: str) -> tuple[list[Any], int, int]:
+    """One statement (one round trip): the participant's answers of trials ``<= trial`` and any
+    answer of ``key``, plus the trial's full viewings and plays; returns ``(answers, viewed, plays)``."""
+    rows = session.execute(_HELD_UPTO, {"pid": participant.id, "trial": trial, "key": key}).all()
     counts = next(r for r in rows if r.id is None)  # the aggregate row (exactly one)
     return [r for r in rows if r.id is not None], int(counts.viewed or 0), int(counts.plays or 0)
 
