@@ -482,8 +482,8 @@ class _Product:
 
 def _finish(job_info: dict[str, Any], video_tmp: Path, poster_tmp: Path, out_dir: Path,
             cache: BuildCache) -> _Product:
-    """Move a rendered video and poster into place under their content hash (the worker's, computed
-    once) and record them."""
+    """Record a rendered video and poster, then move them into place under their content hash (the
+    worker's, computed once)."""
     import os
 
     sha, size = job_info["sha256"], job_info["bytes"]
@@ -491,12 +491,14 @@ def _finish(job_info: dict[str, Any], video_tmp: Path, poster_tmp: Path, out_dir
     poster = out_dir / "posters" / f"{sha}.png"
     video.parent.mkdir(parents=True, exist_ok=True)
     poster.parent.mkdir(parents=True, exist_ok=True)
-    os.replace(poster_tmp, poster)
-    os.replace(video_tmp, video)
     product = _Product(key=job_info["key"], sha256=sha, bytes=size, frames=job_info["frames"],
                        width=job_info["width"], height=job_info["height"], fps=job_info["fps"],
                        duration_s=job_info["duration_s"])
+    # the record first: a build killed between the two steps leaves a record whose video is
+    # missing (re-rendered, ``_cached`` checks the files), never a finished video without a record
     cache.put("videos", product.key, asdict(product))
+    os.replace(poster_tmp, poster)
+    os.replace(video_tmp, video)
     return product
 
 
