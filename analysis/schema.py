@@ -9,6 +9,7 @@ from __future__ import annotations
 
 import logging
 from dataclasses import dataclass
+from typing import Any
 
 import numpy as np
 import pandas as pd
@@ -106,21 +107,24 @@ def _number(df: pd.DataFrame, column: str, problems: list[Problem], *, integer: 
     return num.round().astype("Int64") if integer else num
 
 
+def _bool_cell(value: Any) -> bool | str:
+    """A cell read as ``True``/``False``, or its stripped, lower-cased text when it is neither
+    (``""`` for an empty cell)."""
+    if isinstance(value, (bool, np.bool_)):
+        return bool(value)
+    text = "" if value is None or (isinstance(value, float) and np.isnan(value)) else str(value)
+    text = text.strip().lower()
+    return True if text in _TRUE else False if text in _FALSE else text
+
+
 def _boolean(df: pd.DataFrame, column: str, problems: list[Problem]) -> pd.Series:
     out = []
     for row, value in enumerate(df[column].tolist()):
-        if isinstance(value, (bool, np.bool_)):
-            out.append(bool(value))
-            continue
-        text = "" if value is None or (isinstance(value, float) and np.isnan(value)) else str(value)
-        text = text.strip().lower()
-        if text in _TRUE:
-            out.append(True)
-        elif text in _FALSE:
-            out.append(False)
-        else:
+        cell = _bool_cell(value)
+        if not isinstance(cell, bool):
             problems.append(Problem(row, column, f"not a boolean: {value!r} (use true/false)"))
-            out.append(False)
+            cell = False
+        out.append(cell)
     return pd.Series(out, index=df.index, dtype=bool)
 
 
@@ -128,18 +132,12 @@ def _optional_boolean(df: pd.DataFrame, column: str, problems: list[Problem]) ->
     """A nullable boolean (``boolean`` dtype): empty cells are ``<NA>`` (not judged)."""
     out = []
     for row, value in enumerate(df[column].tolist()):
-        if isinstance(value, (bool, np.bool_)):
-            out.append(bool(value))
-            continue
-        text = "" if value is None or value is pd.NA or (isinstance(value, float) and np.isnan(value)) else str(value)
-        text = text.strip().lower()
-        if text in _TRUE or text in _FALSE:
-            out.append(text in _TRUE)
-        elif text:
-            problems.append(Problem(row, column, f"not a boolean: {value!r} (use true/false or empty)"))
-            out.append(pd.NA)
-        else:
-            out.append(pd.NA)
+        cell = pd.NA if value is pd.NA else _bool_cell(value)
+        if isinstance(cell, str):
+            if cell:
+                problems.append(Problem(row, column, f"not a boolean: {value!r} (use true/false or empty)"))
+            cell = pd.NA
+        out.append(cell)
     return pd.Series(out, index=df.index, dtype="boolean")
 
 
