@@ -85,10 +85,11 @@ def check_schema(engine: Engine) -> None:
                          f"lacks columns {cols}: run 'b2f study init-db --db URL' to add them")
 
 
-def init_db(engine: Engine) -> None:
-    """Create every table and add any missing column (idempotent); create the worker-hash salt."""
+def init_db(engine: Engine) -> list[str]:
+    """Create every table and add any missing column (idempotent); create the worker-hash salt.
+    Returns ``table.column`` of each column added (:func:`upgrade_columns`)."""
     Base.metadata.create_all(engine)
-    upgrade_columns(engine)
+    added = upgrade_columns(engine)
     with Session(engine) as session:
         if session.get(Setting, "worker_hash_salt") is None:
             session.add(Setting(key="worker_hash_salt", value=secrets.token_hex(16)))
@@ -96,6 +97,7 @@ def init_db(engine: Engine) -> None:
                 session.commit()
             except IntegrityError:  # another process created it first
                 session.rollback()
+    return added
 
 
 def worker_hash_salt(session: Session) -> str:

@@ -9,7 +9,7 @@ from __future__ import annotations
 import argparse
 from collections.abc import Sequence
 
-from .db import init_db, make_engine, missing_columns
+from .db import init_db, make_engine
 
 
 def main(argv: Sequence[str] | None = None) -> int:
@@ -18,11 +18,10 @@ def main(argv: Sequence[str] | None = None) -> int:
     args = parser.parse_args(argv)
     engine = make_engine(args.db)
     try:
-        added = missing_columns(engine)
-        init_db(engine)
+        added = init_db(engine)
     finally:
         engine.dispose()
     if added:
-        print("upgraded: added columns " + ", ".join(f"{t}.{c}" for t, c in added))
+        print("upgraded: added columns " + ", ".join(added))
     print(f"tables ready in {engine.url.render_as_string(hide_password=True)}")
     return 0
