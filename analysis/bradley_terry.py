@@ -158,27 +158,8 @@ def tournament_tables(comparisons: pd.DataFrame, systems: dict[str, tuple[str, .
                             "ci_low": lo[i], "ci_high": hi[i], "experiment": exp,
                             "rank": int(rank[i]), "nu": nu[0], "n_participants": len(parts),
                             "n_comparisons": int(total[[p for p, ij in enumerate(pair_index(k)) if i in ij]].sum())})
-        pairs = pair_index(k)
-        for p, (i, j) in enumerate(pairs):
-            wi, wj, t = total[p]
-            n = wi + wj + t
-            for a, b, wa, wb in ((i, j, wi, wj), (j, i, wj, wi)):
-                win_rows.append({"experiment": exp, "question": question, "system": names[a],
-                                 "opponent": names[b], "wins": int(wa), "ties": int(t),
-                                 "losses": int(wb), "n": int(n),
-                                 "win_rate": (wa + t / 2) / n if n else np.nan})
-        diffs = np.stack([boot_theta[:, i] - boot_theta[:, j] for i, j in pairs], axis=1)
-        pvals = boot_p(diffs)
-        p_holm = multipletests(pvals, method="holm")[1] if len(pvals) else pvals
-        dlo, dhi = np.percentile(diffs, [lo_q, hi_q], axis=0)
-        for p, (i, j) in enumerate(pairs):
-            a, b = (i, j) if theta[0, i] >= theta[0, j] else (j, i)
-            sign = 1 if a == i else -1
-            pair_rows.append({"experiment": exp, "question": question, "system": names[a],
-                              "other": names[b], "diff": theta[0, a] - theta[0, b],
-                              "ci_low": dlo[p] if sign > 0 else -dhi[p],
-                              "ci_high": dhi[p] if sign > 0 else -dlo[p],
-                              "p": pvals[p], "p_holm": p_holm[p]})
+        win_rows += _win_rows(exp, question, names, total)
+        pair_rows += _pair_rows(exp, question, names, theta[0], boot_theta, (lo_q, hi_q))
     bt = pd.DataFrame(bt_rows, columns=["question", "system", "score", "ci_low", "ci_high",
                                         "experiment", "rank", "nu", "n_participants",
                                         "n_comparisons"])
@@ -187,3 +168,37 @@ def tournament_tables(comparisons: pd.DataFrame, systems: dict[str, tuple[str, .
     pairwise = pd.DataFrame(pair_rows, columns=["experiment", "question", "system", "other",
                                                 "diff", "ci_low", "ci_high", "p", "p_holm"])
     return bt, wins, pairwise
+
+
+def _win_rows(exp: str, question: str, names: list[str], total: np.ndarray) -> list[dict]:
+    """Both directions of every pair's wins, ties and losses (ties counted half in ``win_rate``)."""
+    rows = []
+    for p, (i, j) in enumerate(pair_index(len(names))):
+        wi, wj, t = total[p]
+        n = wi + wj + t
+        for a, b, wa, wb in ((i, j, wi, wj), (j, i, wj, wi)):
+            rows.append({"experiment": exp, "question": question, "system": names[a],
+                         "opponent": names[b], "wins": int(wa), "ties": int(t),
+                         "losses": int(wb), "n": int(n),
+                         "win_rate": (wa + t / 2) / n if n else np.nan})
+    return rows
+
+
+def _pair_rows(exp: str, question: str, names: list[str], theta: np.ndarray, boot_theta: np.ndarray,
+               quantiles: tuple[float, float]) -> list[dict]:
+    """Every pair's score difference (the better system first), its bootstrap interval and p (Holm)."""
+    pairs = pair_index(len(names))
+    diffs = np.stack([boot_theta[:, i] - boot_theta[:, j] for i, j in pairs], axis=1)
+    pvals = boot_p(diffs)
+    p_holm = multipletests(pvals, method="holm")[1] if len(pvals) else pvals
+    dlo, dhi = np.percentile(diffs, list(quantiles), axis=0)
+    rows = []
+    for p, (i, j) in enumerate(pairs):
+        a, b = (i, j) if theta[i] >= theta[j] else (j, i)
+        sign = 1 if a == i else -1
+        rows.append({"experiment": exp, "question": question, "system": names[a],
+                     "other": names[b], "diff": theta[a] - theta[b],
+                     "ci_low": dlo[p] if sign > 0 else -dhi[p],
+                     "ci_high": dhi[p] if sign > 0 else -dlo[p],
+                     "p": pvals[p], "p_holm": p_holm[p]})
+    return rows

@@ -9,15 +9,18 @@ from __future__ import annotations
 
 import argparse
 import logging
+import sys
 from collections.abc import Sequence
+
+from analysis.exclude import DEFAULT_RULES, RULES
+from analysis.power import TESTS, power_curve
+from analysis.report import write_report
+from analysis.stats import ZERO_METHODS
 
 log = logging.getLogger(__name__)
 
 
 def _report_parser() -> argparse.ArgumentParser:
-    from analysis.exclude import DEFAULT_RULES, RULES
-    from analysis.stats import ZERO_METHODS
-
     p = argparse.ArgumentParser(
         prog="b2f analyze",
         description="Exclusions, preference distributions, statistics, figures and a report. "
@@ -46,8 +49,6 @@ def _report_parser() -> argparse.ArgumentParser:
 
 
 def _power_parser() -> argparse.ArgumentParser:
-    from analysis.power import TESTS
-
     p = argparse.ArgumentParser(prog="b2f analyze power",
                                 description="Power of one question's test by simulation.")
     p.add_argument("--participants", type=int, nargs="+", required=True,
@@ -67,12 +68,8 @@ def _power_parser() -> argparse.ArgumentParser:
 
 def main(argv: Sequence[str] | None = None) -> int:
     """Entry point of ``b2f analyze``; returns the exit code."""
-    import sys
-
     args_in = list(sys.argv[1:] if argv is None else argv)
     if args_in[:1] == ["power"]:
-        from analysis.power import power_curve
-
         a = _power_parser().parse_args(args_in[1:])
         table = power_curve(a.participants, a.trials, a.effect, sd_participant=a.sd_participant,
                             sd_clip=a.sd_clip, position_bias=a.position_bias, test=a.test,
@@ -80,7 +77,6 @@ def main(argv: Sequence[str] | None = None) -> int:
         print(table[["n_participants", "n_trials", "effect", "test", "alpha", "power", "mc_se",
                      "mean_net"]].to_string(index=False))
         return 0
-    from analysis.report import write_report
 
     a = _report_parser().parse_args(args_in)
     result = write_report(a.responses, a.out, table=a.table, query=a.query, rules=a.exclusions, n_boot=a.bootstrap, seed=a.seed,

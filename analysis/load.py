@@ -8,6 +8,7 @@ from pathlib import Path
 from typing import Any
 
 import pandas as pd
+import sqlalchemy as sa
 
 from analysis.schema import validate_responses
 
@@ -23,8 +24,6 @@ def _looks_like_url(text: str) -> bool:
 
 
 def _read_sql(source: Any, table: str, query: Any | None) -> pd.DataFrame:
-    import sqlalchemy as sa
-
     engine = sa.create_engine(source) if isinstance(source, str) else source
     try:
         if query is None:

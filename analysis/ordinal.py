@@ -17,6 +17,7 @@ import warnings
 import numpy as np
 import pandas as pd
 from scipy import stats
+from statsmodels.miscmodels.ordinal_model import OrderedModel
 
 from analysis.remap import method_sign
 from analysis.schema import RESPONSES
@@ -46,8 +47,6 @@ def fit_ordinal(data: pd.DataFrame, *, subject: str = "participant", ci: float =
     cannot be estimated soundly: fewer than :data:`MIN_CLUSTERS` participants, one side or one
     answer only, or separation (the answers with the method on A and on B do not overlap).
     """
-    from statsmodels.miscmodels.ordinal_model import OrderedModel
-
     nan = {"beta": np.nan, "se": np.nan, "ci_low": np.nan, "ci_high": np.nan, "z": np.nan,
            "p": np.nan, "odds_ratio": np.nan, "thresholds": np.full(4, np.nan),
            "n_clusters": int(data[subject].nunique()), "converged": False, "note": ""}

@@ -10,7 +10,10 @@ import pandas as pd
 from scipy import stats
 from tqdm import tqdm
 
+from analysis.ordinal import MIN_CLUSTERS, fit_ordinal
+from analysis.remap import A_SCORE
 from analysis.simulate import THRESHOLDS, _cut
+from analysis.stats import signed_rank_test
 
 log = logging.getLogger(__name__)
 
@@ -32,16 +35,12 @@ def _simulate_scores(rng: np.random.Generator, n_participants: int, n_trials: in
 
 def _p_value(test: str, scores: np.ndarray, x: np.ndarray, zero_method: str) -> float:
     if test == "wilcoxon":
-        from analysis.stats import signed_rank_test
-
         p = signed_rank_test(scores.mean(axis=1), zero_method)[1]
         return 1.0 if np.isnan(p) else p
     if test == "sign":
         signs = np.sign((scores > 0).sum(axis=1) - (scores < 0).sum(axis=1))
         n_pos, n = int((signs > 0).sum()), int((signs != 0).sum())
         return float(stats.binomtest(n_pos, n, 0.5).pvalue) if n else 1.0
-    from analysis.ordinal import fit_ordinal
-    from analysis.remap import A_SCORE
 
     responses = {v: k for k, v in A_SCORE.items()}
     frame = pd.DataFrame({
@@ -81,7 +80,6 @@ def simulate_power(n_participants: int, n_trials: int, effect: float, *,
         raise ValueError(f"test must be one of {', '.join(TESTS)}, got {test!r}")
     if n_participants < 2 or n_trials < 1 or n_sims < 1:
         raise ValueError("need n_participants >= 2, n_trials >= 1 and n_sims >= 1")
-    from analysis.ordinal import MIN_CLUSTERS
 
     if test == "ordinal" and n_participants < MIN_CLUSTERS:
         raise ValueError(f"the ordinal model needs at least {MIN_CLUSTERS} participants")

@@ -165,6 +165,59 @@ def _timestamp(df: pd.DataFrame, column: str, problems: list[Problem]) -> pd.Ser
     return pd.Series(pd.to_datetime(out, utc=True), index=df.index)
 
 
+def _typed(df: pd.DataFrame, problems: list[Problem]) -> pd.DataFrame:
+    """A copy of ``df`` with every schema column typed; each bad value is added to ``problems``."""
+    out = df.copy()
+    for column in ("study", "participant", "stimulus", "clip", "baseline", "question"):
+        out[column] = _text(df, column, problems)
+    out["experiment"] = _text(df, "experiment", problems, required=False)
+    out["worker_hash"] = _text(df, "worker_hash", problems, required=False)
+    out["platform"] = _text(df, "platform", problems, allowed=PLATFORMS)
+    out["kind"] = _text(df, "kind", problems, allowed=KINDS)
+    out["method_side"] = _text(df, "method_side", problems, allowed=SIDES)
+    out["response"] = _text(df, "response", problems, allowed=RESPONSES)
+    out["trial"] = _number(df, "trial", problems, integer=True, minimum=1, required=True)
+    out["plays"] = _number(df, "plays", problems, integer=True, minimum=0, required=True)
+    out["rt_ms"] = _number(df, "rt_ms", problems, integer=False, minimum=None, required=False)
+    out["completed"] = _boolean(df, "completed", problems)
+    out["answered_at"] = _timestamp(df, "answered_at", problems)
+    out["timing_flag"] = _optional_boolean(df, "timing_flag", problems)
+    if "expected" in df.columns:
+        out["expected"] = _text(df, "expected", problems, required=False, allowed=RESPONSES)
+    return out
+
+
+def _cross_row_problems(out: pd.DataFrame) -> list[Problem]:
+    """Problems across rows: a main trial without an experiment, a duplicated
+    ``(participant, trial, question)``, a participant whose per-participant columns differ."""
+    problems: list[Problem] = []
+    main_without = (out["kind"] == "main") & out["experiment"].isna()
+    for row in np.flatnonzero(main_without.to_numpy()):
+        problems.append(Problem(int(row), "experiment", "empty value in a main trial"))
+
+    key = ["participant", "trial", "question"]
+    dup = out.duplicated(key, keep=False) & out[key].notna().all(axis=1)
+    if dup.any():
+        for _, group in out[dup].groupby(key, sort=False):
+            rows = group.index.tolist()
+            problems.append(Problem(
+                int(rows[1]), "participant/trial/question",
+                f"duplicate of row {rows[0]}: "
+                f"{tuple(v.item() if hasattr(v, 'item') else v for v in group.iloc[0][key])}"))
+
+    for column in _PER_PARTICIPANT:
+        n_values = out.groupby("participant", dropna=True)[column].nunique(dropna=False)
+        for participant in n_values.index[n_values > 1]:
+            rows = out.index[out["participant"] == participant]
+            values = out.loc[rows, column]
+            first_other = rows[(values != values.iloc[0]).to_numpy()][0]
+            problems.append(Problem(
+                int(first_other), column,
+                f"participant {participant!r} has more than one value ({values.iloc[0]!r} in row "
+                f"{rows[0]})"))
+    return problems
+
+
 def validate_responses(data: pd.DataFrame, *, source: str | None = None) -> pd.DataFrame:
     """Check a raw response table against the schema and return a typed copy.
 
@@ -199,49 +252,8 @@ def validate_responses(data: pd.DataFrame, *, source: str | None = None) -> pd.D
         if column not in df.columns:
             df[column] = None
     problems: list[Problem] = []
-    out = df.copy()
-    for column in ("study", "participant", "stimulus", "clip", "baseline", "question"):
-        out[column] = _text(df, column, problems)
-    out["experiment"] = _text(df, "experiment", problems, required=False)
-    out["worker_hash"] = _text(df, "worker_hash", problems, required=False)
-    out["platform"] = _text(df, "platform", problems, allowed=PLATFORMS)
-    out["kind"] = _text(df, "kind", problems, allowed=KINDS)
-    out["method_side"] = _text(df, "method_side", problems, allowed=SIDES)
-    out["response"] = _text(df, "response", problems, allowed=RESPONSES)
-    out["trial"] = _number(df, "trial", problems, integer=True, minimum=1, required=True)
-    out["plays"] = _number(df, "plays", problems, integer=True, minimum=0, required=True)
-    out["rt_ms"] = _number(df, "rt_ms", problems, integer=False, minimum=None, required=False)
-    out["completed"] = _boolean(df, "completed", problems)
-    out["answered_at"] = _timestamp(df, "answered_at", problems)
-    out["timing_flag"] = _optional_boolean(df, "timing_flag", problems)
-    if "expected" in df.columns:
-        out["expected"] = _text(df, "expected", problems, required=False, allowed=RESPONSES)
-
-    main_without = (out["kind"] == "main") & out["experiment"].isna()
-    for row in np.flatnonzero(main_without.to_numpy()):
-        problems.append(Problem(int(row), "experiment", "empty value in a main trial"))
-
-    key = ["participant", "trial", "question"]
-    dup = out.duplicated(key, keep=False) & out[key].notna().all(axis=1)
-    if dup.any():
-        for _, group in out[dup].groupby(key, sort=False):
-            rows = group.index.tolist()
-            problems.append(Problem(
-                int(rows[1]), "participant/trial/question",
-                f"duplicate of row {rows[0]}: "
-                f"{tuple(v.item() if hasattr(v, 'item') else v for v in group.iloc[0][key])}"))
-
-    for column in _PER_PARTICIPANT:
-        n_values = out.groupby("participant", dropna=True)[column].nunique(dropna=False)
-        for participant in n_values.index[n_values > 1]:
-            rows = out.index[out["participant"] == participant]
-            values = out.loc[rows, column]
-            first_other = rows[(values != values.iloc[0]).to_numpy()][0]
-            problems.append(Problem(
-                int(first_other), column,
-                f"participant {participant!r} has more than one value ({values.iloc[0]!r} in row "
-                f"{rows[0]})"))
-
+    out = _typed(df, problems)
+    problems += _cross_row_problems(out)
     if problems:
         problems.sort(key=lambda p: (-1 if p.row is None else p.row, p.column or ""))
         raise ResponseSchemaError(problems, source)

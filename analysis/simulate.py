@@ -78,46 +78,54 @@ def simulate_responses(config: SimulationConfig | None = None, **overrides) -> p
     for experiment in cfg.experiments:
         for _ in range(cfg.n_participants):
             serial += 1
-            pid = f"p{serial:04d}"
-            u = rng.normal(0, cfg.sd_participant)
-            incomplete = rng.random() < cfg.p_incomplete
-            fails_catch = rng.random() < cfg.p_catch_fail
-            kinds = ["main"] * cfg.n_trials + ["catch"] * cfg.n_catch
-            order = rng.permutation(len(kinds))
-            sides_main = np.array(["A", "B"] * (cfg.n_trials // 2) + ["A"] * (cfg.n_trials % 2))
-            rng.shuffle(sides_main)
-            n_done = len(kinds) - 1 - int(rng.integers(0, len(kinds) // 2)) if incomplete else len(kinds)
-            t = start + pd.Timedelta(minutes=10 * serial)
-            for position, item in enumerate(order[:n_done], start=1):
-                kind = kinds[item]
-                if kind == "main":
-                    clip, side = clips[item], str(sides_main[item])
-                    baseline, exp_name = experiment, experiment
-                else:
-                    clip, side = f"catch_{item - cfg.n_trials}", str(rng.choice(["A", "B"]))
-                    baseline, exp_name = "step", experiment
-                x = 1.0 if side == "A" else -1.0
-                rt = float(rng.gamma(4.0, 1000.0))
-                for question in cfg.questions:
-                    if kind == "main":
-                        latent = (x * (cfg.effects.get(question, 0.0) + u + clip_effect[clip])
-                                  + cfg.position_bias + rng.logistic())
-                        response = RESPONSES[_cut(np.array([latent]), cfg.thresholds)[0]]
-                    else:
-                        score = -2 if fails_catch else 2  # +2 = strongly the animated side
-                        a_score = score * x
-                        response = {2: "strongly_a", -2: "strongly_b"}[int(a_score)]
-                    t = t + pd.Timedelta(milliseconds=rt / len(cfg.questions))
-                    records.append({
-                        "study": "sim", "experiment": exp_name, "participant": pid,
-                        "platform": cfg.platform, "worker_hash": f"w{serial:04d}",
-                        "trial": position, "kind": kind, "stimulus": f"{exp_name}:{clip}:{side}",
-                        "clip": clip, "method_side": side, "baseline": baseline,
-                        "question": question, "response": response, "rt_ms": round(rt, 1),
-                        "plays": 1, "completed": not incomplete,
-                        "answered_at": t.isoformat(),
-                    })
+            records += _participant_records(cfg, rng, experiment, serial, clips, clip_effect, start)
     return pd.DataFrame(records, columns=list(COLUMNS))
+
+
+def _participant_records(cfg: SimulationConfig, rng: np.random.Generator, experiment: str, serial: int,
+                         clips: list[str], clip_effect: dict[str, float], start: pd.Timestamp) -> list[dict]:
+    """The answers of participant ``serial`` of ``experiment`` (draws from ``rng`` in a fixed order)."""
+    records: list[dict] = []
+    pid = f"p{serial:04d}"
+    u = rng.normal(0, cfg.sd_participant)
+    incomplete = rng.random() < cfg.p_incomplete
+    fails_catch = rng.random() < cfg.p_catch_fail
+    kinds = ["main"] * cfg.n_trials + ["catch"] * cfg.n_catch
+    order = rng.permutation(len(kinds))
+    sides_main = np.array(["A", "B"] * (cfg.n_trials // 2) + ["A"] * (cfg.n_trials % 2))
+    rng.shuffle(sides_main)
+    n_done = len(kinds) - 1 - int(rng.integers(0, len(kinds) // 2)) if incomplete else len(kinds)
+    t = start + pd.Timedelta(minutes=10 * serial)
+    for position, item in enumerate(order[:n_done], start=1):
+        kind = kinds[item]
+        if kind == "main":
+            clip, side = clips[item], str(sides_main[item])
+            baseline, exp_name = experiment, experiment
+        else:
+            clip, side = f"catch_{item - cfg.n_trials}", str(rng.choice(["A", "B"]))
+            baseline, exp_name = "step", experiment
+        x = 1.0 if side == "A" else -1.0
+        rt = float(rng.gamma(4.0, 1000.0))
+        for question in cfg.questions:
+            if kind == "main":
+                latent = (x * (cfg.effects.get(question, 0.0) + u + clip_effect[clip])
+                          + cfg.position_bias + rng.logistic())
+                response = RESPONSES[_cut(np.array([latent]), cfg.thresholds)[0]]
+            else:
+                score = -2 if fails_catch else 2  # +2 = strongly the animated side
+                a_score = score * x
+                response = {2: "strongly_a", -2: "strongly_b"}[int(a_score)]
+            t = t + pd.Timedelta(milliseconds=rt / len(cfg.questions))
+            records.append({
+                "study": "sim", "experiment": exp_name, "participant": pid,
+                "platform": cfg.platform, "worker_hash": f"w{serial:04d}",
+                "trial": position, "kind": kind, "stimulus": f"{exp_name}:{clip}:{side}",
+                "clip": clip, "method_side": side, "baseline": baseline,
+                "question": question, "response": response, "rt_ms": round(rt, 1),
+                "plays": 1, "completed": not incomplete,
+                "answered_at": t.isoformat(),
+            })
+    return records
 
 
 def build_responses(rows: Sequence[Mapping], **defaults) -> pd.DataFrame:

@@ -22,6 +22,7 @@ import logging
 import numpy as np
 import pandas as pd
 from scipy import stats
+from statsmodels.stats.multitest import multipletests
 
 from analysis.distributions import GROUP, group_seed, main_answers, net_preference
 from analysis.ordinal import fit_ordinal
@@ -213,8 +214,6 @@ def ordinal_model(data: pd.DataFrame, *, subject: str = "participant") -> pd.Dat
 
 def holm(pvalues: pd.Series | np.ndarray) -> np.ndarray:
     """Holm step-down adjusted p-values (NaNs kept as NaN), via ``multipletests(method="holm")``."""
-    from statsmodels.stats.multitest import multipletests
-
     p = np.asarray(pvalues, dtype=float)
     out = np.full(p.shape, np.nan)
     ok = ~np.isnan(p)

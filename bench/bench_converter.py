@@ -40,7 +40,7 @@ def _time_inference(model: torch.nn.Module, x: torch.Tensor, repeats: int = 7) -
 def main(argv: list[str] | None = None) -> int:
     from b2f.arkit.converter import ConverterConfig, count_parameters
     from b2f.arkit.flame_map import load_arkit_to_flame
-    from b2f.arkit.train import (
+    from b2f.arkit.training import (
         PairSet,
         TrainSettings,
         evaluate,

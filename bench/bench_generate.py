@@ -14,9 +14,9 @@ from pathlib import Path
 import numpy as np
 import torch
 
-from b2f.config import make_config
-from b2f.inference import generate_sequence
+from b2f.inference.face_generator import generate_sequence
 from b2f.model import B2F
+from b2f.model.config import make_config
 
 
 def main(argv: list[str] | None = None) -> int:

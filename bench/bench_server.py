@@ -29,13 +29,21 @@ from sqlalchemy import create_engine, func, select
 from sqlalchemy.orm import Session
 
 from study.server.models import Answer, Participant
-from study.server.simulate_client import SimulatedParticipant, uniform
+from study.simulate.http_participant import SimulatedParticipant
+from study.simulate.policies import uniform
 
 REPO = Path(__file__).resolve().parents[1]
 
 
 def _load(name: str):  # noqa: ANN202 - a helper module of the tests (package factory, PG cluster)
     spec = importlib.util.spec_from_file_location(name, REPO / "tests" / f"{name}.py")
+    module = importlib.util.module_from_spec(spec)
+    spec.loader.exec_module(module)
+    return module
+
+
+def _load_bench(name: str):  # noqa: ANN202 - another benchmark module (bench/NAME.py)
+    spec = importlib.util.spec_from_file_location(name, REPO / "bench" / f"{name}.py")
     module = importlib.util.module_from_spec(spec)
     spec.loader.exec_module(module)
     return module
@@ -52,21 +60,27 @@ ACCESS_FORMAT = "%(m)s %(U)s %(s)s %(D)s"
 
 
 def _gunicorn(package: Path, db_url: str, workers: int, threads: int, instance: Path,
-              access_log: Path | None = None) -> tuple[subprocess.Popen, str]:
+              access_log: Path | None = None, *, app_spec: str = "study.server:create_app()",
+              extra_env: dict[str, str] | None = None, probe: str = "/local",
+              keep_alive_s: int | None = None) -> tuple[subprocess.Popen, str]:
+    """Start a gunicorn master (in its own process group, so the whole instance can be killed).
+    ``keep_alive_s``: gunicorn's ``--keep-alive`` (behind nginx: longer than nginx keeps an idle
+    upstream connection, so nginx never reuses one gunicorn has just closed)."""
     port = _free_port()
     env = dict(os.environ, B2F_STUDY_PACKAGE=str(package), B2F_STUDY_DB=db_url, B2F_STUDY_SECRET="bench-secret",
-               B2F_STUDY_INSTANCE=str(instance))
+               B2F_STUDY_INSTANCE=str(instance), **(extra_env or {}))
     exe = shutil.which("gunicorn", path=str(Path(sys.executable).parent)) or "gunicorn"
     proc = subprocess.Popen([exe, "-w", str(workers), "-k", "gthread", "--threads", str(threads),
                              "-b", f"127.0.0.1:{port}", "--backlog", "2048", "--log-level", "warning",
+                             *(["--keep-alive", str(keep_alive_s)] if keep_alive_s else []),
                              *(["--access-logfile", str(access_log), "--access-logformat", ACCESS_FORMAT]
                                if access_log else []),
-                             "study.server:create_app()"], env=env)
+                             app_spec], env=env, start_new_session=True)
     base = f"http://127.0.0.1:{port}"
     deadline = time.monotonic() + 60
     while time.monotonic() < deadline:
         try:
-            requests.get(f"{base}/local", timeout=5, allow_redirects=False)
+            requests.get(f"{base}{probe}", timeout=5, allow_redirects=False)
             return proc, base
         except requests.RequestException:
             time.sleep(0.2)

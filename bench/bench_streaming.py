@@ -42,9 +42,9 @@ from pathlib import Path
 import numpy as np
 import torch
 
-from b2f.config import make_config
+from b2f.inference.streaming import StreamingGenerator
 from b2f.model import B2F
-from b2f.streaming import StreamingGenerator
+from b2f.model.config import make_config
 
 MODES = ("plain", "last", "causal", "onnx")
 

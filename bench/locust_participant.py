@@ -3,10 +3,13 @@
 Each simulated participant does what the participant's page does, paced like a person: entry,
 device check, consent, the practice video, then every trial -- the video fetched with an HTTP
 Range request, ``play``, the video's duration, ``ended`` (full viewing), 1.5 s of thought per
-question, the answers -- and ``complete``. Every think time is divided by ``B2F_PACE`` (1 = real
-pace). Every ``B2F_RESEND_EVERY``-th answer is sent twice (the second must be a duplicate). Each
-acknowledged answer is appended to ``B2F_ACK_FILE`` (JSON lines) for the lost/duplicated check.
-When ``B2F_USERS`` participants have finished, locust stops by itself.
+question, the answers -- and ``complete``. A trial's answers go in one request (the batch form,
+as the page sends them; ``B2F_ANSWER_FORM=single``: one request per answer, the old path). Every
+think time is divided by ``B2F_PACE`` (1 = real pace). Every ``B2F_RESEND_EVERY``-th answer request
+is sent twice (the second must be a duplicate). A connection error or a 5xx is resent with the
+same body after a short wait, as the page's queue does. Each acknowledged answer is appended to
+``B2F_ACK_FILE`` (JSON lines) for the lost/duplicated check. When ``B2F_USERS`` participants have
+finished, locust stops by itself.
 
     B2F_PACE=10 B2F_USERS=200 B2F_ACK_FILE=acks.jsonl \\
         locust -f bench/locust_participant.py --headless -u 200 -r 200 -H http://127.0.0.1:PORT
@@ -26,6 +29,10 @@ PACE = float(os.environ.get("B2F_PACE", "1"))
 USERS = int(os.environ.get("B2F_USERS", "200"))
 RESEND_EVERY = int(os.environ.get("B2F_RESEND_EVERY", "5"))
 ACK_FILE = os.environ.get("B2F_ACK_FILE", "")
+ANSWER_FORM = os.environ.get("B2F_ANSWER_FORM", "batch")
+ENTRY_PREFIX = os.environ.get("B2F_ENTRY_PREFIX", "load")  # the local ids: ENTRY_PREFIX-<random>
+#: resends of a request that met a connection error or a 5xx (an instance going down)
+RESENDS = 6
 #: seconds a person takes per question (the issue's paced probe)
 ANSWER_THINK_S = 1.5
 VIEWPORT = (1600, 1000)
@@ -45,13 +52,15 @@ class Participant(FastHttpUser):
 
     def expect(self, method: str, path: str, name: str, codes: tuple[int, ...], **kw):  # noqa: ANN003, ANN201
         """One request; a connection error (status 0: e.g. the server closed an idle keep-alive
-        connection just as it was reused) is resent up to 3 times with the same body, as the page's
-        queue does, and counted under ``retry (connection error)``; anything else unexpected fails."""
-        for attempt in range(4):
+        connection just as it was reused) or a 5xx (an app instance going down behind nginx) is
+        resent with the same body, as the page's queue does, and counted under ``retry``; anything
+        else unexpected fails."""
+        for attempt in range(RESENDS + 1):
             with self.client.request(method, path, name=name if attempt == 0 else "retry (connection error)",
                                      catch_response=True, allow_redirects=False, **kw) as resp:
-                if resp.status_code == 0 and attempt < 3:
+                if (resp.status_code == 0 or resp.status_code >= 500) and attempt < RESENDS:
                     resp.success()  # counted by its own name; the resend below is the real request
+                    gevent.sleep(0.2 * (attempt + 1))
                     continue
                 if resp.status_code not in codes:
                     resp.failure(f"{name}: HTTP {resp.status_code} {str(resp.text)[:120]}")
@@ -93,7 +102,7 @@ class Participant(FastHttpUser):
         raise StopUser()
 
     def _take_part(self) -> None:
-        resp = self.expect("GET", f"/?local=load-{secrets.token_hex(8)}", "GET entry", (302,))
+        resp = self.expect("GET", f"/?local={ENTRY_PREFIX}-{secrets.token_hex(8)}", "GET entry", (302,))
         self.token = resp.headers["Location"].split("/")[2]
         self.base = f"/api/s/{self.token}"
         self.page("device")
@@ -116,11 +125,13 @@ class Participant(FastHttpUser):
         for spec in state["trials"]:
             self.watch(spec["trial"], spec)
             self.think(ANSWER_THINK_S * len(state["questions"]))
-            for q in state["questions"]:  # the page sends a trial's answers together (Next)
-                body = {"trial": spec["trial"], "question": q["id"], "response": "slightly_a",
-                        "rt_ms": 1500, "key": secrets.token_hex(12)}
+            items = [{"trial": spec["trial"], "question": q["id"], "response": "slightly_a",
+                      "rt_ms": 1500, "key": secrets.token_hex(12)} for q in state["questions"]]
+            # the page sends a trial's answers together (Next): one batch, or one request each
+            for body in ([{"answers": items}] if ANSWER_FORM == "batch" else items):
                 self.api("answers", body, (201,))
-                self.acked.append([self.token, spec["trial"], q["id"], "slightly_a"])
+                self.acked += [[self.token, a["trial"], a["question"], a["response"]]
+                               for a in body.get("answers", [body])]
                 n += 1
                 if RESEND_EVERY and n % RESEND_EVERY == 0 and not self.api("answers", body, (200,))["duplicate"]:
                     raise RuntimeError("a resent answer was not recognised as a duplicate")

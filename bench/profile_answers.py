@@ -63,10 +63,9 @@ def main(argv: list[str] | None = None) -> int:
                              {"trial": t["trial"], "type": "ended", "key": secrets.token_hex(12),
                               "data": {"covered": 1.0, "wall_ms": 1100}}):
                     post(c, f"/api/s/{token}/events", body, h, 200)
-                for q in state["questions"]:
-                    body = {"trial": t["trial"], "question": q["id"], "response": "slightly_a", "rt_ms": 900,
-                            "key": secrets.token_hex(12)}
-                    post(c, f"/api/s/{token}/answers", body, h, 201)
+                items = [{"trial": t["trial"], "question": q["id"], "response": "slightly_a", "rt_ms": 900,
+                          "key": secrets.token_hex(12)} for q in state["questions"]]
+                post(c, f"/api/s/{token}/answers", {"answers": items}, h, 201)  # the page's batch form
         prof.disable()
         app.extensions["b2f_study_db.engine"].dispose()
     for kind, (seconds, n) in cpu.items():
@@ -74,6 +73,7 @@ def main(argv: list[str] | None = None) -> int:
               f" ({'unprofiled' if args.no_profile else 'profiled'}, in-process test client)")
     if not args.no_profile:
         pstats.Stats(prof).sort_stats("cumulative").print_stats(args.top)
+        pstats.Stats(prof).sort_stats("tottime").print_stats(args.top)
     return 0
 
 

@@ -77,7 +77,7 @@ def main(argv: list[str] | None = None) -> int:
                 for mode, label in (("causal", "torch"), ("onnx", "ONNX Runtime")):
                     r = pick(st, preset=preset, variant=variant, window=w, mode=mode)
                     if r and base:
-                        rows.append((f"  causal streaming (F17, cached, {label}), {preset}, window {w}: "
+                        rows.append((f"  causal streaming (causal_window, cached, {label}), {preset}, window {w}: "
                                      "median / p99 / p99.9 (RSS)",
                                      f"{r['median_ms']:.2f} / {r['p99_ms']:.2f} / {r['p999_ms']:.2f} ms "
                                      f"({r['rss_mb']:.0f} MB), {r['ratio_to_last']:.1f}x faster",
@@ -119,9 +119,34 @@ def main(argv: list[str] | None = None) -> int:
                                  f"{s['p50_ms']:.0f} / {s['p95_ms']:.0f} / {s['p99_ms']:.0f} ms{server} ({load})",
                                  "answers, events p99 <= 25 ms (x1), <= 150 ms (x10)" if ep.startswith("POST") else ""))
             pg = f" + PostgreSQL {r['postgres_cpu_ms_per_answer']:.2f}" if r.get("postgres_cpu_ms_per_answer") else ""
-            rows.append((f"  x{r['pace']:g}, {r['backend']}: server CPU per answer, lost / duplicated",
-                         f"{r['server_cpu_ms_per_answer']:.2f} ms{pg}, {r['answers_per_s']:.0f} answers/s, "
-                         f"lost {r['lost']}, duplicated {r['duplicated']}", "zero lost / duplicated"))
+            ngx = f" + nginx {r['nginx_cpu_ms_per_answer']:.2f}" if r.get("nginx_cpu_ms_per_answer") is not None else ""
+            ratio = f", {r['floor_ratio']:.2f} x the floor" if r.get("floor_ratio") else ""
+            rows.append((f"  x{r['pace']:g}, {r['backend']} ({r.get('anchor') or 'batch answers, media by nginx'}): "
+                         "worker CPU per answer, lost / duplicated",
+                         f"{r['server_cpu_ms_per_answer']:.2f} ms{pg}{ngx}{ratio}, {r['answers_per_s']:.0f} answers/s, "
+                         f"lost {r['lost']}, duplicated {r['duplicated']}", "<= 3 ms in the worker, <= 2 x the floor"))
+        for f in ld.get("floor", []):
+            rows.append((f"  floor, {f['backend']}: minimal Flask app, one INSERT per request, same gunicorn",
+                         f"{f['cpu_ms_per_request']:.2f} CPU ms per request", "the anchor of the cost"))
+        for q in ld.get("projection", []):
+            rows.append((f"  projection, {q['backend']}: {q['participants']} participants at x{q['pace']:g}",
+                         f"{q['answers_per_s']:.0f} answers/s peak x {q['cpu_ms_per_answer']:.2f} ms = "
+                         f"{q['cores']:.1f} cores", "from the measured cost"))
+        sc = run("bench_scaleout.py", *(["--burst", "60", "--burst-s", "6", "--participants", "30", "--pace", "10"]
+                                        if a.quick else []), timeout=3600)
+        for b in sc.get("bursts", []):
+            e = b["entry"]
+            rows.append((f"HIT server, burst of {b['entries']} entries in {b['seconds']:g} s, {b['backend']}: "
+                         "entry in the worker p50 / p95 / p99, fill spread",
+                         f"{e.get('p50_ms', 0):.1f} / {e.get('p95_ms', 0):.1f} / {e.get('p99_ms', 0):.1f} ms, "
+                         f"spread {b['fill_spread']}", "p99 <= 100 ms, spread <= 1"))
+        if sc.get("scaleout"):
+            x = sc["scaleout"]
+            rows.append((f"HIT server, 3 instances behind nginx on PostgreSQL, one SIGKILLed, "
+                         f"{x['participants']} participants",
+                         f"{x['completed']} completed, lost {x['lost']}, duplicated {x['duplicated']}, "
+                         f"workers twice {x['workers_twice']}, spread {x['fill_spread']}",
+                         "all complete, 0 lost / duplicated / twice, spread <= 1"))
         for s in ld.get("saturation", []):
             nxt = (f"; x{s['next_pace']:g}: {s['next_answers_per_s']:.0f} answers/s, p99 {s['next_p99_ms']:.0f} ms"
                    if s.get("next_pace") else "")

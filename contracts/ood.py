@@ -1,4 +1,4 @@
-"""The out-of-distribution thresholds every room reports a body against (:mod:`b2f.ood`)."""
+"""The out-of-distribution thresholds every room reports a body against (:mod:`b2f.inference.ood`)."""
 
 from __future__ import annotations
 

@@ -21,8 +21,18 @@ from pathlib import Path
 
 import numpy as np
 
+from b2f.arkit.converter import (
+    ArkitConverter,  # lazily: only a FLAME .npz face needs the converter (torch)
+)
 from b2f.arkit.names import N_ARKIT
-from contracts.face import EXPR_DIM, JAW_DIM
+from b2f.mocap.cache import load_any_clip
+from contracts.face import EXPR_DIM, FACE_DIM, JAW_DIM
+from render.character.rig import load_rig
+from render.conditions import neutral_face, step_body
+from render.config import RenderConfig
+from render.gl import configure
+from render.motion import BodyMotion, SideSpec
+from render.stimulus import render_pair
 
 logger = logging.getLogger(__name__)
 
@@ -51,10 +61,6 @@ def load_face(path: Path) -> tuple[np.ndarray | None, np.ndarray | None]:
 
 
 def _to_arkit(flame: np.ndarray, converter: Path | None) -> np.ndarray:
-    from b2f.arkit.converter import (
-        ArkitConverter,  # lazily: only a FLAME .npz face needs the converter (torch)
-    )
-
     return np.asarray(ArkitConverter.from_checkpoint(converter).convert(flame), dtype=np.float32)
 
 
@@ -73,12 +79,6 @@ def render_files(
     max_frames: int | None = None,
 ):
     """Render one pair from files (see the module docstring); returns ``StimulusInfo``."""
-    from b2f.mocap.cache import load_any_clip
-    from render.conditions import neutral_face, step_body
-    from render.config import RenderConfig
-    from render.motion import BodyMotion, SideSpec
-    from render.stimulus import render_pair
-
     if out.exists() and out.is_dir():
         raise IsADirectoryError(f"{out}: output must be a file path")
     clip = load_any_clip(body)
@@ -87,15 +87,13 @@ def render_files(
     config = RenderConfig.for_size(width, height, smplx_model=smplx_model, character=character,
                                    character_mapping=character_mapping)
     if character is not None:
-        from render.character.rig import load_rig
-
         load_rig(character, character_mapping)  # a bad character fails before the clip is read
 
     def side(spec: str) -> SideSpec:
         if spec in SPECIAL_FACES:
             b = step_body(motion) if spec == "step" else motion
             if smplx_model is not None:
-                return SideSpec(b.take(np.arange(t)), flame=np.zeros((t, 53), np.float32))
+                return SideSpec(b.take(np.arange(t)), flame=np.zeros((t, FACE_DIM), np.float32))
             return SideSpec(b.take(np.arange(t)), neutral_face(t))
         arkit, flame = load_face(Path(spec))
         n = len(arkit) if arkit is not None else len(flame)
@@ -110,8 +108,6 @@ def render_files(
 
 
 def _side_from_face(motion, arkit, flame, t, converter, smplx: bool):
-    from render.motion import SideSpec
-
     body = motion.take(np.arange(t))
     if smplx:
         if flame is None:
@@ -123,8 +119,6 @@ def _side_from_face(motion, arkit, flame, t, converter, smplx: bool):
 
 
 def _cut(spec, n: int):
-    from render.motion import SideSpec
-
     idx = np.arange(n)
     return SideSpec(
         spec.body.take(idx),
@@ -152,7 +146,6 @@ def build_parser() -> argparse.ArgumentParser:
 
 def main(argv: list[str] | None = None) -> int:
     args = build_parser().parse_args(argv)
-    from render.gl import configure
 
     configure()  # entry point: choose EGL/OSMesa before pyrender is imported
     if args.character is not None and args.smplx_model is not None:

@@ -12,6 +12,7 @@ jitter does not shake the view; the centre is not smoothed, so the face stays ce
 from __future__ import annotations
 
 import numpy as np
+from scipy.ndimage import gaussian_filter1d
 
 from render.config import RenderConfig
 
@@ -26,8 +27,6 @@ def _unit(v: np.ndarray) -> np.ndarray:
 def head_track_poses(centers: np.ndarray, rotations: np.ndarray, distance: float, smooth_frames: float) -> np.ndarray:
     """``(T, 4, 4)`` camera poses (OpenGL: looking down -z) for face ``centers (T, 3)`` and head
     ``rotations (T, 3, 3)``."""
-    from scipy.ndimage import gaussian_filter1d
-
     fwd, up = rotations[:, :, 2].astype(np.float64), rotations[:, :, 1].astype(np.float64)
     if smooth_frames > 0 and len(fwd) > 1:
         # smooth within runs between jumps (a cut, the step condition's once-a-second jump) and held

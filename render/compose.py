@@ -14,7 +14,7 @@ from PIL import Image, ImageDraw, ImageFont
 from render.config import RenderConfig
 
 _FOOT_JOINTS = ("left_foot", "right_foot", "left_ankle", "right_ankle")
-#: height of the soles below the foot joints (b2f.skeleton.DEFAULT_FOOT_HEIGHT)
+#: height of the soles below the foot joints (b2f.motion.skeleton.DEFAULT_FOOT_HEIGHT)
 SOLE_BELOW_FOOT_JOINT = 0.05
 
 

@@ -13,7 +13,7 @@ from __future__ import annotations
 import numpy as np
 
 from b2f.arkit.names import N_ARKIT
-from b2f.skeleton import Skeleton
+from b2f.motion.skeleton import Skeleton
 from render.motion import BodyMotion, SideSpec
 
 CONDITIONS: tuple[str, ...] = ("aligned", "static", "misaligned", "step")

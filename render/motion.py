@@ -7,7 +7,8 @@ from dataclasses import dataclass
 import numpy as np
 
 from b2f.arkit.names import N_ARKIT
-from b2f.skeleton import Skeleton
+from b2f.motion.skeleton import SMPLX_JOINT_NAMES, Skeleton
+from contracts.face import FACE_DIM
 
 
 @dataclass
@@ -46,7 +47,7 @@ class BodyMotion:
 
     @classmethod
     def from_clip(cls, clip) -> BodyMotion:
-        """From a :class:`b2f.motionx.MotionXClip`."""
+        """From a :class:`b2f.motion.motionx.MotionXClip`."""
         return cls(clip.root_orient, clip.body_pose, clip.trans)
 
     def take(self, index: np.ndarray) -> BodyMotion:
@@ -62,7 +63,7 @@ class SideSpec:
     ----------
     body : the body motion (``T`` frames).
     arkit : ``(T, 51)`` ARKit weights in ``ARKIT_NAMES`` order (the procedural avatar's face).
-    skeleton : rest skeleton for the procedural avatar; ``None``: ``b2f.skeleton.default_skeleton()``.
+    skeleton : rest skeleton for the procedural avatar; ``None``: ``b2f.motion.skeleton.default_skeleton()``.
     flame : ``(T, 53)`` ``[expression 50, jaw 3]``; needed instead of ``arkit`` when
         ``RenderConfig.smplx_model`` renders the real SMPL-X mesh.
     """
@@ -80,10 +81,10 @@ class SideSpec:
                 raise ValueError(f"side: arkit must be ({t}, {N_ARKIT}) to match the body, got {self.arkit.shape}")
         if self.flame is not None:
             self.flame = np.asarray(self.flame, dtype=np.float32)
-            if self.flame.shape != (t, 53):
-                raise ValueError(f"side: flame must be ({t}, 53) to match the body, got {self.flame.shape}")
+            if self.flame.shape != (t, FACE_DIM):
+                raise ValueError(f"side: flame must be ({t}, {FACE_DIM}) to match the body, got {self.flame.shape}")
         if self.arkit is None and self.flame is None:
-            raise ValueError("side: give arkit (T, 51) or flame (T, 53)")
+            raise ValueError(f"side: give arkit (T, {N_ARKIT}) or flame (T, {FACE_DIM})")
 
     @property
     def n_frames(self) -> int:
@@ -93,8 +94,6 @@ class SideSpec:
 def demo_body(n_frames: int, fps: int = 30) -> BodyMotion:
     """A procedural body motion (arms lowered, swaying, waving the right arm, stepping sideways
     and turning a little) for benchmarks, docs and tests: ``T = n_frames``."""
-    from b2f.skeleton import SMPLX_JOINT_NAMES
-
     t = np.arange(n_frames) / fps
     j = {name: SMPLX_JOINT_NAMES.index(name) - 1 for name in SMPLX_JOINT_NAMES[1:22]}
     pose = np.zeros((n_frames, 21, 3), dtype=np.float32)

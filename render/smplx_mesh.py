@@ -20,9 +20,9 @@ from pathlib import Path
 import numpy as np
 import scipy.sparse as sp
 
-from b2f.fk import forward_kinematics
-from b2f.skeleton import Skeleton, load_model_skeleton
-from contracts.face import EXPR_DIM, expression_of, jaw_of
+from b2f.motion.fk import forward_kinematics
+from b2f.motion.skeleton import Skeleton, load_model_skeleton
+from contracts.face import EXPR_DIM, FACE_DIM, expression_of, jaw_of
 from render.avatar.geometry import NormalSolver, rgba
 from render.motion import BodyMotion
 
@@ -188,8 +188,8 @@ class SmplxMotion:
 
     def __init__(self, model: SmplxModel, body: BodyMotion, flame: np.ndarray, color=(0.78, 0.66, 0.58)) -> None:
         flame = np.asarray(flame, dtype=np.float64)
-        if flame.shape != (body.n_frames, 53):
-            raise ValueError(f"SMPL-X side: flame must be ({body.n_frames}, 53), got {flame.shape}")
+        if flame.shape != (body.n_frames, FACE_DIM):
+            raise ValueError(f"SMPL-X side: flame must be ({body.n_frames}, {FACE_DIM}), got {flame.shape}")
         self.model, self.body, self.flame = model, body, flame
         assert model.path is not None
         self.skeleton: Skeleton = load_model_skeleton(model.path)

@@ -11,15 +11,31 @@ from __future__ import annotations
 
 import hashlib
 import logging
+import multiprocessing
 import time
 from collections.abc import Iterator, Sequence
+from concurrent.futures import ProcessPoolExecutor
 from dataclasses import dataclass, field
 from pathlib import Path
 
 import numpy as np
+import torch
+from PIL import Image, ImageDraw, ImageFont
+from tqdm import tqdm
 
+from b2f.motion.fk import forward_kinematics
+from b2f.motion.skeleton import SMPLX_JOINT_NAMES, default_skeleton
+from render.avatar import Avatar, AvatarMotion
+from render.avatar.expressions import EXPRESSIONS, expression_weights
+from render.character.motion import CharacterMotion
+from render.character.rig import load_rig, rig_key
+from render.closeup import inset_poses
+from render.compose import Compositor, Stage, head_box, main_camera_pose
 from render.config import RenderConfig
+from render.gl import configure, require_configured
 from render.motion import BodyMotion, SideSpec
+from render.smplx_mesh import SmplxModel, SmplxMotion
+from render.video import VideoWriter, write_png
 
 logger = logging.getLogger(__name__)
 
@@ -51,10 +67,6 @@ class StimulusInfo:
 
 
 def _fk(skeleton, body: BodyMotion, jaw: np.ndarray | None = None) -> tuple[np.ndarray, np.ndarray]:
-    import torch
-
-    from b2f.fk import forward_kinematics
-
     with torch.no_grad():
         fk = forward_kinematics(skeleton, body.root_orient, body.body_pose, body.trans, jaw_pose=jaw)
     return fk.positions.double().numpy(), fk.rotations.double().numpy()
@@ -72,8 +84,6 @@ class _Cache:
 def character_rig(config: RenderConfig, cache: _Cache | None = None):
     """The :class:`render.character.rig.CharacterRig` of ``config.character`` (cached per file
     content and mapping)."""
-    from render.character.rig import load_rig, rig_key
-
     cache = cache or _Cache()
     key = (str(config.character), str(config.character_mapping), rig_key(config.character, config.character_mapping))
     if key not in cache.characters:
@@ -86,22 +96,16 @@ def side_motion(spec: SideSpec, config: RenderConfig, cache: _Cache | None = Non
     an ``SmplxMotion``, with ``config.character`` a ``CharacterMotion``."""
     cache = cache or _Cache()
     if config.character is not None:
-        from render.character.motion import CharacterMotion
-
         if spec.arkit is None:
             raise ValueError(f"{config.character}: a character needs ARKit weights (T, 51) for each side")
         return CharacterMotion(character_rig(config, cache), spec.body, spec.arkit, skeleton=spec.skeleton)
     if config.smplx_model is not None:
-        from render.smplx_mesh import SmplxModel, SmplxMotion
-
         if spec.flame is None:
             raise ValueError("the SMPL-X mesh needs the FLAME face (T, 53) of each side, not ARKit weights")
         key = str(config.smplx_model)
         if key not in cache.smplx:
             cache.smplx[key] = SmplxModel.load(config.smplx_model)
         return SmplxMotion(cache.smplx[key], spec.body, spec.flame, color=config.skin)
-    from b2f.skeleton import default_skeleton
-    from render.avatar import Avatar, AvatarMotion
 
     if spec.arkit is None:
         raise ValueError("the procedural avatar needs ARKit weights (T, 51) for each side")
@@ -124,7 +128,6 @@ class PairRenderer:
     def __init__(self, left: SideSpec, right: SideSpec, config: RenderConfig, cache: _Cache | None = None) -> None:
         if left.n_frames != right.n_frames:
             raise ValueError(f"pair sides differ in length: {left.n_frames} vs {right.n_frames} frames")
-        from render.compose import Compositor, Stage
 
         self.config = config
         cache = cache or _Cache()
@@ -136,8 +139,6 @@ class PairRenderer:
 
     def main_pose(self, side: int, i: int) -> np.ndarray:
         """``(4, 4)`` main camera of ``side`` (0 left, 1 right) at frame ``i``."""
-        from render.compose import main_camera_pose
-
         return main_camera_pose(self.stage, self.motions[side].positions[i, 0], self.config)
 
     def head_center(self, side: int, i: int) -> np.ndarray:
@@ -146,8 +147,6 @@ class PairRenderer:
 
     def inset_poses(self, side: int) -> np.ndarray:
         """``(T, 4, 4)`` face close-up camera of ``side`` (``render.closeup``), computed once."""
-        from render.closeup import inset_poses
-
         if not hasattr(self, "_insets"):
             self._insets: dict[int, np.ndarray] = {}
         if side not in self._insets:
@@ -156,12 +155,11 @@ class PairRenderer:
 
     def face_box(self, side: int, i: int) -> tuple[int, int, int, int]:
         """``(x0, y0, x1, y1)`` pixels of the head in ``side``'s main view at frame ``i``."""
-        from render.compose import head_box
-
         return head_box(self.head_center(side, i), self.main_pose(side, i), self.config)
 
     def frames(self, gl) -> Iterator[np.ndarray]:
         """Yield ``(height, 2 * width, 3)`` uint8 frames."""
+        # pyrender: only after the entry point's render.gl.configure()
         from render.scene import StageScene
 
         c = self.config
@@ -184,9 +182,8 @@ class PairRenderer:
 
 def gl_context(config: RenderConfig):
     """An ``OffscreenContext`` large enough for ``config`` (needs a configured GL platform)."""
-    from render.gl import require_configured
-
     require_configured()
+    # pyrender: only after the entry point's render.gl.configure()
     from render.scene import OffscreenContext
 
     return OffscreenContext(max(config.width, config.inset_size), max(config.height, config.inset_size))
@@ -221,8 +218,6 @@ def render_pair(
     -------
     StimulusInfo with frames, size, fps, duration, sha256 and bytes of the MP4, timings.
     """
-    from render.video import VideoWriter, write_png
-
     config = config or RenderConfig()
     out_mp4 = Path(out_mp4)
     pair = PairRenderer(left, right, config, _cache)
@@ -270,7 +265,6 @@ def init_worker() -> None:
     worker is an entry point, so it picks the GL platform (EGL with a GPU, else OSMesa, unless
     ``PYOPENGL_PLATFORM`` is set) and starts the process's avatar / SMPL-X model cache."""
     global _WORKER_CACHE
-    from render.gl import configure
 
     configure()
     _WORKER_CACHE = _Cache()
@@ -296,15 +290,11 @@ def render_many(jobs: Sequence[PairJob], workers: int = 1) -> list[StimulusInfo]
     Results are in the order of ``jobs``. With ``workers == 1`` the jobs run in this process,
     whose entry point must have called :func:`render.gl.configure`.
     """
-    from tqdm import tqdm
-
     if workers < 1:
         raise ValueError(f"workers must be >= 1, got {workers}")
     if workers == 1 or len(jobs) <= 1:
         cache = _Cache()
         return [render_pair(j.left, j.right, j.out_mp4, j.config, j.poster, _cache=cache) for j in tqdm(jobs, desc="render", unit="video")]
-    import multiprocessing
-    from concurrent.futures import ProcessPoolExecutor
 
     ctx = multiprocessing.get_context("spawn")
     with ProcessPoolExecutor(max_workers=workers, mp_context=ctx, initializer=init_worker) as pool:
@@ -325,11 +315,6 @@ def render_expression_sheet(
     config : look; ``tile`` defaults to ``config.inset_size`` (the study's resolution).
     names : expressions from :data:`render.avatar.expressions.EXPRESSIONS` (default: all six).
     """
-    from PIL import Image, ImageDraw, ImageFont
-
-    from render.avatar.expressions import EXPRESSIONS, expression_weights
-    from render.video import write_png
-
     config = config or RenderConfig()
     names = list(names or EXPRESSIONS)
     tile = tile or config.inset_size
@@ -337,6 +322,7 @@ def render_expression_sheet(
     body = BodyMotion(np.zeros((t, 3)), _relaxed_arms(t), np.zeros((t, 3)))
     spec = SideSpec(body, np.stack([expression_weights(n) for n in names]))
     pair = PairRenderer(spec, spec, config)
+    # pyrender: only after the entry point's render.gl.configure()
     from render.scene import StageScene
 
     m = pair.motions[0]
@@ -363,8 +349,6 @@ def render_expression_sheet(
 
 def _relaxed_arms(n_frames: int) -> np.ndarray:
     """``(T, 21, 3)`` body pose with the arms lowered from the rest T-pose."""
-    from b2f.skeleton import SMPLX_JOINT_NAMES
-
     pose = np.zeros((n_frames, 21, 3), dtype=np.float32)
     pose[:, SMPLX_JOINT_NAMES.index("left_shoulder") - 1, 2] = -1.2
     pose[:, SMPLX_JOINT_NAMES.index("right_shoulder") - 1, 2] = 1.2

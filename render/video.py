@@ -18,6 +18,7 @@ import threading
 import time
 from pathlib import Path
 
+import imageio_ffmpeg
 import numpy as np
 from PIL import Image
 
@@ -33,10 +34,6 @@ def ffmpeg_executable(config: RenderConfig | None = None) -> str:
     exe = shutil.which("ffmpeg")
     if exe:
         return exe
-    try:
-        import imageio_ffmpeg
-    except ImportError:  # pragma: no cover - a dependency of the package
-        raise FileNotFoundError("ffmpeg: no ffmpeg binary on PATH and imageio-ffmpeg is not installed") from None
     return imageio_ffmpeg.get_ffmpeg_exe()
 
 

@@ -42,9 +42,9 @@ DEFINITIONS = {"causal signed (audit)": cp.coupling, "two-sided |r| (first)": tw
 def world_faces(root: Path, n: int, seed: int) -> list[tuple[motion.Kinematics, np.ndarray]]:
     """``[(body kinematics, model ARKit face (T, 51))]`` of a fresh world's clips."""
     from b2f.arkit.converter import ArkitConverter
-    from b2f.features import face_features
-    from b2f.inference import FaceGenerator
-    from b2f.motionx import load_clip
+    from b2f.inference.face_generator import FaceGenerator
+    from b2f.motion.features import face_features
+    from b2f.motion.motionx import load_clip
     from b2f.synth import generate_world
 
     generate_world(root, n_clips=n, seed=seed, duration_s=10.0, progress=False)

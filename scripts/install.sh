@@ -5,7 +5,7 @@ set -euo pipefail
 cd "$(dirname "$0")/.."
 
 if [ "$(id -u)" = "0" ] && command -v apt-get >/dev/null 2>&1; then
-  pkgs="libosmesa6 libgl1 ffmpeg chromium postgresql fonts-dejavu-core"
+  pkgs="libosmesa6 libgl1 ffmpeg chromium postgresql nginx fonts-dejavu-core"
   missing=""
   for p in $pkgs; do dpkg -s "$p" >/dev/null 2>&1 || missing="$missing $p"; done
   if [ -n "$missing" ]; then
@@ -14,7 +14,7 @@ if [ "$(id -u)" = "0" ] && command -v apt-get >/dev/null 2>&1; then
     DEBIAN_FRONTEND=noninteractive apt-get install -y -qq --no-install-recommends $missing
   fi
 else
-  echo "==> not root or no apt-get: install libosmesa6 ffmpeg chromium postgresql yourself"
+  echo "==> not root or no apt-get: install libosmesa6 ffmpeg chromium postgresql nginx yourself"
 fi
 
 PY=${PYTHON:-python3}

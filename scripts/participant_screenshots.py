@@ -21,7 +21,7 @@ from urllib.parse import urlencode
 from werkzeug.serving import make_server
 
 from study.server import create_app
-from study.server.package import load_package, min_viewport
+from study.server.served_study import load_package, min_viewport
 
 log = logging.getLogger("participant_screenshots")
 CHROMIUM = "/usr/bin/chromium"

@@ -24,7 +24,7 @@ from b2f.arkit.converter import (
     load_official_state_dict,
 )
 from b2f.arkit.names import ARKIT_NAMES
-from b2f.official_pickle import is_module_pickle, read_module_state_dict
+from b2f.official.unpickler import is_module_pickle, read_module_state_dict
 
 
 @pytest.fixture(scope="module")

@@ -6,21 +6,21 @@ import numpy as np
 import pytest
 import torch
 
+from b2f.arkit.cli import main
 from b2f.arkit.converter import ArkitConverter, ConverterConfig, build_converter, face53_to_flame103
 from b2f.arkit.flame_map import arkit_to_flame, default_arkit_to_flame, flame_to_b2f_face
 from b2f.arkit.names import ARKIT_INDEX
-from b2f.arkit.train import (
+from b2f.arkit.training import (
     TrainSettings,
     converter_loss,
     evaluate,
     find_arkit_files,
     load_arkit_clip,
-    main,
     make_pairs,
     split_files,
     train_converter,
 )
-from b2f.checkpoint import load_checkpoint
+from b2f.model.checkpoint import load_checkpoint
 
 
 @pytest.fixture(scope="module")

@@ -95,7 +95,7 @@ def test_skeleton_mapping_conventions_and_toml(chars, tmp_path):
     anon = write_humanoid(tmp_path / "anon.glb", HumanoidSpec(names="anonymous", detail=0.3))
     with pytest.raises(ValueError, match="cannot be mapped.*pelvis"):
         load_rig(anon)
-    from b2f.skeleton import BODY_JOINT_NAMES
+    from b2f.motion.skeleton import BODY_JOINT_NAMES
 
     lines = ["[joints]"] + [f'{n} = "bone_{k:02d}"' for k, n in enumerate(BODY_JOINT_NAMES)]
     lines += ["[eyes]", 'left = "bone_22"', 'right = "bone_23"']
@@ -198,7 +198,7 @@ def test_pose_command_writes_joint_tracks_by_smplx_name(chars, tmp_path, capsys)
 
 
 def _demo_clip(tmp_path):
-    from b2f.motionx import LAYOUT
+    from b2f.motion.motionx import LAYOUT
 
     b = demo_body(40)
     parts = []

@@ -8,7 +8,7 @@ import json
 import numpy as np
 import pytest
 
-from b2f.skeleton import SMPLX_JOINT_NAMES
+from b2f.motion.skeleton import SMPLX_JOINT_NAMES
 from render.closeup import head_track_poses
 from render.config import RenderConfig
 from render.motion import BodyMotion, SideSpec

@@ -1,5 +1,6 @@
 """The ``b2f`` dispatcher."""
 
+from contracts.commands import entry_point
 from toolkit import cli
 
 
@@ -21,8 +22,6 @@ def test_no_arguments_prints_usage_and_fails(capsys):
 
 
 def test_every_command_module_has_main():
-    import importlib
-
-    for name, (module, _) in cli.COMMANDS.items():
-        mod = importlib.import_module(module)
-        assert callable(getattr(mod, "main", None)), name
+    # an entry is "module" (its main) or "module:function" (contracts.commands)
+    for name, (entry, _) in cli.COMMANDS.items():
+        assert callable(entry_point(entry)), name

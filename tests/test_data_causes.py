@@ -11,12 +11,12 @@ import numpy as np
 import pytest
 
 from b2f.arkit.names import ARKIT_INDEX
+from b2f.evaluation.noise_floor import is_synthetic_world, oracle_face
 from b2f.mocap import import_motion
-from b2f.motionx import load_clip
+from b2f.motion.motionx import load_clip
 from b2f.synth.bodies import BANDAI_PERSONAS, clip_labels, generate_body_world, read_persona_map
 from b2f.synth.body import synth_body
 from b2f.synth.causes import CAUSE_NAMES, clip_causes
-from b2f.synth.oracle import is_synthetic_world, oracle_face
 from toolkit.cli import main as b2f_main
 
 DATA = Path(__file__).parent / "data" / "bandai"

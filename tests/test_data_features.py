@@ -6,11 +6,16 @@ import numpy as np
 import pytest
 import torch
 
-from b2f.face import from_official_order, join_face, split_face, to_official_order
-from b2f.features import body_features, body_features_from_joints, face_features, joint_velocities
-from b2f.motionx import MotionXClip
-from b2f.rotations import quaternion_to_matrix
-from b2f.segments import random_crop_bounds, segment_starts
+from b2f.motion.face import from_official_order, join_face, split_face, to_official_order
+from b2f.motion.features import (
+    body_features,
+    body_features_from_joints,
+    face_features,
+    joint_velocities,
+)
+from b2f.motion.motionx import MotionXClip
+from b2f.motion.rotations import quaternion_to_matrix
+from b2f.training.segments import random_crop_bounds, segment_starts
 
 
 def test_reproduces_official_feature_pipeline(reference_dir):

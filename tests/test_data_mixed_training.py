@@ -1,5 +1,5 @@
 """Training on several data folders: short captured clips as padded segments, balanced folders,
-body statistics with a floor, refit when fine-tuning (b2f.dataset, b2f.train)."""
+body statistics with a floor, refit when fine-tuning (b2f.training.dataset, b2f.training.train)."""
 
 from __future__ import annotations
 
@@ -7,9 +7,9 @@ import numpy as np
 import pytest
 import torch
 
-from b2f.dataset import ClipSet, balance_segments, collate, make_segments, segment_sources
 from b2f.model.network import STD_FLOOR_FRACTION, floored_std
-from b2f.train import body_stats
+from b2f.training.dataset import ClipSet, balance_segments, collate, make_segments, segment_sources
+from b2f.training.train import body_stats
 
 
 def _clips(lengths: list[int], sources: list[int] | None = None) -> ClipSet:
@@ -65,8 +65,8 @@ def test_std_floor_per_kind_of_feature():
 def test_cli_trains_on_two_folders_with_balance_and_refit(tmp_path):
     from pathlib import Path
 
-    from b2f.checkpoint import load_checkpoint
-    from b2f.inference import DEFAULT_CHECKPOINT
+    from b2f.inference.face_generator import DEFAULT_CHECKPOINT
+    from b2f.model.checkpoint import load_checkpoint
     from b2f.synth import generate_world
     from b2f.synth.bodies import generate_body_world
     from toolkit.cli import main

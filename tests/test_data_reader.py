@@ -7,7 +7,15 @@ import logging
 import numpy as np
 import pytest
 
-from b2f.motionx import FRAME_DIM, LAYOUT, SLICES, MotionXClip, load_clip, load_directory, save_clip
+from b2f.motion.motionx import (
+    FRAME_DIM,
+    LAYOUT,
+    SLICES,
+    MotionXClip,
+    load_clip,
+    load_directory,
+    save_clip,
+)
 from toolkit.cli import main as b2f_main
 
 
@@ -95,7 +103,7 @@ def test_directory_with_one_bad_clip_loads_the_rest(tmp_path, caplog):
     bad = tmp_path / "aist" / "f2" / "broken.npy"
     bad.parent.mkdir(parents=True)
     bad.write_bytes(b"\x93NUMPY garbage")
-    with caplog.at_level(logging.WARNING, logger="b2f.motionx"):
+    with caplog.at_level(logging.WARNING, logger="b2f.motion.motionx"):
         res = load_directory(tmp_path)
     assert sorted(c.name for c in res.clips) == ["c0", "c1", "c2"]
     assert len(res.errors) == 1 and res.errors[0][0] == bad and "broken.npy" in res.errors[0][1]

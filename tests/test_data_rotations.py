@@ -6,7 +6,7 @@ import math
 
 import torch
 
-from b2f.rotations import (
+from b2f.motion.rotations import (
     axis_angle_to_matrix,
     axis_angle_to_quaternion,
     matrix_to_axis_angle,

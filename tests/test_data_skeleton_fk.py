@@ -8,9 +8,14 @@ import numpy as np
 import pytest
 import torch
 
-from b2f.fk import clip_joints, forward_kinematics
-from b2f.motionx import MotionXClip
-from b2f.skeleton import FEATURE_JOINTS, SMPLX_JOINT_NAMES, default_skeleton, load_model_skeleton
+from b2f.motion.fk import clip_joints, forward_kinematics
+from b2f.motion.motionx import MotionXClip
+from b2f.motion.skeleton import (
+    FEATURE_JOINTS,
+    SMPLX_JOINT_NAMES,
+    default_skeleton,
+    load_model_skeleton,
+)
 
 
 def test_default_skeleton_tree_and_proportions():

@@ -9,11 +9,11 @@ import pytest
 import torch
 
 from b2f.arkit.names import ARKIT_INDEX
-from b2f.features import body_features, clip_features
-from b2f.motionx import load_clip, load_directory
-from b2f.rotations import rot6d_to_matrix
+from b2f.motion.features import body_features, clip_features
+from b2f.motion.motionx import load_clip, load_directory
+from b2f.motion.rotations import rot6d_to_matrix
 from b2f.synth import generate_world, synth_clip
-from b2f.synth.body import ACTIONS
+from b2f.synth.actions import ACTIONS
 from b2f.synth.face_rules import PERSONA_NAMES
 from toolkit.cli import main as b2f_main
 

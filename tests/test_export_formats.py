@@ -1,4 +1,4 @@
-"""``b2f export``: Live Link Face CSV, JSON, NPZ, Motion-X merge and BVH.
+"""``b2f export-faces``: Live Link Face CSV, JSON, NPZ, Motion-X merge and BVH.
 
 The converter used here is the authors' (``flame_to_arkit_official_io.pt``), so the expected ARKit
 values are its outputs; the CSV layout below is Live Link Face's, as written in the header lists of
@@ -17,9 +17,10 @@ import torch
 from scipy.spatial.transform import Rotation
 
 from b2f.arkit.names import ARKIT_NAMES, ARKIT_NAMES_52
-from b2f.export import export_face, load_face_npz, main
-from b2f.motionx import MotionXClip, load_clip, save_clip
-from b2f.skeleton import BODY_JOINT_NAMES
+from b2f.export.cli import main
+from b2f.export.faces import export_face, load_face_npz
+from b2f.motion.motionx import MotionXClip, load_clip, save_clip
+from b2f.motion.skeleton import BODY_JOINT_NAMES
 
 T = 95  # crosses three second boundaries at 30 fps
 
@@ -156,7 +157,7 @@ def _parse_bvh(text: str):
 
 
 def test_bvh_reproduces_forward_kinematics(tmp_path, face_file, body_file):
-    from b2f.fk import clip_joints
+    from b2f.motion.fk import clip_joints
 
     out = export_face(face_file, tmp_path / "out", ("bvh",), body=body_file)
     joints, motion, frame_time = _parse_bvh(out["bvh"].read_text())
@@ -180,7 +181,7 @@ def test_bvh_reproduces_forward_kinematics(tmp_path, face_file, body_file):
         col += 3
         rot[:, k] = local if nch == 6 else np.einsum("tij,tjk->tik", rot[:, parent], local)
         pos[:, k] = p
-    fk = clip_joints(load_clip(body_file))  # the toolkit's FK (b2f.fk) on the same clip
+    fk = clip_joints(load_clip(body_file))  # the toolkit's FK (b2f.motion.fk) on the same clip
     names = [joints[k][0] for k in real]  # hierarchy (depth-first) order
     assert sorted(names) == sorted(BODY_JOINT_NAMES)
     expected = fk.positions.numpy()[:, [BODY_JOINT_NAMES.index(n) for n in names]] * 100.0  # m -> cm

@@ -1,6 +1,6 @@
 """``b2f import-motion``: BVH (every convention, rest pose, unit, up axis, rate) and AMASS -> Motion-X.
 
-Every source is written by the test itself (:mod:`b2f.mocap.synthetic`: known rest pose, known
+Every source is written by the test itself (``tests/bvh_support.py``: known rest pose, known
 rotations, ground-truth joint positions from its own forward kinematics). The pose check compares
 rotation- and translation-free quantities: the pairwise distances between pelvis, head, wrists and
 ankles, each divided by its body's height (SMPL-X's proportions differ from the actor's, so the
@@ -13,13 +13,13 @@ import logging
 
 import numpy as np
 import pytest
+from bvh_support import COMPARE_JOINTS, CUSTOM_MAP_TOML, make_bvh
 from scipy.spatial.transform import Rotation
 
-from b2f.fk import clip_joints
 from b2f.mocap import import_motion, import_motion_info
-from b2f.mocap.synthetic import COMPARE_JOINTS, CUSTOM_MAP_TOML, make_bvh
-from b2f.motionx import load_clip
-from b2f.skeleton import default_skeleton
+from b2f.motion.fk import clip_joints
+from b2f.motion.motionx import load_clip
+from b2f.motion.skeleton import default_skeleton
 
 MAX_POSE_ERROR = 0.04  # mean |d_src / h_src - d_smplx / h_smplx|, the issue's 4 % of height
 
@@ -139,7 +139,7 @@ def _amass_file(path, width: int, fps: float, seconds: float = 2.0, key: str = "
              **{key: np.array(fps)})
     # ground truth: FK on the default skeleton in z up, turned to y up
     sk = default_skeleton()
-    from b2f.fk import forward_kinematics
+    from b2f.motion.fk import forward_kinematics
 
     pos = forward_kinematics(sk, poses[:, :3], poses[:, 3:66], trans, dtype=__import__("torch").float64).positions.numpy()
     u = np.array([[1.0, 0, 0], [0, 0, 1.0], [0, -1.0, 0]])
@@ -175,7 +175,7 @@ def test_amass_pose_matches_source(tmp_path, width, fps, key):
 
 def test_load_any_clip_caches_imports_by_content(tmp_path):
     from b2f.mocap import load_any_clip
-    from b2f.motionx import save_clip
+    from b2f.motion.motionx import save_clip
 
     synth = make_bvh("cmu")
     a = tmp_path / "a.bvh"

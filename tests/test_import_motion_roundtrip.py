@@ -1,14 +1,14 @@
-"""``b2f export --formats bvh`` -> ``b2f import-motion`` round trip, and malformed inputs."""
+"""``b2f export-faces --formats bvh`` -> ``b2f import-motion`` round trip, and malformed inputs."""
 
 from __future__ import annotations
 
 import numpy as np
 import pytest
+from bvh_support import make_bvh
 from scipy.spatial.transform import Rotation
 
 from b2f.mocap.cli import main as import_main
-from b2f.mocap.synthetic import make_bvh
-from b2f.motionx import MotionXClip, load_clip, save_clip
+from b2f.motion.motionx import MotionXClip, load_clip, save_clip
 
 ROUND_TRIP_TOL = 1e-4  # rad, the issue's bound
 
@@ -28,7 +28,7 @@ def _angles(a: np.ndarray, b: np.ndarray) -> np.ndarray:
 
 
 def test_export_bvh_then_import_returns_the_clip(tmp_path):
-    from b2f.export import main as export_main
+    from b2f.export.cli import main as export_main
 
     body = _body_clip()
     body_path = save_clip(body, tmp_path / "body.npy")

@@ -8,14 +8,15 @@ import logging
 import os
 from pathlib import Path
 
+import bvh_support as synthetic
 import numpy as np
 import pytest
+from bvh_support import make_bvh
 
-from b2f.fk import clip_joints
-from b2f.mocap import import_motion_info, synthetic
+from b2f.mocap import import_motion_info
 from b2f.mocap.axes import UNITS
 from b2f.mocap.checks import head_yaw_deg, median_head_yaw_deg
-from b2f.mocap.synthetic import make_bvh
+from b2f.motion.fk import clip_joints
 
 DATA = Path(__file__).parent / "data" / "bandai"
 SHARED_MOCAP = Path(__file__).resolve().parents[2] / "shared" / "mocap" / "bandai-dataset-1" / "data"
@@ -33,7 +34,7 @@ def test_bandai_head_faces_where_the_pelvis_faces(name):
     assert info.head_yaw_deg == pytest.approx(np.median(np.abs(yaw)), abs=0.01)
     # the neck-to-head bone points up (the head is upright, not lying along the spine's +X)
     j = clip_joints(clip).positions.numpy()
-    from b2f.skeleton import default_skeleton
+    from b2f.motion.skeleton import default_skeleton
 
     sk = default_skeleton()
     up = j[:, sk.index("head")] - j[:, sk.index("neck")]
@@ -42,7 +43,7 @@ def test_bandai_head_faces_where_the_pelvis_faces(name):
 
 def test_bandai_body_is_upright_and_life_sized():
     clip, info = import_motion_info(DATA / "dataset-1_run_masculinity_001.bvh")
-    from b2f.skeleton import default_skeleton
+    from b2f.motion.skeleton import default_skeleton
 
     sk = default_skeleton()
     j = clip_joints(clip).positions.numpy()

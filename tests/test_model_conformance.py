@@ -12,16 +12,15 @@ import pytest
 import torch
 import torch.nn.functional as F
 
-from b2f import losses
-from b2f.face import from_official_order, to_official_order
-from b2f.metrics import jaw_angle_error_percent, l2_error, std_difference
-from b2f.official import (
-    INTERNAL_FROM_OFFICIAL,
+from b2f.evaluation.metrics import jaw_angle_error_percent, l2_error, std_difference
+from b2f.motion.face import INTERNAL_FROM_OFFICIAL, from_official_order, to_official_order
+from b2f.official.unpickler import read_module_state_dict
+from b2f.official.weights import (
     load_official_state_dict,
     map_official_key,
     official_to_model,
 )
-from b2f.official_pickle import read_module_state_dict
+from b2f.training import losses
 
 TOL = dict(atol=1e-5, rtol=1e-4)
 
@@ -170,7 +169,7 @@ def test_import_official_cli_plain_state_dict(ref, tmp_path):
     res = subprocess.run([sys.executable, "-m", "toolkit.cli", "import-official", str(src), "--out", str(out)],
                          capture_output=True, text=True, timeout=120)
     assert res.returncode == 0, res.stderr
-    from b2f.checkpoint import model_from_checkpoint
+    from b2f.model.checkpoint import model_from_checkpoint
 
     m, _ = model_from_checkpoint(out)
     r = ref["outputs"]["infer_argmax_style_single"][0]

@@ -10,10 +10,10 @@ import torch
 import torch.distributed as dist
 import torch.multiprocessing as mp
 
-from b2f.config import make_config
-from b2f.dataset import PairSampler, Segments
 from b2f.model import B2F
-from b2f.train import Objective, _dist_info
+from b2f.model.config import make_config
+from b2f.training.dataset import PairSampler, Segments
+from b2f.training.train import Objective, _dist_info
 
 
 def _free_port() -> int:
@@ -26,7 +26,7 @@ def _worker(rank: int, world: int, port: int, out_dir: str) -> None:
     os.environ.update(RANK=str(rank), WORLD_SIZE=str(world), MASTER_ADDR="127.0.0.1",
                       MASTER_PORT=str(port), LOCAL_RANK=str(rank))
     torch.set_num_threads(1)
-    r, w = _dist_info()  # the same initialisation b2f.train uses under torchrun
+    r, w = _dist_info()  # the same initialisation b2f.training.train uses under torchrun
     assert (r, w) == (rank, world)
     torch.manual_seed(0)  # same init on both ranks; DDP also broadcasts rank 0's weights
     cfg = make_config("tiny", batch_size=2, t_min=20, t_max=24)

@@ -9,12 +9,23 @@ import numpy as np
 import pytest
 import torch
 
-from b2f.checkpoint import save_checkpoint
-from b2f.config import make_config
-from b2f.inference import FaceGenerator, blend_weights, generate_sequence, window_starts
+from b2f.inference.face_generator import (
+    FaceGenerator,
+    blend_weights,
+    generate_sequence,
+    window_starts,
+)
+from b2f.inference.streaming import StreamingGenerator
+from b2f.inference.style_codes import (
+    interpolate,
+    load_embedding,
+    perturb,
+    save_embedding,
+    transition,
+)
 from b2f.model import B2F
-from b2f.streaming import StreamingGenerator
-from b2f.style_tools import interpolate, load_embedding, perturb, save_embedding, transition
+from b2f.model.checkpoint import save_checkpoint
+from b2f.model.config import make_config
 
 
 def _model(variant: str = "fixed") -> B2F:
@@ -129,8 +140,8 @@ def test_generate_cli_writes_the_documented_npz(ckpt_and_clips, tmp_path):
     assert {"style_source", "seed", "toolkit_version"} <= set(meta)
     # the same through the Python API
     gen = FaceGenerator.from_checkpoint(ck)
-    from b2f.features import clip_features
-    from b2f.motionx import load_clip
+    from b2f.motion.features import clip_features
+    from b2f.motion.motionx import load_clip
 
     body, _ = clip_features(load_clip(clips[0]))
     _, style = clip_features(load_clip(clips[1]))

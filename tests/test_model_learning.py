@@ -16,9 +16,9 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
-from b2f.dataset import load_clip_set
-from b2f.evaluate import clip_labels, evaluate_checkpoint, ridge_generator
-from b2f.inference import FaceGenerator
+from b2f.evaluation.evaluate import clip_labels, evaluate_checkpoint, ridge_generator
+from b2f.inference.face_generator import FaceGenerator
+from b2f.training.dataset import load_clip_set
 
 STEPS = 150
 #: required ratios / levels for the short training (generator-version-2 world, measured: aligned /
@@ -44,7 +44,7 @@ def trained(tmp_path_factory):
     import torch
 
     from b2f.synth import generate_world
-    from b2f.train import TrainConfig, train
+    from b2f.training.train import TrainConfig, train
 
     root = tmp_path_factory.mktemp("learning")
     generate_world(root / "world", n_clips=120, seed=11, progress=False)

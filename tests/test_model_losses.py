@@ -10,9 +10,9 @@ import pytest
 import torch
 import torch.nn.functional as F
 
-from b2f import losses
-from b2f.config import make_config
+from b2f.model.config import make_config
 from b2f.model.style import argmax_onehot, gumbel_softmax
+from b2f.training import losses
 
 
 def test_recon_loss_by_hand():
@@ -59,7 +59,7 @@ def test_kl_schedule_phase_boundaries(epoch, expected):
 
 def test_schedule_weights_fixed_vs_faithful_slots():
     fixed, faithful = make_config("tiny"), make_config("tiny", "faithful")
-    # fixed: the jaw weight applies to the standardised jaw (F13), the paper's 1000 to radians
+    # fixed: the jaw weight applies to the standardised jaw (``normalize_face``), the paper's 1000 to radians
     assert losses.schedule_weights(fixed, 0.3) == pytest.approx((0.3, 1.0))
     assert losses.schedule_weights(fixed, 0.0) == pytest.approx((0.0, 1.0))
     assert losses.schedule_weights(make_config("tiny", jaw_weight=1000.0), 0.3)[1] == 1000.0
@@ -68,9 +68,9 @@ def test_schedule_weights_fixed_vs_faithful_slots():
 
 
 def test_total_is_the_weighted_sum():
-    from b2f.dataset import Batch
     from b2f.model import B2F
-    from b2f.train import Objective
+    from b2f.training.dataset import Batch
+    from b2f.training.train import Objective
 
     torch.manual_seed(0)
     m = B2F(make_config("tiny")).eval()
@@ -87,7 +87,7 @@ def test_total_is_the_weighted_sum():
                 + c.w_cross_content * t.cross_content + c.w_cross_style * t.cross_style)
 
     assert float(t.total) == pytest.approx(float(weighted(t)), rel=1e-5)
-    assert float(t.motion) == 0.0  # F18 off by default: the paper's objective
+    assert float(t.motion) == 0.0  # w_motion off by default: the paper's objective
     m.cfg = dataclasses.replace(c, w_motion=2.0)
     with torch.no_grad():
         t2 = Objective(m)(b, torch.randn(3, 60, 53), 0.5)
@@ -104,7 +104,7 @@ def test_total_is_the_weighted_sum():
 
 
 def test_motion_loss_by_hand():
-    # F18: squared differences of the per-coefficient temporal std (population), in scale units
+    # w_motion: squared differences of the per-coefficient temporal std (population), in scale units
     t = torch.zeros(1, 4, 53)
     t[0, :, 0] = torch.tensor([1.0, -1.0, 1.0, -1.0])  # std 1
     p = torch.zeros(1, 4, 53)

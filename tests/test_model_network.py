@@ -8,11 +8,11 @@ import dataclasses
 import pytest
 import torch
 
-from b2f.checkpoint import model_from_checkpoint, save_checkpoint
-from b2f.config import ABLATIONS, B2FConfig, make_config
-from b2f.dataset import Batch
 from b2f.model import B2F
-from b2f.train import Objective
+from b2f.model.checkpoint import model_from_checkpoint, save_checkpoint
+from b2f.model.config import ABLATIONS, B2FConfig, make_config
+from b2f.training.dataset import Batch
+from b2f.training.train import Objective
 
 
 def _batch(cfg: B2FConfig, b: int = 3, t: int = 60) -> Batch:
@@ -87,7 +87,7 @@ def test_config_registry_and_variants():
     fixed = make_config("paper")
     assert fixed.content_positions == "time" and fixed.decoder_axis == "time"
     assert fixed.gumbel_tau_train == 0.7 and not fixed.kl_in_jaw_slot
-    # F13: the jaw weight applies to the standardised jaw (the paper's 1000 is for raw radians)
+    # normalize_face: the jaw weight applies to the standardised jaw (the paper's 1000 is for raw radians)
     assert fixed.normalize_face and fixed.jaw_weight == 1.0 and paper.jaw_weight == 1000
     assert not paper.normalize_face and not paper.critic_consistency
     assert make_config("tiny", ablation="no_align").w_align == 0.0

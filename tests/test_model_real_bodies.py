@@ -20,11 +20,11 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from b2f.dataset import load_clip_set
-from b2f.evaluate import clip_labels, evaluate_checkpoint
-from b2f.inference import FaceGenerator
+from b2f.evaluation.evaluate import clip_labels, evaluate_checkpoint
+from b2f.inference.face_generator import FaceGenerator
 from b2f.synth import generate_world
 from b2f.synth.bodies import BANDAI_HOLDOUT_CONTENTS, BANDAI_HOLDOUT_STYLES, generate_body_world
+from b2f.training.dataset import load_clip_set
 from toolkit.demo.steps import DEMO_CLIPS
 
 SHARED = Path(__file__).resolve().parents[2] / "shared" / "mocap" / "bandai-dataset-1" / "data"

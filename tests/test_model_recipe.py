@@ -1,4 +1,4 @@
-"""The fixed variant's recipe fixes F13-F15 (docs/model.md): face standardisation, consistency
+"""The fixed variant's recipe fixes (docs/model.md): face standardisation, consistency
 terms as fixed critics, the warm-up + cosine schedule, and loading checkpoints that predate them."""
 
 from __future__ import annotations
@@ -8,12 +8,12 @@ import dataclasses
 import pytest
 import torch
 
-from b2f.checkpoint import model_from_checkpoint, save_checkpoint
-from b2f.config import LEGACY_FIELDS, config_from_dict, make_config
-from b2f.dataset import Batch
 from b2f.model import B2F
-from b2f.train import Objective, lr_factor
-from b2f.train_cli import parse_overrides
+from b2f.model.checkpoint import model_from_checkpoint, save_checkpoint
+from b2f.model.config import LEGACY_FIELDS, config_from_dict, make_config
+from b2f.training.cli import parse_overrides
+from b2f.training.dataset import Batch
+from b2f.training.train import Objective, lr_factor
 
 
 def _batch(b: int = 3, t: int = 40) -> Batch:
@@ -36,7 +36,7 @@ def test_untrained_fixed_model_outputs_the_training_mean_face():
 
 
 def test_reconstruction_is_measured_in_standard_units():
-    from b2f.losses import recon_terms
+    from b2f.training.losses import recon_terms
 
     pred, target = torch.zeros(1, 2, 53), torch.zeros(1, 2, 53)
     target[..., 0] = 0.1  # one coefficient off by 0.1 ...
@@ -106,9 +106,9 @@ def test_parse_overrides():
 
 
 def test_fine_tune_starts_from_the_checkpoint(tmp_path):
-    from b2f.checkpoint import load_checkpoint
+    from b2f.model.checkpoint import load_checkpoint
     from b2f.synth import generate_world
-    from b2f.train import TrainConfig, train
+    from b2f.training.train import TrainConfig, train
 
     generate_world(tmp_path / "w", n_clips=12, seed=3, duration_s=6.0, progress=False)
     first = train(TrainConfig(tmp_path / "w", tmp_path / "a", steps=2, overrides={"batch_size": 4},

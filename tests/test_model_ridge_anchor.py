@@ -1,13 +1,13 @@
-"""The linear anchor of every evaluation (b2f.ridge) and the evaluation's anchor row."""
+"""The linear anchor of every evaluation (b2f.evaluation.ridge) and the evaluation's anchor row."""
 
 from __future__ import annotations
 
 import numpy as np
 import pytest
 
-from b2f.evaluate import anchor_fit_clips, evaluate, ridge_generator
-from b2f.metrics import amplitude_ratio
-from b2f.ridge import fit_ridge, window_features
+from b2f.evaluation.evaluate import anchor_fit_clips, evaluate, ridge_generator
+from b2f.evaluation.metrics import amplitude_ratio
+from b2f.evaluation.ridge import fit_ridge, window_features
 
 
 def test_window_features_repeat_edges():
@@ -67,8 +67,8 @@ def small_world(tmp_path_factory):
 
 
 def test_anchor_beats_static_and_deranged(small_world):
-    from b2f.dataset import load_clip_set
-    from b2f.evaluate import evaluate_checkpoint
+    from b2f.evaluation.evaluate import evaluate_checkpoint
+    from b2f.training.dataset import load_clip_set
 
     fit = load_clip_set(small_world / "fit")
     test = load_clip_set(small_world / "test")
@@ -90,8 +90,8 @@ def test_evaluate_adds_the_anchor_row(small_world):
 
 
 def test_oracle_face_is_the_clip_without_blinks_and_noise(small_world):
-    from b2f.dataset import load_clip_set
-    from b2f.synth.oracle import oracle_face
+    from b2f.evaluation.noise_floor import oracle_face
+    from b2f.training.dataset import load_clip_set
 
     clips = load_clip_set(small_world / "test")
     o = oracle_face(small_world / "test", clips.names[0])

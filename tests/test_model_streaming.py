@@ -1,4 +1,4 @@
-"""Streaming-exact causal model (F17): banded masks, the per-frame ring-cache stepper and its
+"""Streaming-exact causal model (``causal_window``): banded masks, the per-frame ring-cache stepper and its
 parity with the full forward, StreamingGenerator on causal models, config and bad input."""
 
 from __future__ import annotations
@@ -9,11 +9,11 @@ import numpy as np
 import pytest
 import torch
 
-from b2f.config import B2FConfig, config_from_dict, make_config
+from b2f.inference.streaming import StreamingGenerator
 from b2f.model import B2F
+from b2f.model.config import B2FConfig, config_from_dict, make_config
 from b2f.model.layers import alibi_band_mask, alibi_slopes, biased_causal_mask
 from b2f.model.stepper import CausalStepper
-from b2f.streaming import StreamingGenerator
 
 
 def _model(preset: str = "tiny", window: int = 8, seed: int = 0, **overrides) -> B2F:
@@ -157,16 +157,16 @@ def test_causal_config_field():
         make_config("tiny", causal_window=-1)
     d = make_config("tiny").to_dict()
     assert d["causal_window"] == 0
-    d.pop("causal_window")  # a checkpoint written before F17 loads as the non-causal model
+    d.pop("causal_window")  # a checkpoint written before ``causal_window`` existed loads as the non-causal model
     assert config_from_dict(d).causal_window == 0
     assert dataclasses.replace(make_config("paper"), causal_window=90).causal_window == 90
 
 
 def test_shipped_default_is_causal_and_streams_exactly():
-    # the shipped default is the streaming-exact model (F17, W 50, with F18): its stream equals
+    # the shipped default is the streaming-exact model (``causal_window`` 50, with the motion-amplitude term): its stream equals
     # its offline generation
-    from b2f.checkpoint import model_from_checkpoint
-    from b2f.inference import DEFAULT_CHECKPOINT, generate_sequence
+    from b2f.inference.face_generator import DEFAULT_CHECKPOINT, generate_sequence
+    from b2f.model.checkpoint import model_from_checkpoint
 
     model, _ = model_from_checkpoint(DEFAULT_CHECKPOINT)
     assert model.cfg.causal_window == 50 and model.cfg.w_motion > 0
@@ -185,7 +185,7 @@ def test_shipped_default_is_causal_and_streams_exactly():
     ("paper", 50, 130, {}),
 ])
 def test_onnx_backend_equals_full_forward_and_torch(preset, window, frames, overrides):
-    from b2f.streaming_onnx import OnnxStepper
+    from b2f.inference.streaming_onnx import OnnxStepper
 
     m = _model(preset, window, seed=2, **overrides)
     e = _code(m.cfg, 1)
@@ -215,7 +215,7 @@ def test_streaming_generator_backends():
 
 def test_whole_sequence_generation_of_a_causal_model_is_exact():
     # chunks with the receptive field as context equal one forward over the whole sequence
-    from b2f import inference
+    from b2f.inference import face_generator as inference
 
     m = _model("tiny", window=8)
     assert inference.receptive_field(m.cfg) == 3 * 7

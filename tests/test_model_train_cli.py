@@ -6,7 +6,7 @@ import csv
 
 import pytest
 
-from b2f.checkpoint import load_checkpoint
+from b2f.model.checkpoint import load_checkpoint
 from toolkit.cli import main
 
 

@@ -1,4 +1,4 @@
-"""Out-of-distribution reports (b2f.ood): the measure, the generator's statistics, `b2f generate`'s
+"""Out-of-distribution reports (b2f.inference.ood): the measure, the generator's statistics, `b2f generate`'s
 warning and record, the manifest's clip records, `b2f study check` and the audit's sentence."""
 
 from __future__ import annotations
@@ -11,13 +11,13 @@ import numpy as np
 import pytest
 from study_package_factory import write_package
 
-from b2f.generate_cli import generate_file
-from b2f.inference import FaceGenerator
+from b2f.inference.face_generator import FaceGenerator
+from b2f.inference.generate import generate_file
+from b2f.inference.ood import describe, ood_report
 from b2f.mocap import load_any_clip
-from b2f.ood import describe, ood_report
 from study.audit.ood import ood_line
-from study.package.check import check_package
-from study.package.manifest import load_manifest
+from study.manifest.check import check_package
+from study.manifest.reader import load_manifest
 
 DATA = Path(__file__).parent / "data" / "bandai"
 
@@ -46,7 +46,7 @@ def test_generator_statistics_and_the_shipped_default_on_real_motion():
 
 def test_generate_warns_and_records_ood(tmp_path, caplog, monkeypatch):
     style = tmp_path / "style.npy"
-    from b2f.motionx import save_clip
+    from b2f.motion.motionx import save_clip
     from b2f.synth import synth_clip
 
     save_clip(synth_clip(3, 3.0, persona="happy").clip, style)

@@ -15,10 +15,12 @@ from server_support import make_config, passing_catches
 from sqlalchemy import select
 from sqlalchemy.orm import Session
 
-from study.platforms import prolific, prolific_api
+from study.platforms import prolific_api
+from study.platforms.cli import prolific_main
 from study.server import create_app
 from study.server.lifecycle import Status
 from study.server.models import Participant, PlatformPayment
+from study.server.served_study import load_package
 
 pytest_plugins = ("server_fixtures",)
 CODE_TYPES = {"COMPLETED", "FAILED_ATTENTION_CHECK", "FOLLOW_UP_STUDY", "GIVE_BONUS", "INCOMPATIBLE_DEVICE",
@@ -197,7 +199,7 @@ def _take_part(app: Any, pid: str, session_id: str, complete: bool = True) -> No
 
 def test_create_sends_a_draft_that_fits_prolifics_schema(fake, served, capsys):
     pkg, _app = served
-    assert prolific.main(["create", str(pkg), "--url", "https://study.example", "--places", "30"]) == 0
+    assert prolific_main(["create", str(pkg), "--url", "https://study.example", "--places", "30"]) == 0
     (method, path, body), = fake.requests
     assert (method, path) == ("POST", "/api/v1/studies/") and study_schema_errors(body) == []
     assert body["total_available_places"] == 30 and body["reward"] == 250 and body["estimated_completion_time"] == 12
@@ -207,24 +209,24 @@ def test_create_sends_a_draft_that_fits_prolifics_schema(fake, served, capsys):
     assert {"filter_id": "previous_studies", "selected_values": ["60aaaaaaaaaaaaaaaaaaaaaa"]} in body["filters"]
     assert f"created Prolific study {next(iter(fake.studies))} (draft)" in capsys.readouterr().out
     # --publish transitions it; --dry-run prints and sends nothing
-    assert prolific.main(["create", str(pkg), "--url", "https://study.example", "--publish"]) == 0
+    assert prolific_main(["create", str(pkg), "--url", "https://study.example", "--publish"]) == 0
     assert fake.requests[-1][1].endswith("/transition/") and fake.requests[-1][2] == {"action": "PUBLISH"}
     n = len(fake.requests)
-    assert prolific.main(["create", str(pkg), "--url", "https://study.example", "--dry-run", "--publish"]) == 0
+    assert prolific_main(["create", str(pkg), "--url", "https://study.example", "--dry-run", "--publish"]) == 0
     out = capsys.readouterr().out
     assert len(fake.requests) == n and "DRY RUN POST" in out and '"code_type": "FAILED_ATTENTION_CHECK"' in out
 
 
 def test_errors_are_one_line_and_5xx_is_retried_but_create_is_not(fake, served, monkeypatch):
     pkg, _app = served
-    body = {**prolific_api.study_request(prolific_api.load_package(pkg), "https://s.example"), "reward": 0}
+    body = {**prolific_api.study_request(load_package(pkg), "https://s.example"), "reward": 0}
     with pytest.raises(ValueError, match=r"^Prolific API POST /api/v1/studies/: HTTP 400: .*reward must be >= 1"):
         prolific_api.make_client().request("POST", "/api/v1/studies/", body)
     with pytest.raises(ValueError, match="--reward-cents must be >= 1"):
-        prolific.main(["create", str(pkg), "--url", "https://study.example", "--reward-cents", "0"])
+        prolific_main(["create", str(pkg), "--url", "https://study.example", "--reward-cents", "0"])
     fake.fail["POST /api/v1/studies/"] = [503]
     with pytest.raises(prolific_api.ProlificError, match="HTTP 503") as err:
-        prolific.main(["create", str(pkg), "--url", "https://study.example"])
+        prolific_main(["create", str(pkg), "--url", "https://study.example"])
     assert "\n" not in str(err.value) and not fake.studies  # sent once: no second draft
     fake.studies["S1"] = {"id": "S1", "name": "x", "status": "ACTIVE"}
     fake.fail["GET /api/v1/studies/S1/"] = [503, 502]
@@ -235,7 +237,7 @@ def test_errors_are_one_line_and_5xx_is_retried_but_create_is_not(fake, served, 
         prolific_api.study_status(prolific_api.make_client(), "S1")
     monkeypatch.delenv("PROLIFIC_TOKEN")
     with pytest.raises(ValueError, match="PROLIFIC_TOKEN is not set"):
-        prolific.main(["status", "S1"])
+        prolific_main(["status", "S1"])
 
 
 def test_approve_is_reconciled_and_skips_what_the_database_lacks(fake, served, capsys):
@@ -248,9 +250,9 @@ def test_approve_is_reconciled_and_skips_what_the_database_lacks(fake, served, c
         {"id": "SUB2", "participant_id": "P2", "status": "AWAITING REVIEW", "study_code": "C0MPLETE"},
         {"id": "SUB3", "participant_id": "P3", "status": "AWAITING REVIEW", "study_code": "C0MPLETE"},
     ]
-    assert prolific.main(["approve", "S1", "--package", str(pkg), "--dry-run"]) == 0
+    assert prolific_main(["approve", "S1", "--package", str(pkg), "--dry-run"]) == 0
     assert fake.approved == [] and "DRY RUN POST" in capsys.readouterr().out
-    assert prolific.main(["approve", "S1", "--package", str(pkg)]) == 0
+    assert prolific_main(["approve", "S1", "--package", str(pkg)]) == 0
     out = capsys.readouterr().out
     assert fake.approved == ["SUB1"]
     assert "FLAGGED SUB2 (participant P2): unknown to the study database" in out
@@ -258,7 +260,7 @@ def test_approve_is_reconciled_and_skips_what_the_database_lacks(fake, served, c
     with Session(app.extensions["b2f_study_db.engine"]) as s:
         status = {p.assignment_id: Status(p.status) for p in s.scalars(select(Participant))}
     assert status == {"SUB1": Status.CREDITED, "SUB3": Status.STARTED}
-    assert prolific.main(["approve", "S1", "--package", str(pkg)]) == 0  # nothing awaits review now
+    assert prolific_main(["approve", "S1", "--package", str(pkg)]) == 0  # nothing awaits review now
     assert fake.approved == ["SUB1"]
 
 
@@ -270,29 +272,29 @@ def test_a_retried_bonus_pays_once(fake, served, tmp_path, capsys):
                               {"id": "SUB4", "participant_id": "P4", "status": "APPROVED"}]
     bonus = tmp_path / "bonus.csv"
     bonus.write_text("participant_id,amount\nP1,1.50\nNOBODY,2.00\n")
-    assert prolific.main(["bonus", "S1", "--package", str(pkg), "--csv", str(bonus), "--dry-run"]) == 0
+    assert prolific_main(["bonus", "S1", "--package", str(pkg), "--csv", str(bonus), "--dry-run"]) == 0
     assert fake.paid == [] and "would pay 1 bonus(es), 1.50" in capsys.readouterr().out
-    assert prolific.main(["bonus", "S1", "--package", str(pkg), "--csv", str(bonus)]) == 0
+    assert prolific_main(["bonus", "S1", "--package", str(pkg), "--csv", str(bonus)]) == 0
     out = capsys.readouterr().out
     assert fake.paid == [("P1", "1.50")] and "SKIPPED NOBODY" in out
-    assert prolific.main(["bonus", "S1", "--package", str(pkg), "--csv", str(bonus)]) == 0  # the rerun
+    assert prolific_main(["bonus", "S1", "--package", str(pkg), "--csv", str(bonus)]) == 0  # the rerun
     assert fake.paid == [("P1", "1.50")] and "paid 0 bonus(es), 0.00 in all; 1 already paid" in capsys.readouterr().out
     # a pay call that gets no answer (here a 502 after the bulk payment was set up): unconfirmed,
     # a rerun pays nothing; --repay-unconfirmed (after checking on Prolific) pays it
     bonus.write_text("P1,1.50\nP4,0.75\n")
     fake.fail["POST /api/v1/bulk-bonus-payments/B2/pay/"] = [502]
     with pytest.raises(prolific_api.ProlificError, match="unconfirmed"):
-        prolific.main(["bonus", "S1", "--package", str(pkg), "--csv", str(bonus)])
-    assert prolific.main(["bonus", "S1", "--package", str(pkg), "--csv", str(bonus)]) == 0
+        prolific_main(["bonus", "S1", "--package", str(pkg), "--csv", str(bonus)])
+    assert prolific_main(["bonus", "S1", "--package", str(pkg), "--csv", str(bonus)]) == 0
     assert "UNCONFIRMED P4" in capsys.readouterr().out and fake.paid == [("P1", "1.50")]
-    assert prolific.main(["bonus", "S1", "--package", str(pkg), "--csv", str(bonus), "--repay-unconfirmed"]) == 0
+    assert prolific_main(["bonus", "S1", "--package", str(pkg), "--csv", str(bonus), "--repay-unconfirmed"]) == 0
     assert fake.paid == [("P1", "1.50"), ("P4", "0.75")]
     with Session(app.extensions["b2f_study_db.engine"]) as s:
         ledger = {(p.participant, p.amount_cents, p.state) for p in s.scalars(select(PlatformPayment))}
     assert ledger == {("P1", 150, "paid"), ("P4", 75, "paid")}
     bonus.write_text("P1,1.505\n")
     with pytest.raises(ValueError, match=r"bonus.csv: line 1: amount '1.505' must be positive"):
-        prolific.main(["bonus", "S1", "--package", str(pkg), "--csv", str(bonus)])
+        prolific_main(["bonus", "S1", "--package", str(pkg), "--csv", str(bonus)])
 
 
 def test_test_study_and_status(fake, served, capsys):
@@ -301,8 +303,8 @@ def test_test_study_and_status(fake, served, capsys):
     fake.studies["S1"] = {"id": "S1", "name": "x", "status": "UNPUBLISHED"}
     fake.submissions["S1"] = [{"id": "SUB1", "participant_id": "P1", "status": "AWAITING REVIEW",
                                "study_code": "WRONG"}]
-    assert prolific.main(["test-study", "S1"]) == 0
+    assert prolific_main(["test-study", "S1"]) == 0
     assert "https://app.prolific.com/studies/S1/test" in capsys.readouterr().out
-    assert prolific.main(["status", "S1", "--package", str(pkg)]) == 0
+    assert prolific_main(["status", "S1", "--package", str(pkg)]) == 0
     out = capsys.readouterr().out
     assert '"AWAITING REVIEW": 1' in out and "FLAGGED SUB1 (participant P1): completion code differs" in out

@@ -1,7 +1,7 @@
 """The real SMPL-X path on a tiny model file of the release schema, written by the test.
 
 Every vertex is rigidly bound to one joint (weight 1), so linear blend skinning must reproduce
-``b2f.fk``'s joint transforms exactly: ``v = p_j + R_j (v_rest - J_j) + trans``.
+``b2f.motion.fk``'s joint transforms exactly: ``v = p_j + R_j (v_rest - J_j) + trans``.
 """
 
 from __future__ import annotations
@@ -9,8 +9,8 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
-from b2f.fk import forward_kinematics
-from b2f.skeleton import default_skeleton, load_model_skeleton
+from b2f.motion.fk import forward_kinematics
+from b2f.motion.skeleton import default_skeleton, load_model_skeleton
 from render.smplx_mesh import SmplxModel
 
 # SMPL-X kintree parents (55 joints: 22 body, jaw, 2 eyes, 2 x 15 finger joints), as in the

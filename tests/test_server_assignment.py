@@ -12,8 +12,8 @@ from server_support import MTURK_QS, Walker, passing_catches
 from sqlalchemy import select
 from sqlalchemy.orm import Session
 
+from study.server.cli import export_main
 from study.server.export import COLUMNS, worker_hash
-from study.server.export import main as export_main
 from study.server.models import Participant
 
 pytest_plugins = ("server_fixtures",)
@@ -57,13 +57,14 @@ def test_abandoned_sessions_stop_filling_after_the_timeout(app):
     assert got == {"A1": "static", "A2": "static"}
 
 
-def test_fill_counts_in_the_database_equal_the_rule_over_every_row(app):
-    # enrol counts finished participants in SQL and fetches only those in progress; the result is
-    # assignment.fill_counts over all rows, for every status and both sides of the timeouts
-    from study.server.assignment import fill_counts
-    from study.server.context import package
-    from study.server.enrol import _fill
+def test_free_slots_in_the_database_follow_the_rule_over_every_row(app):
+    # the slot query's free condition (assignment.free_slot_clause) is the negation of
+    # assignment.counts_toward_fill, for every status and both sides of the timeouts
+    from sqlalchemy.orm import aliased
+
+    from study.server.assignment import counts_toward_fill, free_slot_clause
     from study.server.lifecycle import Status
+    from study.server.models import Slot
 
     for i in range(10):
         Walker(app.test_client(), {**MTURK_QS, "workerId": f"F{i}", "assignmentId": f"F{i}"}).enter()
@@ -78,16 +79,37 @@ def test_fill_counts_in_the_database_equal_the_rule_over_every_row(app):
         for p, st, age in zip(people, statuses, ages, strict=True):
             p.status, p.started_at = int(st), p.started_at - age
         s.commit()
-        with app.app_context():
-            pkg = package()
-            names = [e.name for e in pkg.experiments]
-            now = max(p.started_at for p in people) + timedelta(seconds=1)
-            now = now if now.tzinfo else now.replace(tzinfo=timezone.utc)
-            rows = [(p.experiment, Status(p.status),
-                     p.started_at if p.started_at.tzinfo else p.started_at.replace(tzinfo=now.tzinfo)) for p in people]
-            expected = fill_counts(names, rows, now, timeout, check)
-            assert _fill(s, pkg, names, now, timeout, check) == expected
-    assert sum(expected.values()) == 6  # 3 finished + ALLOCATED 5 min, CHECKED 59 min, STARTED 1 min
+        now = max(p.started_at for p in people) + timedelta(seconds=1)
+        now = now if now.tzinfo else now.replace(tzinfo=timezone.utc)
+        holder = aliased(Participant)
+        free = set(s.scalars(select(Slot.participant_id).outerjoin(holder, holder.id == Slot.participant_id)
+                             .where(free_slot_clause(Slot, holder)),
+                             {"cutoff": now - timeout, "check_cutoff": now - check})) - {None}  # unheld slots
+        expected = {p.id for p in people if not counts_toward_fill(
+            Status(p.status), p.started_at if p.started_at.tzinfo else p.started_at.replace(tzinfo=now.tzinfo),
+            now, timeout, check)}
+    assert free == expected
+    assert len(people) - len(expected) == 6  # 3 finished + ALLOCATED 5 min, CHECKED 59 min, STARTED 1 min
+
+
+def test_freed_slots_are_taken_first_and_experiments_stay_balanced(app):
+    from study.server.models import Slot
+
+    for i in range(6):
+        Walker(app.test_client(), {**MTURK_QS, "workerId": f"G{i}", "assignmentId": f"G{i}"}).enter()
+    with Session(app.extensions["b2f_study_db.engine"]) as s:  # G1 (misaligned) abandoned long ago
+        p = s.scalar(select(Participant).where(Participant.assignment_id == "G1"))
+        assert p.experiment == "misaligned"
+        p.started_at = p.started_at - timedelta(hours=2)
+        s.commit()
+    Walker(app.test_client(), {**MTURK_QS, "workerId": "G6", "assignmentId": "G6"}).enter()
+    with Session(app.extensions["b2f_study_db.engine"]) as s:
+        got = dict(s.execute(select(Participant.assignment_id, Participant.experiment)).all())
+        slots = s.execute(select(Slot.seq, Slot.experiment, Slot.participant_id).order_by(Slot.seq)).all()
+    assert got["G6"] == "misaligned"  # G1's slot, not a later one
+    assert [(seq, e) for seq, e, _ in slots] == [(i, ("static", "misaligned")[i % 2]) for i in range(32)]  # 16 rounds
+    held = [pid for _seq, _e, pid in slots if pid is not None]
+    assert len(held) == len(set(held)) == 6 and [pid is not None for *_x, pid in slots[:6]] == [True] * 6
 
 
 def test_export_holds_exactly_the_answers(app, db_url, tmp_path):

@@ -140,8 +140,9 @@ def test_chromium_completes_a_hit(package_dir, tmp_path):
                 if expected == 7:
                     page.wait_for_selector("#offline:not([hidden])")
                     queued = page.evaluate("Object.keys(localStorage).map(k => JSON.parse(localStorage[k]))"
-                                           ".flat().filter(x => x.path === 'answers').length")
-                    assert queued == 3
+                                           ".flat().filter(x => x.path === 'answers')")
+                    # the trial's three answers wait as one batch request
+                    assert len(queued) == 1 and len(queued[0]["body"]["answers"]) == 3
                     context.set_offline(False)  # back online: the queue is sent, the next video loads
             page.wait_for_selector("#mturk-done", timeout=20_000)  # the stand-in got the form POST
             # the worker opens the HIT's link again: the code is shown, nothing is posted again

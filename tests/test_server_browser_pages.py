@@ -16,7 +16,7 @@ from sqlalchemy import select
 from sqlalchemy.orm import Session
 
 from study.server.models import Event
-from study.server.package import load_package, min_viewport
+from study.server.served_study import load_package, min_viewport
 
 pytest_plugins = ("server_fixtures",)
 pytestmark = pytest.mark.requires_browser

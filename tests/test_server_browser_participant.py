@@ -19,7 +19,7 @@ from study_package_factory import write_package
 
 from study.server.export import export_rows
 from study.server.models import Event, Participant, Refusal
-from study.server.package import load_package, min_viewport
+from study.server.served_study import load_package, min_viewport
 
 pytest_plugins = ("server_fixtures",)
 SCALE = ["strongly_a", "slightly_a", "no_difference", "slightly_b", "strongly_b"]  # keys 1-5
@@ -144,7 +144,8 @@ def test_a_connection_drop_while_reading_loses_nothing_and_completes(package_dir
                 page.wait_for_selector("#offline:not([hidden])")
                 page.wait_for_selector("#save-status:not([hidden])")
                 assert "waiting" in page.text_content("#save-status")
-                assert len([x for x in page.evaluate(QUEUED_JS) if x["path"] == "answers"]) == 3
+                batches = [x for x in page.evaluate(QUEUED_JS) if x["path"] == "answers"]
+                assert [len(x["body"]["answers"]) for x in batches] == [3]  # one request, three answers
                 page.wait_for_timeout(2000)
                 context.set_offline(False)
                 page.wait_for_selector("#offline", state="hidden")
@@ -324,8 +325,8 @@ def _with_texts(src: Path, dst: Path, consent: dict[str, str]) -> Path:
 
 def test_check_and_serve_refuse_a_consent_without_researcher_contact_and_approval(package_dir, tmp_path,
                                                                                    capsys):
-    from study.package.check import main as check_main
-    from study.server.cli import main as serve_main
+    from study.manifest.cli import check_main
+    from study.server.cli import serve_main
 
     bare = _with_texts(package_dir, tmp_path / "bare", {"researcher": "Dr Ada Example"})
     assert check_main([str(bare), "--no-decode", "--no-hash"]) == 1
@@ -368,8 +369,8 @@ def test_video_settings_the_page_cannot_use_are_refused(package_dir, tmp_path, k
 
 def test_the_demo_study_file_fills_the_consent_with_placeholders_that_say_so(tmp_path):
     from b2f.synth.world import generate_world
-    from study.build.config import load_study_config
-    from study.package.manifest import missing_consent_parts
+    from study.manifest.model import missing_consent_parts
+    from study.stimuli.study_file import load_study_config
     from toolkit.demo import steps
     from toolkit.demo.config import DemoConfig
 

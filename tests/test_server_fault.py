@@ -19,7 +19,7 @@ from sqlalchemy import create_engine, select
 from sqlalchemy.orm import Session
 
 from study.server.models import Answer
-from study.server.simulate_client import SimulatedParticipant
+from study.simulate.http_participant import SimulatedParticipant
 
 pytest_plugins = ("server_fixtures",)
 N_PARTICIPANTS = 6

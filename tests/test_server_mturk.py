@@ -10,6 +10,7 @@ from botocore.stub import ANY, Stubber
 from server_support import MTURK_QS, Walker, passing_catches
 
 from study.platforms import mturk, prolific
+from study.platforms.cli import mturk_main, prolific_main
 from study.server.lifecycle import Status
 from study.server.models import Participant
 
@@ -44,7 +45,7 @@ def test_external_question_and_qualifications():
 
 
 def test_create_hit(mt, package_dir):
-    from study.server.package import load_package
+    from study.server.served_study import load_package
 
     client, stub = mt
     package = load_package(package_dir)
@@ -65,7 +66,7 @@ def test_create_hit(mt, package_dir):
 
 
 def test_create_hit_token_is_deterministic(package_dir):
-    from study.server.package import load_package
+    from study.server.served_study import load_package
 
     package = load_package(package_dir)
     seen = []
@@ -159,7 +160,7 @@ def test_bonus_status_expire(mt):
 def test_prolific_url_and_codes(package_dir, capsys):
     assert prolific.study_url("https://s.example/") == (
         "https://s.example/?PROLIFIC_PID={{%PROLIFIC_PID%}}&STUDY_ID={{%STUDY_ID%}}&SESSION_ID={{%SESSION_ID%}}")
-    assert prolific.main([str(package_dir), "--url", "https://s.example"]) == 0
+    assert prolific_main([str(package_dir), "--url", "https://s.example"]) == 0
     out = capsys.readouterr().out
     assert "C0MPLETE" in out and "FA1LED" in out and "{{%PROLIFIC_PID%}}" in out
 
@@ -170,7 +171,7 @@ def _package_from_study_toml(package_dir, tmp_path, mturk_table: str):
     import json
     import shutil
 
-    from study.build.config import load_study_config
+    from study.stimuli.study_file import load_study_config
 
     example = (Path(__file__).resolve().parents[1] / "examples" / "study.toml").read_text()
     head = example.split("[platforms.prolific]")[0]
@@ -219,14 +220,14 @@ def test_create_reads_every_mturk_key_of_the_study_file(mt, package_dir, tmp_pat
     }
     stub.add_response("create_hit", {"HIT": {"HITId": "H30", "HITGroupId": "G30"}}, expected)
     monkeypatch.setattr(mturk, "make_client", lambda live=False, **kw: client)
-    assert mturk.main(["create", str(pkg), "--url", "https://study.example/", *flags]) == 0
+    assert mturk_main(["create", str(pkg), "--url", "https://study.example/", *flags]) == 0
     assert "created HIT H30" in capsys.readouterr().out
 
 
 def test_create_defaults_without_mturk_settings(mt, package_dir, tmp_path):
     client, stub = mt
     pkg = _package_from_study_toml(package_dir, tmp_path, '[platforms.mturk]\nreward = "2.00"\n')
-    from study.server.package import load_package
+    from study.server.served_study import load_package
 
     request = mturk.hit_request(load_package(pkg), mturk.HitSpec(url="https://study.example/"))
     assert (request["MaxAssignments"], request["LifetimeInSeconds"], request["AssignmentDurationInSeconds"],

@@ -11,10 +11,10 @@ from datetime import datetime, timedelta, timezone
 
 import pytest
 
-from study.server.assignment import counts_toward_fill, fill_counts, least_filled
+from study.server.assignment import counts_toward_fill, slot_experiment
 from study.server.lifecycle import Status, advance, is_finished
-from study.server.package import load_package
 from study.server.plan import make_plan, participant_seed
+from study.server.served_study import load_package
 
 NOW = datetime(2026, 1, 1, 12, tzinfo=timezone.utc)
 HOUR = timedelta(hours=1)
@@ -35,13 +35,11 @@ def test_lifecycle_is_ordered_and_forward_only():
     assert is_finished(Status.SUBMITTED) and not is_finished(Status.STARTED)
 
 
-def test_fill_counts_completed_and_recent_only():
-    rows = [("static", Status.COMPLETED, NOW - 10 * HOUR),  # finished long ago: counts
-            ("static", Status.STARTED, NOW - 2 * HOUR),  # abandoned: beyond the timeout
-            ("misaligned", Status.STARTED, NOW - timedelta(minutes=5)),  # in progress: counts
-            ("misaligned", Status.DECLINED, NOW),  # declined: never counts
-            ("other", Status.COMPLETED, NOW)]  # not an experiment of this study
-    assert fill_counts(["static", "misaligned"], rows, NOW, HOUR) == {"static": 1, "misaligned": 1}
+def test_only_finished_and_recent_participants_fill_a_slot():
+    assert counts_toward_fill(Status.COMPLETED, NOW - 10 * HOUR, NOW, HOUR)  # finished long ago
+    assert not counts_toward_fill(Status.STARTED, NOW - 2 * HOUR, NOW, HOUR)  # abandoned
+    assert counts_toward_fill(Status.STARTED, NOW - timedelta(minutes=5), NOW, HOUR)  # in progress
+    assert not counts_toward_fill(Status.DECLINED, NOW, NOW, HOUR)
     assert counts_toward_fill(Status.ALLOCATED, NOW - HOUR, NOW, HOUR)  # exactly at the timeout
     assert not counts_toward_fill(Status.REFUSED, NOW, NOW, HOUR)
 
@@ -53,12 +51,12 @@ def test_an_unchecked_allocation_holds_its_slot_only_for_the_check_timeout():
     assert counts_toward_fill(Status.CHECKED, NOW - timedelta(minutes=20), NOW, HOUR, quarter)  # past the check
 
 
-def test_least_filled_ties_go_to_manifest_order():
-    assert least_filled(["static", "misaligned"], {"static": 3, "misaligned": 2}) == "misaligned"
-    assert least_filled(["static", "misaligned"], {"static": 2, "misaligned": 2}) == "static"
-    assert least_filled(["b", "a"], {}) == "b"
+def test_slots_go_round_robin_in_manifest_order():
+    assert [slot_experiment(seq, ["static", "misaligned"]) for seq in range(5)] == [
+        "static", "misaligned", "static", "misaligned", "static"]
+    assert slot_experiment(4, ["b", "a", "c"]) == "a"
     with pytest.raises(ValueError):
-        least_filled([], {})
+        slot_experiment(0, [])
 
 
 def test_plan_is_reproducible_from_the_seed(package_dir):
@@ -131,7 +129,7 @@ def test_web_side_never_imports_torch_or_pyrender(package_dir, tmp_path):
     code = (
         "import sys\n"
         "from study.server import create_app\n"
-        "import study.server.export, study.platforms.mturk, study.platforms.prolific, study.server.simulate_client, study.server.cli\n"
+        "import study.server.export, study.platforms.mturk, study.platforms.prolific, study.simulate.http_participant, study.server.cli\n"
         f"app = create_app({{'PACKAGE_DIR': {str(package_dir)!r}, 'INSTANCE_PATH': {str(tmp_path)!r}}})\n"
         "app.test_client().get('/?local=x')\n"
         "bad = [m for m in ('torch', 'pyrender', 'OpenGL', 'trimesh') if m in sys.modules]\n"
@@ -142,9 +140,8 @@ def test_web_side_never_imports_torch_or_pyrender(package_dir, tmp_path):
 
 
 def test_commands_refuse_bad_input(tmp_path):
-    from study.server.cli import main as serve_main
-    from study.server.export import main as export_main
-    from study.server.initdb import main as initdb_main
+    from study.server.cli import export_main, serve_main
+    from study.server.cli import init_db_main as initdb_main
 
     with pytest.raises(FileNotFoundError, match="not a study package"):
         serve_main([str(tmp_path)])
@@ -156,3 +153,31 @@ def test_commands_refuse_bad_input(tmp_path):
     assert initdb_main(["--db", db]) == 0 and initdb_main(["--db", db]) == 0  # idempotent
     assert export_main(["--db", db, "--out", str(tmp_path / "r.csv")]) == 0
     assert (tmp_path / "r.csv").read_text().startswith("study,experiment,participant,platform,worker_hash,")
+
+
+def test_tournament_participants_see_each_comparison_equally_often(package_dir):
+    # a tournament of 4 systems (6 comparisons) on 5 clips: every participant's 10 main trials hold
+    # each comparison once or twice (a balanced subset), each on a different clip
+    import dataclasses
+    import itertools
+
+    pkg = load_package(package_dir)
+    template = next(s for s in pkg.stimuli.values() if s.kind == "main")
+    systems = ["b2f", "v2", "ridge", "static"]
+    stimuli = {sid: s for sid, s in pkg.stimuli.items() if s.kind != "main"}
+    for clip, (a, b) in itertools.product([f"c{i}" for i in range(5)], itertools.combinations(systems, 2)):
+        pair = f"t:{clip}:{a}~{b}"
+        for side in ("A", "B"):
+            sid = f"{pair}:{side}"
+            stimuli[sid] = dataclasses.replace(template, id=sid, pair=pair, experiment="t", clip=clip,
+                                               side_a=a if side == "A" else b, side_b=b if side == "A" else a,
+                                               method_side=side, baseline=b)
+    exp = dataclasses.replace(pkg.experiments[0], name="t", design="tournament", systems=systems)
+    pkg = dataclasses.replace(pkg, experiments=(exp,), stimuli=stimuli)
+    n_main = pkg.presentation.main_trials
+    for seed in range(20):
+        mains = [t for t in make_plan(pkg, "t", seed) if t.kind == "main"]
+        assert len(mains) == n_main == len({t.pair for t in mains})
+        per = Counter(tuple(sorted(t.pair.rsplit(":", 1)[1].split("~"))) for t in mains)
+        assert len(per) == 6 and max(per.values()) - min(per.values()) <= 1, per
+        assert make_plan(pkg, "t", seed) == make_plan(pkg, "t", seed)

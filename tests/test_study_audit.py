@@ -19,8 +19,8 @@ import numpy as np
 import pytest
 from study_build_support import require_default_models
 
-from b2f.inference import FaceGenerator
-from study.build.builder import build_study
+from b2f.inference.face_generator import FaceGenerator
+from study.stimuli.builder import build_study
 
 SIDE = 96
 SECONDS = 3.0
@@ -41,7 +41,7 @@ class BodyIgnoringGenerator(FaceGenerator):
         self.face = np.asarray(face, dtype=np.float32)  # (U, 53)
 
     def generate(self, body, style, *args, **kwargs) -> np.ndarray:
-        from study.build.builder import fit_face_length
+        from study.stimuli.face_track import fit_face_length
 
         return fit_face_length(self.face, int(np.asarray(body).shape[0]))  # (T, 53), body ignored
 
@@ -98,8 +98,8 @@ divider = {rc.divider}
 @pytest.fixture(scope="module")
 def packages(tmp_path_factory, gl_ok, ffmpeg_exe) -> dict[str, Path]:
     require_default_models()
-    from b2f.features import face_features
-    from b2f.motionx import load_clip
+    from b2f.motion.features import face_features
+    from b2f.motion.motionx import load_clip
     from b2f.synth import generate_world
 
     root = tmp_path_factory.mktemp("audit")
@@ -175,8 +175,8 @@ def test_frozen_face_inset_is_flagged_on_screen(packages, tmp_path) -> None:
     from render.video import VideoWriter
     from study.audit import audit_package
     from study.audit.onscreen import inset_regions
-    from study.build.media import decode_video
-    from study.package.manifest import load_manifest
+    from study.manifest.media import decode_video
+    from study.manifest.reader import load_manifest
 
     pkg = tmp_path / "pkg"
     shutil.copytree(packages["body_ignoring"], pkg, ignore=shutil.ignore_patterns(".cache", "audit"))

@@ -10,14 +10,14 @@ import pytest
 
 from study.audit.coupling import coupling, null_distribution, percentile_in
 from study.audit.flags import flag_row
-from study.build.config import AuditConfig
-from study.server.simulate_client import (
+from study.simulate.observer import (
     OBSERVER_THRESHOLDS,
     ObserverSettings,
     observer,
     observer_answer,
     observer_evidence,
 )
+from study.stimuli.config import AuditConfig
 
 
 def _signals(rng: np.random.Generator, n: int = 120) -> dict[str, np.ndarray]:

@@ -55,9 +55,9 @@ label_size = 10
 def pose_study(tmp_path_factory) -> Path:
     import torch
 
-    from b2f.checkpoint import save_checkpoint
-    from b2f.config import make_config
     from b2f.model import B2F
+    from b2f.model.checkpoint import save_checkpoint
+    from b2f.model.config import make_config
     from b2f.synth.world import generate_world
 
     require_default_models()
@@ -74,8 +74,9 @@ def pose_study(tmp_path_factory) -> Path:
 
 
 def test_faces_come_from_the_pose_input(pose_study: Path) -> None:
-    from b2f.motionx import load_clip
-    from study.build.builder import _Faces, validate_inputs
+    from b2f.motion.motionx import load_clip
+    from study.stimuli.faces import Faces as _Faces
+    from study.stimuli.inputs import validate_inputs
 
     inputs = validate_inputs(pose_study / "study.toml", pose_study / "pkg")
     assert inputs.generator.body_kind == "smpl_pose"
@@ -95,8 +96,8 @@ def test_faces_come_from_the_pose_input(pose_study: Path) -> None:
 @pytest.mark.requires_ffmpeg
 def test_a_pose_input_checkpoint_builds_a_package(pose_study: Path, gl_ok) -> None:
     require(shutil.which("ffmpeg") is not None, "ffmpeg is not installed")
-    from study.build.builder import build_study
-    from study.package.check import check_package
+    from study.manifest.check import check_package
+    from study.stimuli.builder import build_study
 
     result = build_study(pose_study / "study.toml", pose_study / "pkg", workers=1, progress=False)
     assert result.faces_generated > 0 and result.rendered == len(result.manifest.stimuli) + 1

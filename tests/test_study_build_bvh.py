@@ -2,8 +2,8 @@
 
 A study package builds from a folder of BVH files (the manifest records each clip's source file
 and hash, imports are cached in ``DIR/.cache/imports``), ``b2f generate --body X.bvh`` and
-``b2f render --body X.bvh`` work, and ``b2f.dataset.load_clip_set`` (``b2f evaluate --data``,
-``b2f train --data``) reads BVH folders. The BVH files come from ``b2f.mocap.synthetic``: a
+``b2f render --body X.bvh`` work, and ``b2f.training.dataset.load_clip_set`` (``b2f evaluate --data``,
+``b2f train --data``) reads BVH folders. The BVH files come from ``tests/bvh_support.py``: a
 walking-and-waving actor, small (2 main clips of 1 s, 128-px sides) so the build stays quick.
 """
 
@@ -16,11 +16,11 @@ from pathlib import Path
 
 import numpy as np
 import pytest
+from bvh_support import make_bvh
 from conftest import require
 from study_build_support import require_default_models
 
 from b2f.mocap.cache import IMPORTER_VERSION
-from b2f.mocap.synthetic import make_bvh
 
 FPS = 30
 SIDE = 128
@@ -42,7 +42,7 @@ def _write_bvh_folder(folder: Path) -> None:
 
 def _style_clip(path: Path, frames: int = 60) -> Path:
     """A Motion-X clip whose face moves (BVH carries no face to take a style from)."""
-    from b2f.motionx import MotionXClip, save_clip
+    from b2f.motion.motionx import MotionXClip, save_clip
 
     t = np.arange(frames) / FPS
     clip = MotionXClip.from_array(np.zeros((frames, 322), np.float32), name=path.stem)
@@ -94,7 +94,7 @@ label_size = 12
 def built(tmp_path_factory):
     require(shutil.which("ffmpeg") is not None, "ffmpeg is not installed")
     require_default_models()
-    from study.build.builder import build_study
+    from study.stimuli.builder import build_study
 
     d = tmp_path_factory.mktemp("bvh_study")
     _write_bvh_folder(d / "mocap")
@@ -105,8 +105,8 @@ def built(tmp_path_factory):
 
 
 def test_study_builds_from_a_bvh_folder(built):
-    from study.package.check import check_package
-    from study.package.manifest import load_manifest
+    from study.manifest.check import check_package
+    from study.manifest.reader import load_manifest
 
     d, result = built
     m = load_manifest(result.out_dir)
@@ -133,8 +133,8 @@ def test_study_builds_from_a_bvh_folder(built):
 
 def test_the_avatar_moves_as_the_source(built):
     """The rendered body walks: the avatar's side changes over the video (not a still pose)."""
-    from study.build.media import decode_video
-    from study.package.manifest import load_manifest
+    from study.manifest.media import decode_video
+    from study.manifest.reader import load_manifest
 
     _, result = built
     m = load_manifest(result.out_dir)
@@ -147,7 +147,7 @@ def test_the_avatar_moves_as_the_source(built):
 
 
 def test_rebuild_reuses_imports_and_videos(built):
-    from study.build.builder import build_study
+    from study.stimuli.builder import build_study
 
     d, result = built
     cache = result.out_dir / ".cache" / "imports"
@@ -158,7 +158,7 @@ def test_rebuild_reuses_imports_and_videos(built):
 
 
 def test_bvh_style_reference_is_refused(built, tmp_path):
-    from study.build.builder import validate_inputs
+    from study.stimuli.inputs import validate_inputs
 
     d, _ = built
     toml = d / "study_bvh_style.toml"
@@ -169,7 +169,7 @@ def test_bvh_style_reference_is_refused(built, tmp_path):
 
 def test_clips_import_table(tmp_path):
     """``[clips.import]``: the importer's options, checked; a mapping TOML resolved."""
-    from study.build.config import load_study_config
+    from study.stimuli.study_file import load_study_config
 
     (tmp_path / "mocap").mkdir()
     (tmp_path / "rig.toml").write_text("[joints]\n")
@@ -200,7 +200,7 @@ def test_cache_key_includes_the_import_options(tmp_path):
 
 def test_load_clip_set_reads_bvh_and_amass(tmp_path):
     """``b2f evaluate --data`` / ``b2f train --data``: a folder of BVH (and Motion-X) clips."""
-    from b2f.dataset import load_clip_set
+    from b2f.training.dataset import load_clip_set
 
     data = tmp_path / "data"
     _write_bvh_folder(data)

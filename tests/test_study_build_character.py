@@ -7,9 +7,9 @@ import pytest
 from test_study_build_e2e import study_toml, world  # noqa: F401  (the module's world fixture)
 
 from render.character.synthetic import HumanoidSpec, write_humanoid
-from study.build.builder import build_study
-from study.package.check import check_package
-from study.package.manifest import load_manifest
+from study.manifest.check import check_package
+from study.manifest.reader import load_manifest
+from study.stimuli.builder import build_study
 
 
 @pytest.mark.slow

@@ -1,4 +1,4 @@
-"""Study TOML parsing and validation (study.build.config): defaults, errors naming the key, clip roles."""
+"""Study TOML parsing and validation (study.stimuli.config): defaults, errors naming the key, clip roles."""
 
 from __future__ import annotations
 
@@ -7,8 +7,9 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from study.build.clip_plan import plan_clips
-from study.build.config import DEFAULT_QUESTIONS, DEFAULT_SCALE_LABELS, load_study_config
+from study.stimuli.clip_plan import plan_clips
+from study.stimuli.config import DEFAULT_QUESTIONS, DEFAULT_SCALE_LABELS
+from study.stimuli.study_file import load_study_config
 
 REPO = Path(__file__).resolve().parents[1]
 

@@ -1,4 +1,4 @@
-"""Seeded derangements (study.build.derangement): no fixed point, a permutation, reproducible, uniform."""
+"""Seeded derangements (study.stimuli.derangement): no fixed point, a permutation, reproducible, uniform."""
 
 from __future__ import annotations
 
@@ -7,7 +7,7 @@ from collections import Counter
 
 import pytest
 
-from study.build.derangement import check_derangement, cycles, random_derangement
+from study.stimuli.derangement import check_derangement, cycles, random_derangement
 
 
 @pytest.mark.parametrize("n", [2, 3, 4, 8, 20])

@@ -16,11 +16,11 @@ import pytest
 from conftest import require
 from study_build_support import require_default_models
 
-from study.build.builder import build_study
-from study.build.derangement import random_derangement
-from study.build.media import decode_video
-from study.package.check import check_package, probe_video
-from study.package.manifest import load_manifest
+from study.manifest.check import check_package, probe_video
+from study.manifest.media import decode_video
+from study.manifest.reader import load_manifest
+from study.stimuli.builder import build_study
+from study.stimuli.derangement import random_derangement
 
 FPS = 30
 SIDE = 128  # [render] width = height
@@ -83,7 +83,7 @@ label_size = 16
 def _legs_only_clip(src: Path, dst: Path) -> None:
     """A clip whose root, spine, neck and head never move while hips and knees swing: the head
     (and so the face close-up) stands still while the body moves."""
-    from b2f.motionx import load_clip, save_clip
+    from b2f.motion.motionx import load_clip, save_clip
 
     clip = load_clip(src)
     t = np.arange(clip.n_frames) / FPS
@@ -257,7 +257,7 @@ def test_rerun_renders_nothing_and_a_style_change_rebuilds_only_what_depends_on_
 
 
 def test_check_finds_a_modified_video_and_a_missing_side_order(built, tmp_path):
-    from study.package.check import main as check_main
+    from study.manifest.cli import check_main
 
     _, result = built
     pkg = tmp_path / "pkg"

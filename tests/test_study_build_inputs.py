@@ -7,11 +7,11 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from study.build.builder import build_study
+from study.stimuli.builder import build_study
 
 
 def _clip(path: Path, frames: int = 75) -> Path:
-    from b2f.motionx import MotionXClip, save_clip
+    from b2f.motion.motionx import MotionXClip, save_clip
 
     rng = np.random.default_rng(len(path.name))
     arr = np.zeros((frames, 322), np.float32)

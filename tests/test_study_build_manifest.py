@@ -1,4 +1,4 @@
-"""The manifest (study.package.manifest): round trip, validation naming the field, lightweight import."""
+"""The manifest (study.manifest.model): round trip, validation naming the field, lightweight import."""
 
 from __future__ import annotations
 
@@ -9,7 +9,9 @@ import sys
 
 import pytest
 
-from study.package.manifest import SCALE_VALUES, load_manifest, manifest_from_dict, write_manifest
+from contracts.responses import SCALE_VALUES
+from study.manifest.reader import load_manifest, manifest_from_dict
+from study.manifest.writer import write_manifest
 
 
 def _stim(sha, pair, exp, kind, clip, a, b, side, baseline):
@@ -163,7 +165,7 @@ def test_instructed_stimuli_need_a_valid_expected_answer():
 
 def test_import_is_light():
     # the HIT server imports this module: it must not pull in torch, pyrender or flask
-    code = ("import sys, study.package.manifest; heavy = [m for m in ('torch', 'pyrender', 'flask', 'numpy') "
+    code = ("import sys, study.manifest.model; heavy = [m for m in ('torch', 'pyrender', 'flask', 'numpy') "
             "if m in sys.modules]; print(heavy)")
     out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, check=True)
     assert out.stdout.strip() == "[]"

@@ -14,8 +14,8 @@ from conftest import REPO_ROOT, require
 from study_build_support import require_default_models
 
 from contracts.files import sha256_file
-from study.build.builder import build_study
-from study.package.check import check_package
+from study.manifest.check import check_package
+from study.stimuli.builder import build_study
 
 TOML = """
 [study]

@@ -17,10 +17,11 @@ from conftest import require
 from server_support import Walker, make_config, plan_of
 from study_build_support import require_default_models
 
-from study.build.builder import build_study, validate_inputs
-from study.build.config import load_study_config
-from study.package.check import check_package
-from study.package.manifest import load_manifest
+from study.manifest.check import check_package
+from study.manifest.reader import load_manifest
+from study.stimuli.builder import build_study
+from study.stimuli.inputs import validate_inputs
+from study.stimuli.study_file import load_study_config
 from toolkit.cli import main as b2f
 
 SYSTEMS = ["b2f", "b2f_v2", "anchor", "static"]
@@ -89,8 +90,8 @@ def _second_checkpoint(path: Path) -> None:
     """The default checkpoint with every weight tensor perturbed (a different model, same shape)."""
     import torch
 
-    from b2f.checkpoint import load_checkpoint, save_checkpoint
-    from b2f.inference import DEFAULT_CHECKPOINT
+    from b2f.inference.face_generator import DEFAULT_CHECKPOINT
+    from b2f.model.checkpoint import load_checkpoint, save_checkpoint
 
     ck = load_checkpoint(DEFAULT_CHECKPOINT)
     g = torch.Generator().manual_seed(0)
@@ -144,10 +145,10 @@ def test_the_manifest_records_designs_systems_and_every_pair(built):
 
 
 def test_each_system_shows_its_own_face(built, study):
-    from b2f.dataset import load_clip_set
-    from b2f.features import face_features, model_body
-    from b2f.motionx import load_clip
-    from b2f.ridge import fit_ridge
+    from b2f.evaluation.ridge import fit_ridge
+    from b2f.motion.features import face_features, model_body
+    from b2f.motion.motionx import load_clip
+    from b2f.training.dataset import load_clip_set
 
     sides = json.loads((built.out_dir / "faces" / "sides.json").read_text())["pairs"]
 
@@ -266,7 +267,7 @@ def test_study_file_errors_name_file_table_and_key(study, tmp_path):
 
 
 def test_truth_needs_clips_with_faces(study, tmp_path):
-    from b2f.motionx import load_clip, save_clip
+    from b2f.motion.motionx import load_clip, save_clip
 
     w = study / "world" / "motion_data" / "smplx_322" / "synthetic"
     clip = load_clip(w / "clip_00000.npy")

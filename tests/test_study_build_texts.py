@@ -10,10 +10,11 @@ import pytest
 from test_study_build_config import BASE, write
 from test_study_build_manifest import sample
 
-from study.build.config import load_study_config
-from study.package.manifest import StudyTexts, manifest_from_dict
-from study.server.package import Package, min_viewport
+from study.manifest.model import StudyTexts
+from study.manifest.reader import manifest_from_dict
+from study.server.served_study import Package, min_viewport
 from study.server.texts import estimate_minutes, render_markdown, texts_for
+from study.stimuli.study_file import load_study_config
 
 TEXTS = """
 [texts]

@@ -1,8 +1,8 @@
 """``b2f study predict PKG``: the study's predicted result, from the stimuli.
 
-The model observer (``study.server.simulate_client.observer``, ``docs/audit.md``) takes the study
-``--participants`` times per experiment, each with the server's own trial plan
-(``study.server.plan.make_plan``); its answers go through the same analysis as real responses
+The model observer (``study.simulate.observer.observer``, ``docs/audit.md``) takes the study
+``--participants`` times per experiment, offline, each with the server's own trial plan
+(``study.simulate.offline``, no HTTP); its answers go through the same analysis as real responses
 (``analysis.report.analyze``: validation, re-mapping, exclusions, bootstrap CIs, ordinal model)
 and ``analysis.power`` gives the participants needed for 80 % power per experiment x question.
 It lives in the conductor because it joins the study and the analysis (docs/architecture.md).
@@ -19,13 +19,22 @@ from __future__ import annotations
 import argparse
 import logging
 import math
-import random
 from collections.abc import Sequence
 from dataclasses import replace
 from pathlib import Path
 
 import numpy as np
 import pandas as pd
+
+from analysis.power import simulate_power
+from analysis.report import analyze
+from analysis.simulate import build_responses
+from contracts.files import atomic_write_text
+from study.audit.audit import write_audit
+from study.server.served_study import load_package
+from study.simulate.observer import ObserverSettings, observer_evidence, read_audit
+from study.simulate.offline import observer_rows
+from toolkit.predict_systems import design_experiments, format_systems, predict_systems
 
 log = logging.getLogger(__name__)
 
@@ -38,44 +47,17 @@ TARGET_POWER = 0.8
 
 
 def observer_responses(package: str | Path, participants: int, *, seed: int = 0,
-                       settings=None, experiments: Sequence[str] | None = None) -> pd.DataFrame:
+                       settings: ObserverSettings | None = None,
+                       experiments: Sequence[str] | None = None) -> pd.DataFrame:
     """Responses of ``participants`` model observers per experiment (all, or ``experiments``),
-    in the response schema."""
-    from analysis.simulate import build_responses
-    from study.server.package import load_package
-    from study.server.plan import make_plan, participant_seed
-    from study.server.simulate_client import ObserverSettings, observer, read_audit
-
-    pkg = load_package(package)
-    audit = read_audit(package)
-    stimuli = {Path(s.file).name: {"pair": s.pair, "kind": s.kind, "method_side": s.method_side,
-                                   "expected": getattr(s, "expected", None)} for s in pkg.stimuli.values()}
-    files = {s.id: s.file for s in pkg.stimuli.values()}
-    scale = list(pkg.scale_values)
-    cfg = settings or ObserverSettings()
-    rows = []
-    for e_index, exp in enumerate(pkg.experiments):
-        if experiments is not None and exp.name not in experiments:
-            continue
-        for i in range(participants):
-            pid = f"obs-{exp.name}-{i:04d}"
-            policy = observer(audit, stimuli, cfg, seed=seed * 1_000_003 + e_index * 10_007 + i)
-            rng = random.Random(f"{seed}:{pid}")
-            for trial in make_plan(pkg, exp.name, participant_seed(pkg.presentation.seed, pid)):
-                for q in pkg.question_ids:
-                    rows.append({"study": pkg.study_id, "experiment": exp.name, "participant": pid,
-                                 "platform": "local", "trial": trial.position, "kind": trial.kind,
-                                 "stimulus": trial.stimulus, "clip": trial.clip,
-                                 "method_side": trial.method_side, "baseline": trial.baseline,
-                                 "question": q, "response": policy({"video": files[trial.stimulus]}, q, scale, rng)})
-    return build_responses(rows)
+    in the response schema (offline: ``study.simulate.offline``)."""
+    return build_responses(observer_rows(package, participants, seed=seed, settings=settings,
+                                         experiments=experiments))
 
 
-def _evidence(package: Path, experiment: str, question: str, settings) -> tuple[float, float]:
+def _evidence(package: Path, experiment: str, question: str, settings: ObserverSettings) -> tuple[float, float]:
     """Mean and SD over the experiment's pairs of the observer's evidence, in noise units (the
     fallback effect and the ``sd_clip`` of the power simulation)."""
-    from study.server.simulate_client import observer_evidence, read_audit
-
     ev = [observer_evidence(r, question, settings) / settings.noise
           for r in read_audit(package).values() if r["experiment"] == experiment and r["kind"] == "main"]
     return (float(np.mean(ev)) if ev else 0.0), (float(np.std(ev)) if len(ev) > 1 else 0.0)
@@ -85,8 +67,6 @@ def participants_for_power(effect: float, n_trials: int, *, sd_clip: float, alph
                            n_sims: int, seed: int) -> int | None:
     """The smallest of :data:`SIZES` whose Wilcoxon power (``analysis.power.simulate_power``)
     reaches :data:`TARGET_POWER`, or None (a bisection over the sizes; power grows with N)."""
-    from analysis.power import simulate_power
-
     if not math.isfinite(effect) or effect == 0:
         return None
 
@@ -112,23 +92,16 @@ def predict(package: str | Path, *, participants: int = 40, seed: int = 0, noise
 
     Runs the audit first when ``PKG/audit/audit.csv`` is missing.
     """
-    from analysis.report import analyze
-    from study.server.simulate_client import ObserverSettings
-
     package = Path(package)
     if participants < 2:
         raise ValueError(f"--participants must be >= 2, got {participants}")
     if not (package / "audit" / "audit.csv").is_file():
-        from study.audit.audit import write_audit
-
         write_audit(package)
     cfg = ObserverSettings() if noise is None else replace(ObserverSettings(), noise=noise)
     if cfg.noise <= 0:
         raise ValueError(f"--noise must be > 0, got {cfg.noise}")
     data = observer_responses(package, participants, seed=seed, settings=cfg)
     result = analyze(data, seed=seed, n_boot=n_boot, manifest=package)  # designs: docs/manifest.md
-    from study.server.package import load_package
-
     pkg = load_package(package)
     n_trials = pkg.presentation.main_trials
     alpha = 0.05 / max(1, len(pkg.question_ids))
@@ -156,7 +129,26 @@ def format_prediction(table: pd.DataFrame) -> str:
     return "\n".join(lines)
 
 
+def _write_systems(args: argparse.Namespace) -> None:
+    """The multi-system predictions (tournaments / appropriateness, issue 29) when the study has any."""
+    if not design_experiments(args.package):
+        return
+    cfg = ObserverSettings() if args.noise is None else replace(ObserverSettings(), noise=args.noise)
+    if args.sims < 1:
+        raise ValueError(f"--sims must be >= 1, got {args.sims}")
+    multi = predict_systems(args.package, participants=args.participants, seed=args.seed, settings=cfg,
+                            sims=args.sims)
+    print(format_systems(multi, SIZES[-1]))
+    for name, frame in (("ranking", multi.ranking), ("separation", multi.separation),
+                        ("appropriateness_prediction", multi.appropriateness)):
+        if not frame.empty:
+            atomic_write_text(args.out / f"{name}.csv",
+                              frame.to_csv(index=False, lineterminator="\n", float_format="%.4g"))
+            print(f"written: {args.out / f'{name}.csv'}")
+
+
 def main(argv: Sequence[str] | None = None) -> int:
+    """``b2f study predict``."""
     p = argparse.ArgumentParser(prog="b2f study predict", description=__doc__.splitlines()[0])
     p.add_argument("package", type=Path, help="a built study package")
     p.add_argument("--participants", type=int, default=40, help="model observers per experiment (default 40)")
@@ -167,28 +159,10 @@ def main(argv: Sequence[str] | None = None) -> int:
                    help="simulated studies per N when sizing tournaments / appropriateness (default 20)")
     args = p.parse_args(argv)
     table = predict(args.package, participants=args.participants, seed=args.seed, noise=args.noise)
-    from contracts.files import atomic_write_text
-
     path = args.out / "prediction.csv"
     atomic_write_text(path, table.to_csv(index=False, lineterminator="\n", float_format="%.4g"))
     print("Predicted by the model observer (not people), from the stimulus audit:")
     print(format_prediction(table))
     print(f"written: {path}")
-    from toolkit.predict_systems import design_experiments, format_systems, predict_systems
-
-    if design_experiments(args.package):  # tournaments / appropriateness (issue 29)
-        from study.server.simulate_client import ObserverSettings
-
-        cfg = ObserverSettings() if args.noise is None else replace(ObserverSettings(), noise=args.noise)
-        if args.sims < 1:
-            raise ValueError(f"--sims must be >= 1, got {args.sims}")
-        multi = predict_systems(args.package, participants=args.participants, seed=args.seed, settings=cfg,
-                                sims=args.sims)
-        print(format_systems(multi, SIZES[-1]))
-        for name, frame in (("ranking", multi.ranking), ("separation", multi.separation),
-                            ("appropriateness_prediction", multi.appropriateness)):
-            if not frame.empty:
-                atomic_write_text(args.out / f"{name}.csv",
-                                  frame.to_csv(index=False, lineterminator="\n", float_format="%.4g"))
-                print(f"written: {args.out / f'{name}.csv'}")
+    _write_systems(args)
     return 0

@@ -1,6 +1,6 @@
 """``b2f study predict`` for tournament and appropriateness experiments (issue 29).
 
-The model observer (``study.server.simulate_client.observer``, docs/audit.md) answers a
+The model observer (``study.simulate.observer.observer``, docs/audit.md) answers a
 tournament pair like any pair: its evidence for the method side's system is the audit's
 between-side difference in face motion and body–face coupling. Its answers go through the
 analysis of real responses (``analysis.designs``, ``analysis.bradley_terry``,
@@ -21,7 +21,7 @@ A model, not people: the numbers say what the stimuli can show, not what people 
 
 from __future__ import annotations
 
-from collections.abc import Sequence
+from collections.abc import Callable, Sequence
 from dataclasses import dataclass, field
 from pathlib import Path
 
@@ -80,12 +80,26 @@ def _separated(ms) -> dict[tuple, bool]:  # noqa: ANN001 - MultiSystem
     return out
 
 
+def _separation_rows(ranking: pd.DataFrame, needed: Callable[[tuple], int | None],
+                     participants: int) -> list[dict]:
+    """One row per neighbouring pair of the ranking: the score difference and the N to separate them."""
+    rows = []
+    for (exp, question), group in ranking.groupby(["experiment", "question"], sort=False):
+        ordered = list(group.sort_values("rank").itertuples(index=False))
+        for a, b in zip(ordered, ordered[1:], strict=False):
+            rows.append({"experiment": exp, "question": question, "system": a.system, "other": b.system,
+                         "diff": a.score - b.score,
+                         "n_for_80_power": needed((exp, question, frozenset((a.system, b.system)))),
+                         "participants": participants})
+    return rows
+
+
 def predict_systems(package: str | Path, *, participants: int = 40, seed: int = 0, settings=None,
                     sims: int = 20, n_boot: int = 1000, n_boot_search: int = 200,
                     sizes: Sequence[int] | None = None) -> SystemsPrediction:
     """Expected ranking, separation N and appropriateness of the package's multi-system
     experiments (module doc); ``settings`` are the observer's (``ObserverSettings``)."""
-    from study.server.simulate_client import ObserverSettings
+    from study.simulate.observer import ObserverSettings
     from toolkit.predict import SIZES, TARGET_POWER, observer_responses
 
     exps = design_experiments(package)
@@ -128,14 +142,7 @@ def predict_systems(package: str | Path, *, participants: int = 40, seed: int = 
     bt = ms.bradley_terry
     ranking = (bt.assign(_q=pd.factorize(bt["question"])[0])
                .sort_values(["experiment", "_q", "rank"], kind="stable").assign(participants=participants))
-    sep_rows = []
-    for (exp, question), rows in ranking.groupby(["experiment", "question"], sort=False):
-        ordered = rows.sort_values("rank")
-        for a, b in zip(ordered.itertuples(index=False), list(ordered.itertuples(index=False))[1:], strict=False):
-            sep_rows.append({"experiment": exp, "question": question, "system": a.system, "other": b.system,
-                             "diff": a.score - b.score,
-                             "n_for_80_power": needed((exp, question, frozenset((a.system, b.system)))),
-                             "participants": participants})
+    sep_rows = _separation_rows(ranking, needed, participants)
     appr_rows = [{"experiment": r.experiment, "question": r.question, "system": r.system,
                   "matched_share": r.matched_share, "ci_low": r.ci_low, "ci_high": r.ci_high,
                   "n_for_80_power": needed((r.experiment, r.question, r.system)), "participants": participants}

@@ -25,7 +25,9 @@ import torch.nn.functional as F
 from torch import nn
 
 from b2f.arkit.names import N_ARKIT
-from contracts.face import EXPR_DIM, expression_of, jaw_of
+from b2f.model.checkpoint import load_checkpoint
+from b2f.official.unpickler import is_module_pickle, read_module_state_dict
+from contracts.face import EXPR_DIM, FACE_DIM, expression_of, jaw_of
 
 log = logging.getLogger(__name__)
 
@@ -218,15 +220,13 @@ def load_official_state_dict(path: str | Path) -> dict[str, torch.Tensor]:
     Accepts a plain state dict saved with ``torch.save``, a dict holding it under
     ``"state_dict"`` (``flame_to_arkit_official_io.pt``), or the authors' whole-module pickle
     (``flame_to_arkit_official.pt`` / ``model_arkit.pt``), which is read without running any of
-    its code (:mod:`b2f.official_pickle`).
+    its code (:mod:`b2f.official.unpickler`).
 
     Raises
     ------
     FileNotFoundError : no such file.
     ValueError : the file holds no converter weights.
     """
-    from b2f.official_pickle import is_module_pickle, read_module_state_dict
-
     path = Path(path)
     if not path.is_file():
         raise FileNotFoundError(f"{path}: converter weights not found")
@@ -287,7 +287,7 @@ def face53_to_flame103(face53: np.ndarray) -> np.ndarray:
     B2F's 50 expressions fill the first half of FLAME's 100, as the authors' export does (§8).
     """
     face53 = np.asarray(face53, dtype=np.float32)
-    if face53.ndim != 2 or face53.shape[1] != 53:
+    if face53.ndim != 2 or face53.shape[1] != FACE_DIM:
         raise ValueError(f"face must be (T, 53) [expr 50, jaw 3], got {face53.shape}")
     out = np.zeros((face53.shape[0], N_FLAME), dtype=np.float32)
     out[:, :EXPR_DIM] = expression_of(face53)
@@ -316,9 +316,6 @@ class ArkitConverter:
             written by ``b2f train-arkit``; or the authors' weights in any form accepted by
             :func:`load_official_state_dict`.
         """
-        from b2f.checkpoint import load_checkpoint
-        from b2f.official_pickle import is_module_pickle
-
         path = default_checkpoint_path() if path is None else Path(path)
         if not path.is_file():
             raise FileNotFoundError(f"{path}: converter checkpoint not found")

@@ -51,16 +51,16 @@ def _default_map() -> np.ndarray:
     m = np.zeros((N_ARKIT, FLAME_DIM), dtype=np.float64)
     jaw_idx = {ARKIT_INDEX[n] for n in _JAW_SHAPES}
     others = [i for i in range(N_ARKIT) if i not in jaw_idx]
-    perm = rng.permutation(50)
+    perm = rng.permutation(EXPR_DIM)
     primaries, jaw_side_comps = perm[: len(others)], perm[len(others) :]
     for i, comp in zip(others, primaries, strict=True):
         m[i, comp] = rng.choice([-1.0, 1.0]) * rng.uniform(1.0, 2.0)
-        for sec in rng.choice(50, size=2, replace=False):
+        for sec in rng.choice(EXPR_DIM, size=2, replace=False):
             if sec != comp:
                 m[i, sec] += rng.normal(0.0, 0.3)
     jo = ARKIT_INDEX["jawOpen"]
     m[jo, FLAME_EXPR_DIM + 0] = JAW_OPEN_RAD
-    m[jo, rng.integers(50)] += 0.3
+    m[jo, rng.integers(EXPR_DIM)] += 0.3
     # FLAME jaw: +y turns the chin to the character's left
     m[ARKIT_INDEX["jawLeft"], FLAME_EXPR_DIM + 1] = JAW_SIDE_RAD
     m[ARKIT_INDEX["jawRight"], FLAME_EXPR_DIM + 1] = -JAW_SIDE_RAD

@@ -7,6 +7,8 @@ converter order used everywhere in this toolkit; ``ARKIT_NAMES_52`` appends ``to
 
 from __future__ import annotations
 
+from contracts.arkit import ARKIT_DIM, LIVE_LINK_DIM
+
 ARKIT_NAMES: tuple[str, ...] = (
     "browDownLeft", "browDownRight", "browInnerUp", "browOuterUpLeft", "browOuterUpRight",
     "cheekPuff", "cheekSquintLeft", "cheekSquintRight", "eyeBlinkLeft", "eyeBlinkRight",
@@ -23,5 +25,6 @@ ARKIT_NAMES: tuple[str, ...] = (
 
 ARKIT_NAMES_52: tuple[str, ...] = ARKIT_NAMES + ("tongueOut",)
 
-N_ARKIT = len(ARKIT_NAMES)  # 51
+assert len(ARKIT_NAMES) == ARKIT_DIM and len(ARKIT_NAMES_52) == LIVE_LINK_DIM
+N_ARKIT = ARKIT_DIM
 ARKIT_INDEX: dict[str, int] = {name: i for i, name in enumerate(ARKIT_NAMES)}

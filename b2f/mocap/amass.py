@@ -19,7 +19,7 @@ from scipy.spatial.transform import Rotation
 
 from b2f.mocap.axes import UP_ROTATIONS
 from b2f.mocap.resample import lerp, output_times, same_rate, slerp
-from b2f.skeleton import Skeleton, default_skeleton
+from b2f.motion.skeleton import Skeleton, default_skeleton
 
 logger = logging.getLogger(__name__)
 
@@ -65,20 +65,8 @@ def _load(path: Path) -> dict[str, np.ndarray]:
         raise ValueError(f"{path}: unreadable .npz ({type(exc).__name__}: {exc})") from None
 
 
-def read_amass(
-    path: str | Path,
-    fps: float = 30.0,
-    up: str = "auto",
-    start: float | None = None,
-    end: float | None = None,
-    skeleton: Skeleton | None = None,
-) -> AmassMotion:
-    """Read and convert an AMASS ``.npz`` (see the module docstring).
-
-    ``up="auto"`` reads the up axis from the root orientation (the body's own up, median over
-    frames); AMASS itself is z up. ``start``/``end`` cut the source in seconds.
-    """
-    path = Path(path)
+def _checked_arrays(path: Path) -> tuple[dict[str, np.ndarray], np.ndarray, np.ndarray, float]:
+    """``(data, poses, trans, source fps)`` of an AMASS file, every array checked."""
     if not path.is_file():
         raise FileNotFoundError(f"{path}: no such AMASS file")
     data = _load(path)
@@ -103,6 +91,38 @@ def read_amass(
     src_fps = float(np.asarray(data[fps_key]).item())
     if not (np.isfinite(src_fps) and src_fps > 0):
         raise ValueError(f"{path}: {fps_key} = {src_fps} is not a positive frame rate")
+    return data, poses, trans, src_fps
+
+
+def _up_axis(path: Path, root_r: np.ndarray, up: str) -> str:
+    """``up``, or with ``"auto"`` the body's own up axis (median over frames of the root's +y)."""
+    if up == "auto":
+        v = np.median(root_r[:, :, 1], axis=0)  # the body's +y in world
+        axis = int(np.argmax(np.abs(v)))
+        if v[axis] <= 0 or axis == 0:
+            raise ValueError(f"{path}: the body points along {'-' if v[axis] < 0 else '+'}{'xyz'[axis]}; pass --up y|z")
+        return "y" if axis == 1 else "z"
+    if up not in UP_ROTATIONS:
+        raise ValueError(f"unknown --up {up!r}: use auto, y or z")
+    return up
+
+
+def read_amass(
+    path: str | Path,
+    fps: float = 30.0,
+    up: str = "auto",
+    start: float | None = None,
+    end: float | None = None,
+    skeleton: Skeleton | None = None,
+) -> AmassMotion:
+    """Read and convert an AMASS ``.npz`` (see the module docstring).
+
+    ``up="auto"`` reads the up axis from the root orientation (the body's own up, median over
+    frames); AMASS itself is z up. ``start``/``end`` cut the source in seconds.
+    """
+    path = Path(path)
+    data, poses, trans, src_fps = _checked_arrays(path)
+    n = poses.shape[0]
     model, hands = _LAYOUTS[poses.shape[1]]
     betas = np.zeros(10)
     if model == "SMPL-X" and "betas" in data:
@@ -114,14 +134,7 @@ def read_amass(
 
     aa = np.concatenate([poses[:, :66], poses[:, hands]], axis=1).reshape(n, -1, 3)  # (T, 52, 3)
     root_r = Rotation.from_rotvec(aa[:, 0]).as_matrix()  # (T, 3, 3)
-    if up == "auto":
-        v = np.median(root_r[:, :, 1], axis=0)  # the body's +y in world
-        axis = int(np.argmax(np.abs(v)))
-        if v[axis] <= 0 or axis == 0:
-            raise ValueError(f"{path}: the body points along {'-' if v[axis] < 0 else '+'}{'xyz'[axis]}; pass --up y|z")
-        up = "y" if axis == 1 else "z"
-    elif up not in UP_ROTATIONS:
-        raise ValueError(f"unknown --up {up!r}: use auto, y or z")
+    up = _up_axis(path, root_r, up)
     u = UP_ROTATIONS[up]
     skeleton = default_skeleton() if skeleton is None else skeleton
     j0 = skeleton.rest_joints[0]

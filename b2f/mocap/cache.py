@@ -18,7 +18,7 @@ import numpy as np
 
 from b2f.mocap.amass import is_amass
 from b2f.mocap.importer import import_motion_info
-from b2f.motionx import DirectoryLoad, MotionXClip, load_clip, save_clip
+from b2f.motion.motionx import DirectoryLoad, MotionXClip, load_clip, save_clip
 from contracts.files import atomic_write_text, sha256_file
 
 logger = logging.getLogger(__name__)
@@ -124,7 +124,7 @@ def load_any_clip(path: str | Path, cache_dir: str | Path | None = None,
 
     Contract
     --------
-    * ``.npy`` ``(T, 322)`` or ``.npz`` with Motion-X keys: read by :func:`b2f.motionx.load_clip`
+    * ``.npy`` ``(T, 322)`` or ``.npz`` with Motion-X keys: read by :func:`b2f.motion.motionx.load_clip`
       (no cache involved).
     * ``.bvh`` or AMASS ``.npz`` (keys ``poses`` and ``trans``): imported by
       :func:`b2f.mocap.import_motion` with ``options`` (default: auto skeleton, units and up axis;
@@ -138,7 +138,7 @@ def load_any_clip(path: str | Path, cache_dir: str | Path | None = None,
       cache entry), so callers can record the source; its hash is
       ``contracts.files.sha256_file(clip.path)`` (the cache key's first part).
     * Errors: ``FileNotFoundError`` for a missing file, one-line ``ValueError`` naming the file for
-      anything unreadable or unimportable (as :func:`b2f.motionx.load_clip` and
+      anything unreadable or unimportable (as :func:`b2f.motion.motionx.load_clip` and
       :func:`b2f.mocap.import_motion`).
 
     Parameters
@@ -195,7 +195,7 @@ def find_motion_files(root: str | Path) -> list[Path]:
 
 def load_any_directory(root: str | Path, min_frames: int = 1, cache_dir: str | Path | None = None,
                        options: ImportOptions | None = None) -> DirectoryLoad:
-    """:func:`b2f.motionx.load_directory` for every supported file (:func:`find_motion_files`):
+    """:func:`b2f.motion.motionx.load_directory` for every supported file (:func:`find_motion_files`):
     Motion-X clips read, BVH and AMASS imported through :func:`load_any_clip` (cached). Bad files
     are skipped, logged and listed in ``errors``."""
     result = DirectoryLoad()

@@ -8,9 +8,9 @@ from __future__ import annotations
 
 import numpy as np
 
-from b2f.fk import clip_joints
-from b2f.motionx import MotionXClip
-from b2f.skeleton import default_skeleton
+from b2f.motion.fk import clip_joints
+from b2f.motion.motionx import MotionXClip
+from b2f.motion.skeleton import default_skeleton
 
 #: an imported clip whose median head yaw from the pelvis exceeds this is reported
 HEAD_YAW_WARN_DEG = 75.0  # a wrong bone-axis mapping gave 95-117; a sideways walk, 50-66

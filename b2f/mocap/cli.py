@@ -8,7 +8,7 @@ from pathlib import Path
 from b2f.mocap.axes import UNITS
 from b2f.mocap.conventions import CONVENTIONS
 from b2f.mocap.importer import import_motion_info, write_motion_clip
-from b2f.motionx import FPS
+from b2f.motion.motionx import FPS
 
 SKELETON_CHOICES = ("auto",) + tuple(c for c in CONVENTIONS if c != "smplx")
 

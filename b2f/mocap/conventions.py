@@ -12,7 +12,7 @@ as ``mixamorig:`` / ``mixamorig1:`` / ``Character1:`` or ``mixamorig_``):
   LeftArm, LeftForeArm, LeftHand, LeftUpLeg, LeftLeg, LeftFoot, LeftToeBase``;
 * ``secondlife`` -- Second Life / Poser / DAZ: ``hip, abdomen, chest, neck, head, lCollar, lShldr,
   lForeArm, lHand, lThigh, lShin, lFoot, lToe``;
-* ``smplx`` -- the SMPL-X names themselves (what ``b2f export --formats bvh`` writes).
+* ``smplx`` -- the SMPL-X names themselves (what ``b2f export-faces --formats bvh`` writes).
 
 A mapping TOML names the source joint of each SMPL-X body joint::
 
@@ -32,7 +32,7 @@ import re
 from dataclasses import dataclass
 from pathlib import Path
 
-from b2f.skeleton import BODY_JOINT_NAMES
+from b2f.motion.skeleton import BODY_JOINT_NAMES
 
 try:  # Python >= 3.11
     import tomllib
@@ -147,7 +147,7 @@ class JointMap:
     Attributes
     ----------
     convention : the convention's name, or the mapping file.
-    source : ``(22,)`` source joint index per :data:`b2f.skeleton.BODY_JOINT_NAMES` entry.
+    source : ``(22,)`` source joint index per :data:`b2f.motion.skeleton.BODY_JOINT_NAMES` entry.
     """
 
     convention: str

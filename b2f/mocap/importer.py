@@ -20,8 +20,8 @@ from b2f.mocap.conventions import resolve_joint_map
 from b2f.mocap.resample import output_times, same_rate
 from b2f.mocap.retarget import retarget, smplx_leg_length
 from b2f.mocap.source import from_bvh, rest_frame_first
-from b2f.motionx import FPS, LAYOUT, MotionXClip, save_clip
-from b2f.skeleton import BODY_JOINT_NAMES
+from b2f.motion.motionx import FPS, LAYOUT, MotionXClip, save_clip
+from b2f.motion.skeleton import BODY_JOINT_NAMES
 
 logger = logging.getLogger(__name__)
 

@@ -36,7 +36,7 @@ import numpy as np
 from scipy.spatial.transform import Rotation
 
 from b2f.mocap.conventions import JointMap
-from b2f.skeleton import BODY_JOINT_NAMES, Skeleton, default_skeleton
+from b2f.motion.skeleton import BODY_JOINT_NAMES, Skeleton, default_skeleton
 
 logger = logging.getLogger(__name__)
 
@@ -177,16 +177,9 @@ def retarget(
     scale_root : scale the pelvis trajectory by the leg-length ratio.
     """
     skeleton = default_skeleton() if skeleton is None else skeleton
-    idx = skeleton.indices(BODY_JOINT_NAMES)
-    srest = skeleton.rest_joints[idx]  # (22, 3)
-    parents = [-1] + [idx.index(int(skeleton.parents[i])) for i in idx[1:]]
-    children: dict[int, list[int]] = {k: [] for k in range(len(idx))}
-    for k, p in enumerate(parents[1:], 1):
-        children[p].append(k)
+    idx, srest, parents, children = _body_tree(skeleton)
     src = joint_map.source
-    n = rel_rot.shape[0]
-    min_len = MIN_BONE_FRACTION * height
-
+    n, min_len = rel_rot.shape[0], MIN_BONE_FRACTION * height
     world = np.empty((n, len(idx), 3, 3))
     align: dict[int, np.ndarray] = {}
     for j in range(len(idx)):
@@ -208,13 +201,8 @@ def retarget(
             if len(tg) > 1:  # several bones: the rest directions fix the whole frame
                 align[j] = kabsch(d_smplx, r_src)
             else:  # one bone fixes only its direction: carry the twist down from the parent
-                moved = a_up @ d_smplx[0]
-                align[j] = shortest_arc(moved, r_src[0]) @ a_up
-                if float(moved @ r_src[0]) < ANTIPARALLEL_COS:  # twist undetermined: from the motion
-                    parent_world = world[:, parents[j]] if j > 0 else np.broadcast_to(np.eye(3), swing.shape)
-                    align[j] = align[j] @ _least_twist(parent_world, swing @ rel_rot[:, s] @ align[j], d_smplx[0])
-                    logger.info("joint %s: rest bone opposite to SMPL-X's, twist set from the motion",
-                                BODY_JOINT_NAMES[j])
+                parent_world = world[:, parents[j]] if j > 0 else np.broadcast_to(np.eye(3), swing.shape)
+                align[j] = _single_bone_alignment(j, a_up, d_smplx[0], r_src[0], parent_world, swing @ rel_rot[:, s])
             world[:, j] = swing @ rel_rot[:, s] @ align[j]
         else:
             align[j] = a_up
@@ -223,18 +211,43 @@ def retarget(
     root_orient = Rotation.from_matrix(world[:, 0]).as_rotvec()
     body_pose = Rotation.from_matrix(local.reshape(-1, 3, 3)).as_rotvec().reshape(n, len(idx) - 1, 3)
 
-    scale = 1.0
-    if scale_root:
-        names = {n_: k for k, n_ in enumerate(BODY_JOINT_NAMES)}
-        legs_s, legs_x = [], []
-        for side in ("left", "right"):
-            h, k_, a_ = (names[f"{side}_{p}"] for p in ("hip", "knee", "ankle"))
-            legs_s.append(leg_length(rest, src[h], src[k_], src[a_]))
-            legs_x.append(leg_length(srest, h, k_, a_))
-        scale = float(np.mean(legs_x) / max(np.mean(legs_s), 1e-9))
+    scale = _root_scale(rest, srest, src) if scale_root else 1.0
     trans = scale * positions[:, src[0]] - srest[0]
     trans[:, 1] += _ground_shift(world, srest, parents, trans, scale * positions, src)
     return RetargetResult(root_orient=root_orient, body_pose=body_pose, trans=trans, root_scale=scale)
+
+
+def _body_tree(skeleton: Skeleton) -> tuple[list[int], np.ndarray, list[int], dict[int, list[int]]]:
+    """The 22 body joints of ``skeleton``: indices, rest positions ``(22, 3)``, parents, children."""
+    idx = skeleton.indices(BODY_JOINT_NAMES)
+    parents = [-1] + [idx.index(int(skeleton.parents[i])) for i in idx[1:]]
+    children: dict[int, list[int]] = {k: [] for k in range(len(idx))}
+    for k, p in enumerate(parents[1:], 1):
+        children[p].append(k)
+    return idx, skeleton.rest_joints[idx], parents, children
+
+
+def _single_bone_alignment(j: int, a_up: np.ndarray, d_smplx: np.ndarray, r_src: np.ndarray,
+                           parent_world: np.ndarray, swung: np.ndarray) -> np.ndarray:
+    """Rest alignment of joint ``j`` with one bone: its direction from the rest poses, the twist
+    carried down from the parent (or, for a bone opposite to SMPL-X's, set from the motion)."""
+    moved = a_up @ d_smplx
+    align = shortest_arc(moved, r_src) @ a_up
+    if float(moved @ r_src) < ANTIPARALLEL_COS:  # twist undetermined: from the motion
+        align = align @ _least_twist(parent_world, swung @ align, d_smplx)
+        logger.info("joint %s: rest bone opposite to SMPL-X's, twist set from the motion", BODY_JOINT_NAMES[j])
+    return align
+
+
+def _root_scale(rest: np.ndarray, srest: np.ndarray, src: np.ndarray) -> float:
+    """SMPL-X's mean leg length over the source's: the pelvis trajectory's scale."""
+    names = {n_: k for k, n_ in enumerate(BODY_JOINT_NAMES)}
+    legs_s, legs_x = [], []
+    for side in ("left", "right"):
+        h, k_, a_ = (names[f"{side}_{p}"] for p in ("hip", "knee", "ankle"))
+        legs_s.append(leg_length(rest, src[h], src[k_], src[a_]))
+        legs_x.append(leg_length(srest, h, k_, a_))
+    return float(np.mean(legs_x) / max(np.mean(legs_s), 1e-9))
 
 
 def _ground_shift(world, srest, parents, trans, positions, src) -> float:

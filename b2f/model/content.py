@@ -2,7 +2,7 @@
 
 ``(B, T, in_dim)`` -> optional Linear to ``width`` -> + positions -> 8 post-norm transformer
 encoder layers (4 heads, GELU) -> Linear to ``content_dim`` -> unit length per frame.
-With ``cfg.causal_window > 0`` (F17) no absolute positions are added and every layer attends to
+With ``cfg.causal_window > 0`` no absolute positions are added and every layer attends to
 the last ``causal_window`` frames only, with an ALiBi bias (``layers.alibi_band_mask``).
 """
 
@@ -12,7 +12,7 @@ import torch
 import torch.nn.functional as F
 from torch import nn
 
-from b2f.config import B2FConfig
+from b2f.model.config import B2FConfig
 from b2f.model.layers import SinusoidalPositions, alibi_band_mask
 
 
@@ -47,7 +47,7 @@ class ContentEncoder(nn.Module):
         """Project and add positions: ``(B, T, in_dim)`` -> ``(B, T, width)``."""
         if self.in_proj is not None:
             x = self.in_proj(x)
-        if self.cfg.causal_window:  # F17: order comes from the ALiBi bias, positions never shift
+        if self.cfg.causal_window:  # causal window: order comes from the ALiBi bias, positions never shift
             return x
         if self.cfg.content_positions == "batch_slot":
             return x + self.positions.table(x.shape[0])[:, None, :]

@@ -8,7 +8,7 @@ from dataclasses import dataclass
 import torch
 from torch import nn
 
-from b2f.config import B2FConfig
+from b2f.model.config import B2FConfig
 from b2f.model.layers import biased_causal_mask, causal_block_mask, diagonal_block_mask
 
 
@@ -31,7 +31,7 @@ class Generator(nn.Module):
     FaceFormer's biased causal mask (period ``bias_period``), cross-attention is causal in time.
     With ``decoder_axis == "batch"`` the authors' layout is reproduced: attention runs across the
     samples of the batch (the mask's axis), with cross-attention limited to the same sample, so
-    at B=1 the decoder is a per-frame function. With ``causal_window > 0`` (F17) both attentions
+    at B=1 the decoder is a per-frame function. With ``causal_window > 0`` both attentions
     also stop ``causal_window`` frames back.
     """
 
@@ -47,7 +47,7 @@ class Generator(nn.Module):
         self.head = nn.Linear(cfg.decoder_dim, cfg.face_dim)
         nn.init.zeros_(self.head.weight)
         nn.init.zeros_(self.head.bias)
-        if cfg.normalize_face:  # F13: the head predicts standardised faces (zero = mean face)
+        if cfg.normalize_face:  # normalize_face: the head predicts standardised faces (zero = mean face)
             self.register_buffer("face_mean", torch.zeros(cfg.face_dim))
             self.register_buffer("face_std", torch.ones(cfg.face_dim))
 

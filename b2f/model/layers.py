@@ -50,7 +50,7 @@ def _outside(length: int, window: int) -> torch.Tensor:
 def biased_causal_mask(n_heads: int, length: int, period: int, window: int = 0) -> torch.Tensor:
     """FaceFormer biased causal mask ``(n_heads, length, length)``: ``-inf`` above the diagonal,
     ``-slope_h * floor((i - j) / period)`` on and below it; with ``window > 0`` also ``-inf``
-    where ``i - j >= window`` (F17: each query sees its last ``window`` frames)."""
+    where ``i - j >= window`` (causal window: each query sees its last ``window`` frames)."""
     i = torch.arange(length)[:, None]
     j = torch.arange(length)[None, :]
     steps = torch.div(i - j, period, rounding_mode="floor").clamp(min=0).float()
@@ -59,7 +59,7 @@ def biased_causal_mask(n_heads: int, length: int, period: int, window: int = 0) 
 
 
 def alibi_band_mask(n_heads: int, length: int, window: int) -> torch.Tensor:
-    """ALiBi bias of the causal content encoders (F17), ``(n_heads, length, length)``:
+    """ALiBi bias of the causal content encoders (``causal_window``), ``(n_heads, length, length)``:
     ``-slope_h * (i - j)`` for ``0 <= i - j < window``, ``-inf`` elsewhere. It depends on
     ``i - j`` only, so a frame's keys and values never change once computed (streaming cache)."""
     i = torch.arange(length)[:, None]

@@ -8,7 +8,7 @@ import torch
 from torch import nn
 from torch.func import functional_call
 
-from b2f.config import B2FConfig
+from b2f.model.config import B2FConfig
 from b2f.model.content import ContentEncoder
 from b2f.model.generator import Generator, GeneratorOutput
 from b2f.model.style import StyleEncoder, StyleOutput
@@ -61,7 +61,7 @@ class B2F(nn.Module):
     """Body-to-face motion generation with a style reference (one code path for all variants).
 
     Faces are in the toolkit's internal order everywhere; the importer of the authors' weights
-    permutes their ``[jaw, expr]`` rows/columns once (``b2f.official``).
+    permutes their ``[jaw, expr]`` rows/columns once (``b2f.official.weights``).
     """
 
     def __init__(self, cfg: B2FConfig) -> None:
@@ -105,7 +105,7 @@ class B2F(nn.Module):
         return face
 
     def face_scale(self) -> torch.Tensor | None:
-        """The per-coefficient std the reconstruction is measured in (F13), or None."""
+        """The per-coefficient std the reconstruction is measured in (``normalize_face``), or None."""
         return self.generator.face_std if self.cfg.normalize_face else None
 
     def _norm_body(self, body: torch.Tensor) -> torch.Tensor:
@@ -140,7 +140,7 @@ class B2F(nn.Module):
 
     def critic_face(self, face: torch.Tensor) -> torch.Tensor:
         """E_f of a generated face for the consistency/cross terms: ``(B, T, 53)`` ->
-        ``(B, T, C)``; a fixed critic with ``critic_consistency`` (F14), else :meth:`encode_face`."""
+        ``(B, T, C)``; a fixed critic with ``critic_consistency``, else :meth:`encode_face`."""
         if not self.cfg.critic_consistency:
             return self.encode_face(face)
         return self._frozen(self.face_encoder, self.norm_face(face))

@@ -1,4 +1,4 @@
-"""Exact per-frame step of a causal B2F model (F17, ``cfg.causal_window > 0``).
+"""Exact per-frame step of a causal B2F model (``cfg.causal_window > 0``).
 
 Every attention of such a model (body encoder, decoder self- and cross-attention) looks at the
 last ``W = causal_window`` frames with a bias that depends only on the frame distance, so a

@@ -13,7 +13,7 @@ import torch
 import torch.nn.functional as F
 from torch import nn
 
-from b2f.config import B2FConfig
+from b2f.model.config import B2FConfig
 from b2f.model.layers import SinusoidalPositions
 
 

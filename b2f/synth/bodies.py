@@ -22,9 +22,9 @@ import tomllib
 from tqdm import tqdm
 
 from b2f import __version__
-from b2f.arkit.flame_map import arkit_to_flame, load_arkit_to_flame
+from b2f.arkit.flame_map import FLAME_DIM, FLAME_EXPR_DIM, arkit_to_flame, load_arkit_to_flame
 from b2f.mocap.cache import find_motion_files, load_any_clip
-from b2f.motionx import MotionXClip, load_clip
+from b2f.motion.motionx import MotionXClip, load_clip
 from b2f.synth.causes import clip_causes
 from b2f.synth.face_rules import PERSONAS, Persona, author_face, draw_persona
 from b2f.synth.world import (
@@ -147,46 +147,62 @@ def generate_body_world(
             logger.warning("skipping %s", exc)
             summary.skipped.append((str(path), str(exc)))
             continue
-        name = path.stem
-        content, style = clip_labels(name, label_pattern)
+        content, style = clip_labels(path.stem, label_pattern)
         part = "heldout" if (content in holdout_contents or style in holdout_styles) else "train"
-        style_rng, noise_rng = body_streams(seed, i)
-        pers = draw_persona(style_rng, personas.get(style))
-        arkit, causes = body_face(clip, pers, style_rng, noise_rng)
-        flame = arkit_to_flame(arkit, m)
-        clip.face_expr = flame[:, :EXPR_DIM].astype(np.float32)
-        clip.pose_jaw = flame[:, 100:103].astype(np.float32)
-        clip.name = name
-        meta = {
-            "clip": name, "frames": clip.n_frames, "fps": FPS, "source": str(path), "index": i,
-            "content": content, "style": style, "split": part,
-            "persona": {"name": pers.name, "label": pers.label, "intensity": round(pers.intensity, 4),
-                        "asymmetry": round(pers.asymmetry, 4), "from_label": style in personas},
-            "events": face_rule_events(causes), "generator_version": GENERATOR_VERSION, "world_seed": seed,
-        }  # fmt: skip
-        write_clip_files(out / part, "captured", name, clip, arkit, meta)
-        entries[part].append({"name": name, "index": i})
-        getattr(summary, part).append(name)
+        _write_body_clip(out / part, clip, path, i, (content, style, part), personas, m, seed)
+        entries[part].append({"name": path.stem, "index": i})
+        getattr(summary, part).append(path.stem)
     if not (summary.train or summary.heldout):
         raise ValueError(f"{src}: no readable body ({len(summary.skipped)} bad files)")
+    settings = {
+        "kind": "bodies", "seed": seed, "bodies": str(src),
+        "persona_map": str(persona_map) if persona_map else "builtin-bandai",
+        "holdout_contents": list(holdout_contents), "holdout_styles": list(holdout_styles),
+    }  # fmt: skip
     for part, rows in entries.items():
-        if not rows:
-            continue
-        with atomic_open(out / part / "arkit_to_flame.npy") as fh:
-            np.save(fh, m)
-        world = {
-            "generator": "b2f.synth.bodies", "generator_version": GENERATOR_VERSION, "toolkit_version": __version__,
-            "kind": "bodies", "seed": seed, "clips": len(rows), "fps": FPS, "subset": "captured", "split": part,
-            "bodies": str(src), "persona_map": str(persona_map) if persona_map else "builtin-bandai",
-            "holdout_contents": list(holdout_contents), "holdout_styles": list(holdout_styles),
-            "arkit_to_flame": {"file": "arkit_to_flame.npy", "shape": list(m.shape)},
-            "clip_names": [r["name"] for r in rows], "clip_index": [r["index"] for r in rows],
-        }  # fmt: skip
-        write_json(out / part / "world.json", world)
+        if rows:
+            _write_world_files(out / part, part, rows, m, settings)
     summary.seconds = time.perf_counter() - t0
     logger.info("wrote %d train + %d held-out clips to %s in %.1f s", len(summary.train), len(summary.heldout),
                 out, summary.seconds)
     return summary
+
+
+def _write_body_clip(part_dir: Path, clip, path: Path, index: int, labels: tuple[str, str, str],
+                     personas: dict, arkit_map: np.ndarray, seed: int) -> None:
+    """Author clip ``index``'s face from its body and write its files below ``part_dir``."""
+    content, style, part = labels
+    name = path.stem
+    style_rng, noise_rng = body_streams(seed, index)
+    pers = draw_persona(style_rng, personas.get(style))
+    arkit, causes = body_face(clip, pers, style_rng, noise_rng)
+    flame = arkit_to_flame(arkit, arkit_map)
+    clip.face_expr = flame[:, :EXPR_DIM].astype(np.float32)
+    clip.pose_jaw = flame[:, FLAME_EXPR_DIM:FLAME_DIM].astype(np.float32)
+    clip.name = name
+    meta = {
+        "clip": name, "frames": clip.n_frames, "fps": FPS, "source": str(path), "index": index,
+        "content": content, "style": style, "split": part,
+        "persona": {"name": pers.name, "label": pers.label, "intensity": round(pers.intensity, 4),
+                    "asymmetry": round(pers.asymmetry, 4), "from_label": style in personas},
+        "events": face_rule_events(causes), "generator_version": GENERATOR_VERSION, "world_seed": seed,
+    }  # fmt: skip
+    write_clip_files(part_dir, "captured", name, clip, arkit, meta)
+
+
+def _write_world_files(part_dir: Path, part: str, rows: list[dict], arkit_map: np.ndarray, settings: dict) -> None:
+    """``arkit_to_flame.npy`` and ``world.json`` of one split of a body world."""
+    with atomic_open(part_dir / "arkit_to_flame.npy") as fh:
+        np.save(fh, arkit_map)
+    world = {
+        "generator": "b2f.synth.bodies", "generator_version": GENERATOR_VERSION, "toolkit_version": __version__,
+        "kind": settings["kind"], "seed": settings["seed"], "clips": len(rows), "fps": FPS, "subset": "captured",
+        "split": part, "bodies": settings["bodies"], "persona_map": settings["persona_map"],
+        "holdout_contents": settings["holdout_contents"], "holdout_styles": settings["holdout_styles"],
+        "arkit_to_flame": {"file": "arkit_to_flame.npy", "shape": list(arkit_map.shape)},
+        "clip_names": [r["name"] for r in rows], "clip_index": [r["index"] for r in rows],
+    }  # fmt: skip
+    write_json(part_dir / "world.json", world)
 
 
 def body_oracle_face(world_dir: Path, world: dict, name: str, arkit_map: np.ndarray) -> np.ndarray:
@@ -201,4 +217,4 @@ def body_oracle_face(world_dir: Path, world: dict, name: str, arkit_map: np.ndar
     pers = draw_persona(style_rng, meta["persona"]["name"] if meta["persona"]["from_label"] else None)
     arkit, _ = body_face(clip, pers, style_rng, noise_rng, unpredictable=False)
     flame = arkit_to_flame(arkit, arkit_map)
-    return np.concatenate([flame[:, :EXPR_DIM], flame[:, 100:103]], axis=1)
+    return np.concatenate([flame[:, :EXPR_DIM], flame[:, FLAME_EXPR_DIM:FLAME_DIM]], axis=1)

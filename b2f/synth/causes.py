@@ -5,7 +5,7 @@ procedural bodies and for captured ones alike (``b2f synth --bodies``). Every de
 **causal** — a frame's value depends on that frame and earlier ones only (backward differences,
 exponential moving averages) — so a face authored from it follows the body and a streaming model
 can in principle predict it. Inputs are the SMPL-X skeleton's world joint positions and rotations
-(y up, metres, 30 fps; :func:`b2f.fk.clip_joints`).
+(y up, metres, 30 fps; :func:`b2f.motion.fk.clip_joints`).
 
 =========  ======================================================================================
 cause      detector (levels in [0, 1]; impulses are single frames with a strength in (0, 1])
@@ -39,8 +39,8 @@ import numpy as np
 import torch
 from scipy.signal import lfilter
 
-from b2f.fk import forward_kinematics
-from b2f.skeleton import Skeleton, default_skeleton
+from b2f.motion.fk import forward_kinematics
+from b2f.motion.skeleton import Skeleton, default_skeleton
 from contracts.face import FPS
 
 #: cause names, in the order of :data:`b2f.synth.body.CAUSES`

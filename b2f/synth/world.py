@@ -17,8 +17,8 @@ import numpy as np
 from tqdm import tqdm
 
 from b2f import __version__
-from b2f.arkit.flame_map import arkit_to_flame, load_arkit_to_flame
-from b2f.motionx import FPS, MotionXClip, save_clip
+from b2f.arkit.flame_map import FLAME_DIM, FLAME_EXPR_DIM, arkit_to_flame, load_arkit_to_flame
+from b2f.motion.motionx import FPS, MotionXClip, save_clip
 from b2f.synth.body import CAUSES, IMPULSE_CAUSES, synth_body
 from b2f.synth.causes import clip_causes
 from b2f.synth.face_rules import Persona, author_face, draw_persona
@@ -105,7 +105,7 @@ def synth_clip(
     rng_or_seed : seed or generator (a generator is advanced by one draw).
     duration_s : length in seconds (30 fps).
     persona : persona name, a :class:`Persona`, or None (random).
-    actions : fixed action sequence (names of :data:`b2f.synth.body.ACTIONS`), or None (random).
+    actions : fixed action sequence (names of :data:`b2f.synth.actions.ACTIONS`), or None (random).
     arkit_map : ``(51, 103)`` ARKit -> FLAME matrix (None: built-in default).
     unpredictable : include the random blinks and noise (False: the noise-floor oracle's face).
     """
@@ -123,7 +123,7 @@ def synth_clip(
         root_orient=body.root_orient,
         pose_body=body.pose_body,
         pose_hand=np.zeros((n, 90), np.float32),
-        pose_jaw=flame[:, 100:103].astype(np.float32),
+        pose_jaw=flame[:, FLAME_EXPR_DIM:FLAME_DIM].astype(np.float32),
         face_expr=flame[:, :EXPR_DIM].astype(np.float32),
         face_shape=np.zeros((n, 100), np.float32),
         trans=body.trans,

@@ -12,9 +12,10 @@ from dataclasses import dataclass
 import numpy as np
 
 from b2f.arkit.names import N_ARKIT
-from b2f.skeleton import Skeleton
+from b2f.motion.skeleton import Skeleton
 from render.avatar.body import build_body
-from render.avatar.face import EYE_Y, FaceRig, head_surface_z
+from render.avatar.face import FaceRig
+from render.avatar.face_surface import EYE_Y, head_surface_z
 from render.avatar.geometry import NormalSolver
 from render.config import RenderConfig
 

@@ -11,7 +11,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from b2f.skeleton import Skeleton
+from b2f.motion.skeleton import Skeleton
 from render.avatar.geometry import Part, ellipsoid, limb, merge
 from render.config import RenderConfig
 

@@ -24,11 +24,44 @@ Weight -> feature map (L/R independent; "left" is the character's left, +x):
 
 from __future__ import annotations
 
-import functools
-
 import numpy as np
 
-from b2f.arkit.names import ARKIT_INDEX, N_ARKIT
+from b2f.arkit.names import N_ARKIT
+from render.avatar.face_surface import (
+    BROW,
+    CREASE,
+    EYE_RADIUS,
+    EYE_X,
+    EYE_Y,
+    HEAD_RADII,
+    IRIS,
+    LASH,
+    LID_AZ,
+    LID_POLAR,
+    LIP,
+    MOUTH_HALF_WIDTH,
+    MOUTH_INSIDE,
+    MOUTH_Y,
+    N_BROW,
+    N_LIP,
+    N_RING,
+    NOSE_Y,
+    PUPIL,
+    SCLERA,
+    TEETH,
+    Weights,
+    chin_taper,
+    face_flatten,
+    head_surface_z,
+    lid_shell,
+    lin,
+    on_surface,
+    rot_x,
+    rot_y,
+    smoothstep,
+    taper,
+    unit_sphere,
+)
 from render.avatar.geometry import (
     Part,
     ellipsoid,
@@ -38,86 +71,6 @@ from render.avatar.geometry import (
     tube_faces,
     tube_vertices,
 )
-
-# head shape (half extents of the skull ellipsoid) and feature anchors, metres
-HEAD_RADII = (0.098, 0.118, 0.104)
-EYE_Y = -0.004
-EYE_X = 0.037
-EYE_RADIUS = 0.0200
-MOUTH_Y = -0.066
-MOUTH_HALF_WIDTH = 0.029
-NOSE_Y = -0.034
-
-LIP = (0.76, 0.40, 0.40)
-MOUTH_INSIDE = (0.22, 0.06, 0.07)
-TEETH = (0.97, 0.96, 0.92)
-BROW = (0.24, 0.15, 0.10)
-LASH = (0.10, 0.07, 0.06)
-IRIS = (0.30, 0.20, 0.12)
-PUPIL = (0.04, 0.03, 0.03)
-SCLERA = (0.97, 0.97, 0.96)
-CREASE = (0.62, 0.40, 0.33)
-
-_N_LIP = 21  # points along each lip
-_N_RING = 6
-_N_BROW = 9
-_LID_POLAR = 7  # rows of a lid shell
-_LID_AZ = 13  # columns of a lid shell
-
-
-@functools.lru_cache(maxsize=64)
-def _taper(n: int, power: float = 0.6, floor: float = 0.15) -> np.ndarray:
-    """A ``(n,)`` radius profile: 1 in the middle, ``floor`` at the ends (cached, read-only)."""
-    s = np.linspace(-1.0, 1.0, n)
-    out = floor + (1.0 - floor) * (1.0 - np.abs(s) ** 2) ** power
-    out.flags.writeable = False
-    return out
-
-
-@functools.lru_cache(maxsize=64)
-def _lin(a: float, b: float, n: int) -> np.ndarray:
-    """Cached read-only ``np.linspace(a, b, n)``."""
-    out = np.linspace(a, b, n)
-    out.flags.writeable = False
-    return out
-
-
-def _smoothstep(x: np.ndarray) -> np.ndarray:
-    x = np.clip(x, 0.0, 1.0)
-    return x * x * (3 - 2 * x)
-
-
-class Weights:
-    """Named access to one frame of ARKit weights (clipped to [0, 1])."""
-
-    def __init__(self, w: np.ndarray) -> None:
-        if w.shape != (N_ARKIT,):
-            raise ValueError(f"ARKit weights must be ({N_ARKIT},), got {w.shape}")
-        self._w = np.clip(np.nan_to_num(np.asarray(w, dtype=np.float64)), 0.0, 1.0)
-
-    def __getitem__(self, name: str) -> float:
-        return float(self._w[ARKIT_INDEX[name]])
-
-    def side(self, stem: str, sign: int) -> float:
-        """``stem + 'Left'`` for ``sign = +1`` (the character's left), ``'Right'`` for -1."""
-        return self[stem + ("Left" if sign > 0 else "Right")]
-
-
-def head_surface_z(x: np.ndarray, y: np.ndarray) -> np.ndarray:
-    """Front surface depth of the (chin-tapered) skull at head-frame ``(x, y)``."""
-    a, b, c = HEAD_RADII
-    ax = a * _chin_taper(y)
-    q = 1.0 - (x / ax) ** 2 - (y / b) ** 2
-    return c * np.sqrt(np.maximum(q, 0.02)) * _face_flatten(y)
-
-
-def _chin_taper(y: np.ndarray) -> np.ndarray:
-    # the lower face is narrower than the skull
-    return 1.0 - 0.22 * _smoothstep(-np.asarray(y) / HEAD_RADII[1])
-
-
-def _face_flatten(y: np.ndarray) -> np.ndarray:
-    return 1.0 - 0.06 * _smoothstep(-np.asarray(y) / HEAD_RADII[1] * 1.5)
 
 
 class FaceRig:
@@ -143,7 +96,7 @@ class FaceRig:
         skin = ellipsoid((0, 0, 0), (1, 1, 1), self.skin_color, n_lat=26, n_lon=32)
         u = skin.vertices.astype(np.float64)
         y = u[:, 1] * b
-        v = np.stack([u[:, 0] * a * _chin_taper(y), y, u[:, 2] * c * _face_flatten(y)], 1)
+        v = np.stack([u[:, 0] * a * chin_taper(y), y, u[:, 2] * c * face_flatten(y)], 1)
         # a slightly squarer jaw/chin and a flatter back of the head
         v[:, 2] = np.where(v[:, 2] < 0, v[:, 2] * 0.92, v[:, 2])
         skin.vertices = v.astype(np.float32)
@@ -174,7 +127,7 @@ class FaceRig:
 
     def _eyeball(self) -> Part:
         # poles on +/-z so the iris and pupil edges are latitude rings (round)
-        eye = ellipsoid((0, 0, 0), (EYE_RADIUS,) * 3, SCLERA, n_lat=16, n_lon=20, rotation=_rot_x(np.pi / 2))
+        eye = ellipsoid((0, 0, 0), (EYE_RADIUS,) * 3, SCLERA, n_lat=16, n_lon=20, rotation=rot_x(np.pi / 2))
         d = eye.vertices / EYE_RADIUS
         fwd = d[:, 2]
         eye.colors[fwd > np.cos(np.radians(37))] = (*IRIS, 1.0)
@@ -185,37 +138,37 @@ class FaceRig:
     def _build_dynamic_topology(self) -> None:
         """Fixed topology of everything rebuilt per frame (in a fixed order)."""
         pieces: list[tuple[str, Part]] = []
-        lid_faces = grid_faces(_LID_POLAR, _LID_AZ)
-        n_lid = _LID_POLAR * _LID_AZ
-        tube_n = lambda n: n * _N_RING  # noqa: E731
+        lid_faces = grid_faces(LID_POLAR, LID_AZ)
+        n_lid = LID_POLAR * LID_AZ
+        tube_n = lambda n: n * N_RING  # noqa: E731
         for sgn in (1, -1):
             pieces.append((f"eye{sgn}", self._eyeball()))
             for which in ("upper", "lower"):
                 faces = lid_faces if which == "upper" else lid_faces[:, ::-1].copy()
                 pieces.append((f"lid_{which}{sgn}", Part(np.zeros((n_lid, 3), np.float32), faces, rgba(self._lid_color(), n_lid))))
-            pieces.append((f"lash{sgn}", Part(np.zeros((tube_n(_LID_AZ), 3), np.float32), tube_faces(_LID_AZ, _N_RING), rgba(LASH, tube_n(_LID_AZ)))))
-            pieces.append((f"brow{sgn}", Part(np.zeros((tube_n(_N_BROW), 3), np.float32), tube_faces(_N_BROW, _N_RING), rgba(BROW, tube_n(_N_BROW)))))
+            pieces.append((f"lash{sgn}", Part(np.zeros((tube_n(LID_AZ), 3), np.float32), tube_faces(LID_AZ, N_RING), rgba(LASH, tube_n(LID_AZ)))))
+            pieces.append((f"brow{sgn}", Part(np.zeros((tube_n(N_BROW), 3), np.float32), tube_faces(N_BROW, N_RING), rgba(BROW, tube_n(N_BROW)))))
         # creases: brow furrow (2), nose wrinkles (2), nasolabial folds (2), forehead lines (2)
         for name in ("furrow1", "furrow-1", "sneer1", "sneer-1", "fold1", "fold-1", "forehead0", "forehead1"):
             n = 5 if not name.startswith("forehead") else 9
-            pieces.append((name, Part(np.zeros((tube_n(n), 3), np.float32), tube_faces(n, _N_RING), rgba(CREASE, tube_n(n)))))
+            pieces.append((name, Part(np.zeros((tube_n(n), 3), np.float32), tube_faces(n, N_RING), rgba(CREASE, tube_n(n)))))
         nose = ellipsoid((0, 0, 0), (1, 1, 1), self.skin_color, 8, 12)
         pieces.append(("nose", nose))
         for sgn in (1, -1):
             pieces.append((f"nostril{sgn}", ellipsoid((0, 0, 0), (1, 1, 1), self.skin_color, 6, 8)))
-        strip = grid_faces(3, _N_LIP)
-        n_strip = 3 * _N_LIP
+        strip = grid_faces(3, N_LIP)
+        n_strip = 3 * N_LIP
         pieces.append(("inside", Part(np.zeros((n_strip, 3), np.float32), strip, rgba(MOUTH_INSIDE, n_strip))))
         pieces.append(("teeth_up", Part(np.zeros((n_strip, 3), np.float32), strip, rgba(TEETH, n_strip))))
         pieces.append(("teeth_low", Part(np.zeros((n_strip, 3), np.float32), strip, rgba(TEETH, n_strip))))
         for which in ("lip_up", "lip_low"):
-            pieces.append((which, Part(np.zeros((tube_n(_N_LIP), 3), np.float32), tube_faces(_N_LIP, _N_RING), rgba(LIP, tube_n(_N_LIP)))))
+            pieces.append((which, Part(np.zeros((tube_n(N_LIP), 3), np.float32), tube_faces(N_LIP, N_RING), rgba(LIP, tube_n(N_LIP)))))
         merged, slices = merge([p for _, p in pieces])
         self._dyn_template = merged
         self._dyn = {name: sl for (name, _), sl in zip(pieces, slices, strict=False)}
         self._eye_rest = self._eyeball().vertices.astype(np.float64)
         self._unit_nose = nose.vertices.astype(np.float64)
-        self._unit_nostril = _unit_sphere(6, 8)
+        self._unit_nostril = unit_sphere(6, 8)
 
     def piece(self, name: str) -> slice:
         """Slice of :meth:`vertices` holding one rig piece: ``eye1``/``eye-1`` (left/right),
@@ -249,10 +202,10 @@ class FaceRig:
     def _skin_vertices(self, w: Weights) -> np.ndarray:
         v = self._skin_rest.copy()
         x, y, z = v[:, 0], v[:, 1], v[:, 2]
-        front = _smoothstep(z / 0.03)
+        front = smoothstep(z / 0.03)
         drop = 0.030 * w["jawOpen"]
         # jaw: everything below the mouth line goes down (and a little back), smoothly
-        below = _smoothstep((MOUTH_Y + 0.004 - y) / 0.035) * _smoothstep((z + 0.06) / 0.06)
+        below = smoothstep((MOUTH_Y + 0.004 - y) / 0.035) * smoothstep((z + 0.06) / 0.06)
         v[:, 1] -= drop * below
         v[:, 2] -= 0.25 * drop * below
         v[:, 0] += 0.012 * (w["jawLeft"] - w["jawRight"]) * below
@@ -267,9 +220,16 @@ class FaceRig:
         return v
 
     def _dynamic_vertices(self, w: Weights, out: np.ndarray) -> None:
-        d = self._dyn
         sneer = {s: w.side("noseSneer", s) for s in (1, -1)}
-        # ---- eyes, lids, lashes
+        self._eyes(w, out)
+        self._brows(w, out)
+        self._creases(w, out, sneer)
+        self._nose(out, sneer)
+        self._mouth(w, out, sneer)
+
+    def _eyes(self, w: Weights, out: np.ndarray) -> None:
+        """Eyeballs (turned by ``eyeLook*``), lids and lashes."""
+        d = self._dyn
         for sgn in (1, -1):
             cx = sgn * EYE_X
             cz = float(head_surface_z(np.array(cx), np.array(EYE_Y))) - 0.0105
@@ -277,7 +237,7 @@ class FaceRig:
             look_in, look_out = w.side("eyeLookIn", sgn), w.side("eyeLookOut", sgn)
             yaw = np.radians(25) * (look_out - look_in) * sgn
             pitch = np.radians(20) * (w.side("eyeLookUp", sgn) - w.side("eyeLookDown", sgn))
-            out[d[f"eye{sgn}"]] = self._eye_rest @ _rot_y(yaw).T @ _rot_x(-pitch).T + center
+            out[d[f"eye{sgn}"]] = self._eye_rest @ rot_y(yaw).T @ rot_x(-pitch).T + center
             blink = w.side("eyeBlink", sgn)
             wide = w.side("eyeWide", sgn)
             squint = min(1.0, w.side("eyeSquint", sgn) + 0.6 * w.side("cheekSquint", sgn) + 0.25 * w.side("mouthSmile", sgn))
@@ -288,12 +248,14 @@ class FaceRig:
             upper = min(upper, 101.0)
             lower = max(lower, upper + 0.8)
             r = EYE_RADIUS * 1.12
-            out[d[f"lid_upper{sgn}"]] = _lid_shell(center, r, 0.0, upper)
-            out[d[f"lid_lower{sgn}"]] = _lid_shell(center, r, lower, 172.0)
-            edge = _lid_shell(center, r * 1.03, 0.0, upper, rows=1)
-            thick = np.full(_LID_AZ, 0.0016) * _taper(_LID_AZ, 0.5, 0.35)
-            out[d[f"lash{sgn}"]] = tube_vertices(edge, thick, thick, _N_RING)
-        # ---- brows
+            out[d[f"lid_upper{sgn}"]] = lid_shell(center, r, 0.0, upper)
+            out[d[f"lid_lower{sgn}"]] = lid_shell(center, r, lower, 172.0)
+            edge = lid_shell(center, r * 1.03, 0.0, upper, rows=1)
+            thick = np.full(LID_AZ, 0.0016) * taper(LID_AZ, 0.5, 0.35)
+            out[d[f"lash{sgn}"]] = tube_vertices(edge, thick, thick, N_RING)
+
+    def _brows(self, w: Weights, out: np.ndarray) -> None:
+        d = self._dyn
         for sgn in (1, -1):
             down = w.side("browDown", sgn)
             inner_up = w["browInnerUp"]
@@ -302,38 +264,43 @@ class FaceRig:
             xo = sgn * 0.062
             yi = EYE_Y + 0.031 + 0.016 * inner_up - 0.012 * down
             yo = EYE_Y + 0.030 + 0.014 * outer_up - 0.005 * down
-            s = _lin(0.0, 1.0, _N_BROW)
+            s = lin(0.0, 1.0, N_BROW)
             xs = xi + (xo - xi) * s
             arch = 0.006 * np.sin(np.pi * np.clip(s * 1.15, 0, 1)) * (1.0 - 0.5 * down)
             ys = yi + (yo - yi) * s + arch
-            pts = _on_surface(xs, ys, 0.003)
-            ru = 0.0042 * _taper(_N_BROW, 0.4, 0.45)
-            out[d[f"brow{sgn}"]] = tube_vertices(pts, ru, ru * 0.7, _N_RING)
-        # ---- creases
+            pts = on_surface(xs, ys, 0.003)
+            ru = 0.0042 * taper(N_BROW, 0.4, 0.45)
+            out[d[f"brow{sgn}"]] = tube_vertices(pts, ru, ru * 0.7, N_RING)
+
+    def _creases(self, w: Weights, out: np.ndarray, sneer: dict[int, float]) -> None:
+        """The brow furrow, the sneer wrinkles, the nasolabial folds and the forehead lines."""
+        d = self._dyn
         furrow = max(w["browDownLeft"], w["browDownRight"])
         for sgn in (1, -1):
-            ys = _lin(EYE_Y + 0.022, EYE_Y + 0.040, 5)
-            xs = sgn * (0.006 + 0.002 * _lin(0.0, 1.0, 5))
-            r = 0.0014 * furrow * _taper(5, 0.5, 0.2)
-            out[d[f"furrow{sgn}"]] = tube_vertices(_on_surface(xs, ys, -0.0003), r, r * 0.6, _N_RING)
-            t = _lin(0.0, 1.0, 5)
+            ys = lin(EYE_Y + 0.022, EYE_Y + 0.040, 5)
+            xs = sgn * (0.006 + 0.002 * lin(0.0, 1.0, 5))
+            r = 0.0014 * furrow * taper(5, 0.5, 0.2)
+            out[d[f"furrow{sgn}"]] = tube_vertices(on_surface(xs, ys, -0.0003), r, r * 0.6, N_RING)
+            t = lin(0.0, 1.0, 5)
             xs = sgn * (0.010 + 0.006 * t)
             ys = NOSE_Y + 0.020 + 0.008 * t
-            r = 0.0013 * sneer[sgn] * _taper(5, 0.5, 0.2)
-            out[d[f"sneer{sgn}"]] = tube_vertices(_on_surface(xs, ys, -0.0003), r, r * 0.6, _N_RING)
+            r = 0.0013 * sneer[sgn] * taper(5, 0.5, 0.2)
+            out[d[f"sneer{sgn}"]] = tube_vertices(on_surface(xs, ys, -0.0003), r, r * 0.6, N_RING)
             smile = w.side("mouthSmile", sgn)
             fold = min(1.0, smile + 0.5 * sneer[sgn] + 0.4 * w.side("mouthStretch", sgn))
             xs = sgn * (0.022 + 0.016 * t - 0.002 * t**2)
             ys = NOSE_Y - 0.006 - 0.034 * t
-            r = 0.0016 * fold * _taper(5, 0.5, 0.2)
-            out[d[f"fold{sgn}"]] = tube_vertices(_on_surface(xs, ys, -0.0003), r, r * 0.6, _N_RING)
+            r = 0.0016 * fold * taper(5, 0.5, 0.2)
+            out[d[f"fold{sgn}"]] = tube_vertices(on_surface(xs, ys, -0.0003), r, r * 0.6, N_RING)
         lift = min(1.0, 0.5 * w["browInnerUp"] + 0.25 * (w["browOuterUpLeft"] + w["browOuterUpRight"]))
         for k in (0, 1):
-            xs = _lin(-0.035, 0.035, 9)
+            xs = lin(-0.035, 0.035, 9)
             ys = EYE_Y + 0.058 + 0.011 * k + 0.003 * np.cos(xs / 0.035 * np.pi / 2)
-            r = 0.0011 * lift * _taper(9, 0.5, 0.1)
-            out[d[f"forehead{k}"]] = tube_vertices(_on_surface(xs, ys, -0.0003), r, r * 0.6, _N_RING)
-        # ---- nose
+            r = 0.0011 * lift * taper(9, 0.5, 0.1)
+            out[d[f"forehead{k}"]] = tube_vertices(on_surface(xs, ys, -0.0003), r, r * 0.6, N_RING)
+
+    def _nose(self, out: np.ndarray, sneer: dict[int, float]) -> None:
+        d = self._dyn
         sneer_m = 0.5 * (sneer[1] + sneer[-1])
         nose_c = np.array([0.0, NOSE_Y + 0.002 * sneer_m, 0.0])
         nose_c[2] = float(head_surface_z(np.array(0.0), np.array(NOSE_Y))) + 0.002
@@ -342,8 +309,6 @@ class FaceRig:
             c = np.array([sgn * 0.0095, NOSE_Y - 0.009 + 0.004 * sneer[sgn], 0.0])
             c[2] = float(head_surface_z(c[:1], c[1:2])[0]) - 0.0005
             out[d[f"nostril{sgn}"]] = self._unit_nostril * np.array([0.0062 * (1 + 0.25 * sneer[sgn]), 0.0050, 0.0065]) + c
-        # ---- mouth
-        self._mouth(w, out, sneer)
 
     def _mouth(self, w: Weights, out: np.ndarray, sneer: dict[int, float]) -> None:
         d = self._dyn
@@ -362,7 +327,7 @@ class FaceRig:
             corner_x[sgn] = sgn * width + shift
             corner_y[sgn] = 0.014 * smile - 0.013 * frown - 0.005 * stretch + 0.002 * dimple
             corner_z[sgn] = -0.005 * smile - 0.003 * dimple - 0.002 * stretch
-        s = _lin(-1.0, 1.0, _N_LIP)
+        s = lin(-1.0, 1.0, N_LIP)
         left = s > 0
         xs = 0.5 * (corner_x[1] - corner_x[-1]) * s + 0.5 * (corner_x[1] + corner_x[-1])
         cy = np.where(left, corner_y[1], corner_y[-1])
@@ -372,7 +337,7 @@ class FaceRig:
         open_shape = np.maximum(bell, 0.0) ** roundness
         up = {sgn: w.side("mouthUpperUp", sgn) + 0.7 * sneer[sgn] for sgn in (1, -1)}
         low = {sgn: w.side("mouthLowerDown", sgn) for sgn in (1, -1)}
-        up_s = np.where(left, up[1], up[-1]) * (0.4 + 0.6 * _smoothstep((1 - np.abs(s)) * 2.0))
+        up_s = np.where(left, up[1], up[-1]) * (0.4 + 0.6 * smoothstep((1 - np.abs(s)) * 2.0))
         low_s = np.where(left, low[1], low[-1])
         drop = 0.030 * jaw * (1.0 - 0.85 * close)
         y_up = line + (0.0006 + 0.0065 * np.minimum(up_s, 1.0) + 0.0045 * funnel + 0.0015 * pucker) * open_shape
@@ -382,16 +347,16 @@ class FaceRig:
         t_low = 0.0062 * (1.0 - 0.6 * w["mouthRollLower"] - 0.55 * press + 0.45 * pucker + 0.2 * funnel)
         cz = np.where(left, corner_z[1], corner_z[-1]) * np.abs(s) ** 1.5
         protrude = (0.013 * pucker + 0.009 * funnel) * bell**0.6 + cz
-        taper = _taper(_N_LIP, 0.45, 0.25)
-        up_c = _on_surface(xs, y_up + t_up * taper * 0.85, 0.0035 + protrude)
-        low_c = _on_surface(xs, y_low - t_low * taper * 0.85, 0.0035 + protrude)
+        lip_taper = taper(N_LIP, 0.45, 0.25)
+        up_c = on_surface(xs, y_up + t_up * lip_taper * 0.85, 0.0035 + protrude)
+        low_c = on_surface(xs, y_low - t_low * lip_taper * 0.85, 0.0035 + protrude)
         depth = 0.0055 * (1 + 0.4 * pucker)
-        out[d["lip_up"]] = tube_vertices(up_c, t_up * taper, depth * taper, _N_RING)
-        out[d["lip_low"]] = tube_vertices(low_c, t_low * taper, depth * taper, _N_RING)
+        out[d["lip_up"]] = tube_vertices(up_c, t_up * lip_taper, depth * lip_taper, N_RING)
+        out[d["lip_low"]] = tube_vertices(low_c, t_low * lip_taper, depth * lip_taper, N_RING)
         # mouth interior: a strip between the two lip lines, set back
-        rows = _lin(0.0, 1.0, 3)[:, None]
+        rows = lin(0.0, 1.0, 3)[:, None]
         ys = y_up[None, :] * (1 - rows) + y_low[None, :] * rows
-        out[d["inside"]] = _on_surface(np.tile(xs, 3), ys.ravel(), -0.001 + np.tile(protrude, 3) * 0.5)
+        out[d["inside"]] = on_surface(np.tile(xs, 3), ys.ravel(), -0.001 + np.tile(protrude, 3) * 0.5)
         # teeth: upper row hangs from the upper lip; the lower row rides on the jaw
         gap = y_up - y_low
         upper_bottom = y_up - np.minimum(0.0085, 0.55 * gap)
@@ -401,51 +366,6 @@ class FaceRig:
         xt = xs * 0.92
         z_t = 0.0002 + np.tile(protrude, 3) * 0.5
         ys = y_up[None, :] * (1 - rows) + (y_up - (y_up - upper_bottom) * teeth_w)[None, :] * rows
-        out[d["teeth_up"]] = _on_surface(np.tile(xt, 3), ys.ravel(), z_t)
+        out[d["teeth_up"]] = on_surface(np.tile(xt, 3), ys.ravel(), z_t)
         ys = lower_top[None, :] * (1 - rows) + (lower_top - (lower_top - lower_bottom) * teeth_w)[None, :] * rows
-        out[d["teeth_low"]] = _on_surface(np.tile(xt, 3), ys.ravel(), z_t)
-
-
-def _on_surface(xs: np.ndarray, ys: np.ndarray, offset) -> np.ndarray:
-    zs = head_surface_z(np.asarray(xs), np.asarray(ys)) + offset
-    return np.stack(np.broadcast_arrays(xs, ys, zs), 1).astype(np.float64)
-
-
-def _unit_sphere(n_lat: int, n_lon: int) -> np.ndarray:
-    return ellipsoid((0, 0, 0), (1, 1, 1), (1, 1, 1), n_lat, n_lon).vertices.astype(np.float64)
-
-
-def _rot_x(a: float) -> np.ndarray:
-    c, s = np.cos(a), np.sin(a)
-    return np.array([[1, 0, 0], [0, c, -s], [0, s, c]])
-
-
-def _rot_y(a: float) -> np.ndarray:
-    c, s = np.cos(a), np.sin(a)
-    return np.array([[c, 0, s], [0, 1, 0], [-s, 0, c]])
-
-
-def _lid_shell(center: np.ndarray, r: float, polar0: float, polar1: float, rows: int = _LID_POLAR) -> np.ndarray:
-    """Rows of a spherical shell around an eye between two polar angles (degrees from +y),
-    covering the front of the eye; ``(rows * _LID_AZ, 3)``.
-
-    The lid edge (``polar1`` of an upper lid, ``polar0`` of a lower one) is arched: it runs
-    towards the eye's equator at the corners, which gives the almond outline.
-    """
-    az = np.radians(_lin(-78.0, 78.0, _LID_AZ))
-    arch = (np.abs(az) / np.radians(78.0)) ** 2  # 0 at the centre, 1 at the corners
-    upper = polar0 < 1.0
-    if upper:
-        edge = polar1 + (96.0 - polar1) * 0.45 * arch
-        start = np.full_like(az, polar0)
-        pol = start[None] + (edge - start)[None] * _lin(0.0, 1.0, rows)[:, None]
-    else:
-        edge = polar0 - (polar0 - 96.0) * 0.45 * arch
-        end = np.full_like(az, polar1)
-        pol = edge[None] + (end - edge)[None] * _lin(0.0, 1.0, rows)[:, None]
-    if rows == 1:  # the lash line along the edge
-        pol = edge[None]
-    p = np.radians(pol)
-    a = np.broadcast_to(az[None], p.shape)
-    v = np.stack([np.sin(p) * np.sin(a), np.cos(p), np.sin(p) * np.cos(a)], -1).reshape(-1, 3)
-    return v * r + center
+        out[d["teeth_low"]] = on_surface(np.tile(xt, 3), ys.ravel(), z_t)

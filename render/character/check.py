@@ -1,5 +1,4 @@
-"""``b2f character check CHAR [--json OUT] [--preview PNG] [--mapping MAP.toml]``: what the
-toolkit makes of a character file.
+"""What the toolkit makes of a character file (``b2f character check``: :mod:`render.character.cli`).
 
 Prints (and writes as JSON) the SMPL-X joints mapped (SMPL-X name -> character joint), the ARKit
 names found and missing, the height, vertex / triangle / joint / morph counts. The preview
@@ -9,16 +8,21 @@ sheet shows the bind pose, a walk frame and six expressions in the face close-up
 
 from __future__ import annotations
 
-import argparse
-import json
 from pathlib import Path
 from typing import Any
 
 import numpy as np
+from PIL import Image, ImageDraw, ImageFont
 
-from b2f.skeleton import SMPLX_JOINT_NAMES
+from b2f.motion.skeleton import BODY_JOINT_NAMES, SMPLX_JOINT_NAMES
+from contracts.arkit import ARKIT_DIM
+from render.avatar.expressions import expression_weights
 from render.character.rig import CharacterRig
+from render.compose import Stage, main_camera_pose
 from render.config import RenderConfig
+from render.motion import BodyMotion, SideSpec
+from render.stimulus import PairRenderer, _Cache, _relaxed_arms, gl_context
+from render.video import write_png
 
 #: the expressions of the preview sheet (render.avatar.expressions)
 PREVIEW_EXPRESSIONS = ("neutral", "happy", "sad", "angry", "surprised", "strained")
@@ -48,8 +52,6 @@ def report(rig: CharacterRig) -> dict[str, Any]:
 
 def walk_body(n_frames: int = 30, fps: int = 30):
     """A procedural walk (legs and arms swinging, 1.1 m/s forward) for previews."""
-    from render.motion import BodyMotion
-
     t = np.arange(n_frames) / fps
     j = {name: SMPLX_JOINT_NAMES.index(name) - 1 for name in SMPLX_JOINT_NAMES[1:22]}
     ph = 2 * np.pi * 0.9 * t
@@ -68,14 +70,8 @@ def walk_body(n_frames: int = 30, fps: int = 30):
 
 def preview_sheet(rig: CharacterRig, out_png: str | Path, config: RenderConfig | None = None, tile: int = 256) -> Path:
     """Bind pose, a walk frame and six expressions in close-up, labelled, as one PNG."""
-    from PIL import Image, ImageDraw, ImageFont
-
-    from render.avatar.expressions import expression_weights
-    from render.compose import Stage, main_camera_pose
-    from render.motion import SideSpec
+    # pyrender: only after the entry point's render.gl.configure()
     from render.scene import StageScene
-    from render.stimulus import PairRenderer, _Cache, _relaxed_arms, gl_context
-    from render.video import write_png
 
     config = config or RenderConfig()
     cfg = RenderConfig.for_size(tile, tile, character=rig.character.path,
@@ -85,10 +81,9 @@ def preview_sheet(rig: CharacterRig, out_png: str | Path, config: RenderConfig |
     walk = walk_body(30)
     n_e = len(PREVIEW_EXPRESSIONS)
     faces = np.stack([expression_weights(e) for e in PREVIEW_EXPRESSIONS]).astype(np.float32)
-    from render.motion import BodyMotion
 
     still = BodyMotion(np.zeros((n_e, 3)), _relaxed_arms(n_e), np.tile([0.0, 0.93, 0.0], (n_e, 1)))
-    walk_pair = PairRenderer(SideSpec(walk, np.zeros((30, 51), np.float32)), SideSpec(walk, np.zeros((30, 51), np.float32)), cfg, cache)
+    walk_pair = PairRenderer(SideSpec(walk, np.zeros((30, ARKIT_DIM), np.float32)), SideSpec(walk, np.zeros((30, ARKIT_DIM), np.float32)), cfg, cache)
     face_pair = PairRenderer(SideSpec(still, faces), SideSpec(still, faces), cfg, cache)
     c = rig.character
     tiles, labels = [], []
@@ -129,6 +124,12 @@ def preview_sheet(rig: CharacterRig, out_png: str | Path, config: RenderConfig |
             scene.set_frame(gl, 0, v, n, face_pair.main_pose(0, k), insets[k])
             tiles.append(scene.render_inset(gl, 0, tile)[..., :3].copy())
             labels.append(name)
+    return write_png(_sheet(rig, tiles, labels, tile), out_png)
+
+
+def _sheet(rig: CharacterRig, tiles: list[np.ndarray], labels: list[str], tile: int) -> np.ndarray:
+    """The tiles, four per row, labelled, under a title line with the character's counts."""
+    c = rig.character
     label_h = 22
     cols = 4
     rows = -(-len(tiles) // cols)
@@ -143,13 +144,11 @@ def preview_sheet(rig: CharacterRig, out_png: str | Path, config: RenderConfig |
         x, y = (k % cols) * tile, 28 + (k // cols) * (tile + label_h)
         sheet.paste(Image.fromarray(img), (x, y))
         draw.text((x + tile / 2, y + tile + label_h / 2), label, fill=(20, 20, 20), font=font, anchor="mm")
-    return write_png(np.asarray(sheet), out_png)
+    return np.asarray(sheet)
 
 
 def _rest_heading(rig: CharacterRig) -> np.ndarray:
     """Unit xz facing of the character's rest pose (from its hips: left minus right, times up)."""
-    from b2f.skeleton import BODY_JOINT_NAMES
-
     j = rig.skeleton.joints
     left = rig.character.joint_rest[j[BODY_JOINT_NAMES.index("left_hip")]]
     right = rig.character.joint_rest[j[BODY_JOINT_NAMES.index("right_hip")]]
@@ -165,42 +164,3 @@ def _centred(pose: np.ndarray, stage, root: np.ndarray, cfg: RenderConfig) -> np
     out = pose.copy()
     out[:3, 3] -= cfg.camera_lateral * side
     return out
-
-
-def build_parser() -> argparse.ArgumentParser:
-    p = argparse.ArgumentParser(prog="b2f character check", description="Check a glTF / GLB / VRM character for the toolkit.")
-    p.add_argument("character", type=Path, help="character file (.glb, .gltf, .vrm)")
-    p.add_argument("--mapping", type=Path, default=None, help="mapping TOML (default: <character>.mapping.toml if present)")
-    p.add_argument("--json", type=Path, default=None, help="write the report as JSON here")
-    p.add_argument("--preview", type=Path, default=None, help="write a preview sheet PNG here")
-    return p
-
-
-def main(argv: list[str] | None = None) -> int:
-    args = build_parser().parse_args(argv)
-    from render.character.rig import load_rig
-
-    rig = load_rig(args.character, args.mapping)
-    rep = report(rig)
-    if args.json is not None:
-        from contracts.files import atomic_write_text
-
-        args.json.parent.mkdir(parents=True, exist_ok=True)
-        atomic_write_text(args.json, json.dumps(rep, indent=2) + "\n")
-    print(f"{rep['file']}: {rep['format']}, {rep['vertices']} vertices, {rep['triangles']} triangles, "
-          f"{rep['joints']} joints, {rep['morphs']} morphs, height {rep['height_m']:.3f} m")
-    print(f"skeleton ({rep['skeleton_convention']}): {len(rep['joints_mapped'])}/22 SMPL-X body joints mapped"
-          + (f"; eyes {rep['eyes']['left']}, {rep['eyes']['right']}" if len(rep["eyes"]) == 2 else "; no eye joints"))
-    for smplx_name, joint in rep["joints_mapped"].items():
-        print(f"  {smplx_name:<15} -> {joint}")
-    print(f"ARKit: {len(rep['arkit_found'])} of 52 found" + (f"; missing ({len(rep['arkit_missing'])}): "
-          f"{', '.join(rep['arkit_missing'])}" if rep["arkit_missing"] else ""))
-    if len(rep["arkit_missing"]) == 51:
-        print("  no ARKit blendshapes: the body renders, the face stays neutral")
-    if args.preview is not None:
-        from render.gl import configure
-
-        configure()
-        preview_sheet(rig, args.preview)
-        print(f"preview sheet: {args.preview}")
-    return 0

@@ -11,6 +11,8 @@ import json
 from pathlib import Path
 
 import numpy as np
+import pygltflib
+from PIL import Image
 
 #: glTF componentType -> numpy dtype
 _COMPONENT = {5120: np.int8, 5121: np.uint8, 5122: np.int16, 5123: np.uint16, 5125: np.uint32, 5126: np.float32}
@@ -39,8 +41,6 @@ class GltfFile:
     """
 
     def __init__(self, path: str | Path) -> None:
-        import pygltflib
-
         self.path = path = Path(path)
         if not path.is_file():
             raise FileNotFoundError(f"{path}: character file not found")
@@ -129,8 +129,6 @@ class GltfFile:
 
     def image(self, index: int):
         """Image ``index`` as an RGBA ``PIL.Image`` (or ``None`` if it cannot be decoded)."""
-        from PIL import Image
-
         img = self.doc.images[index]
         if img.bufferView is not None:
             data, offset, _ = self._view_bytes(img.bufferView)

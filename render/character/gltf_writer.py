@@ -7,14 +7,14 @@ import io
 from pathlib import Path
 
 import numpy as np
+import pygltflib as g
+from PIL import Image
 
 
 class GltfBuilder:
     """Collects nodes, meshes, skins, accessors and images, then :meth:`save`."""
 
     def __init__(self) -> None:
-        import pygltflib as g
-
         self.g = g
         self.doc = g.GLTF2(asset=g.Asset(version="2.0", generator="b2f test character"))
         self.blob = bytearray()
@@ -44,8 +44,6 @@ class GltfBuilder:
 
     def png_texture(self, rgba: np.ndarray, mime: str = "image/png") -> int:
         """Add an ``(H, W, 4)`` uint8 image as a texture; returns the texture index."""
-        from PIL import Image
-
         buf = io.BytesIO()
         Image.fromarray(rgba, "RGBA").save(buf, format="PNG")
         self.doc.images.append(self.g.Image(bufferView=self._view(buf.getvalue()), mimeType=mime))

@@ -36,7 +36,7 @@ import numpy as np
 
 from b2f.arkit.names import ARKIT_NAMES, ARKIT_NAMES_52
 from b2f.mocap.conventions import NAME_MAPS, REQUIRED, normalize, resolve_names, sided
-from b2f.skeleton import BODY_JOINT_NAMES
+from b2f.motion.skeleton import BODY_JOINT_NAMES
 from render.character.model import Character
 
 try:  # Python >= 3.11

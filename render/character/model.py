@@ -264,6 +264,12 @@ class _MeshBuilder:
         self.w_rows.append(rows)
         self.w_cols.append(gj.ravel())
         self.w_vals.append(weights.ravel())
+        self._add_targets(node, prim, lin, n_v, where)
+        self.offset += n_v
+
+    def _add_targets(self, node, prim, lin: np.ndarray, n_v: int, where: str) -> None:
+        """The primitive's morph targets, bound like its vertices (only the vertices they move)."""
+        gf = self.gf
         for k, target in enumerate(prim.targets or []):
             t = target if isinstance(target, dict) else vars(target)
             dv = gf.accessor(t["POSITION"]).astype(np.float64) if t.get("POSITION") is not None else np.zeros((n_v, 3))
@@ -275,7 +281,6 @@ class _MeshBuilder:
                 self.morph_parts.append((self.morph_id[(node.mesh, k)], moved + self.offset,
                                          np.einsum("vab,vb->va", lin[moved], dv[moved]),
                                          np.einsum("vab,vb->va", lin[moved], dn[moved])))
-        self.offset += n_v
 
     def _material(self, prim):
         doc = self.gf.doc

@@ -8,7 +8,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from b2f.skeleton import BODY_JOINT_NAMES
+from b2f.motion.skeleton import BODY_JOINT_NAMES
 from render.character.pose import pose_character
 from render.character.rig import REFERENCE_HEAD_HEIGHT, CharacterRig
 from render.character.skinning import skin_transforms
@@ -26,7 +26,7 @@ class CharacterMotion:
     def __init__(self, rig: CharacterRig, body: BodyMotion, arkit: np.ndarray, skeleton=None) -> None:
         arkit = np.asarray(arkit, np.float32)
         if arkit.shape != (body.n_frames, rig.face.matrix.shape[0]):
-            raise ValueError(f"character side: arkit must be ({body.n_frames}, 51), got {arkit.shape}")
+            raise ValueError(f"character side: arkit must be ({body.n_frames}, {rig.face.matrix.shape[0]}), got {arkit.shape}")
         self.rig = rig
         self.pose = pose_character(rig.character, rig.skeleton, body.root_orient, body.body_pose, body.trans,
                                    arkit=arkit, skeleton=skeleton)

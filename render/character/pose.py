@@ -12,16 +12,25 @@ so the character keeps its own bone lengths. Eyes turn with ``eyeLook*``.
 
 from __future__ import annotations
 
+import json
 from dataclasses import dataclass
+from pathlib import Path
 
 import numpy as np
+import torch
+from scipy.spatial.transform import Rotation
 
 from b2f.arkit.names import ARKIT_INDEX
+from b2f.mocap.cache import load_any_clip
 from b2f.mocap.conventions import JointMap
 from b2f.mocap.retarget import retarget
-from b2f.skeleton import BODY_JOINT_NAMES, Skeleton, default_skeleton
+from b2f.motion.fk import forward_kinematics
+from b2f.motion.skeleton import BODY_JOINT_NAMES, Skeleton, default_skeleton
+from contracts.face import FPS
 from render.character.mapping import SkeletonMap
 from render.character.model import Character
+from render.character.rig import load_rig
+from render.motion import BodyMotion
 
 #: eye rotation (degrees) at a full ``eyeLook*`` weight: in/out, up, down
 EYE_YAW_DEG, EYE_UP_DEG, EYE_DOWN_DEG = 30.0, 25.0, 30.0
@@ -59,8 +68,6 @@ def _target_skeleton(character: Character, skel_map: SkeletonMap, source: Skelet
 
 
 def _world(root_orient: np.ndarray, body_pose: np.ndarray, parents: np.ndarray) -> np.ndarray:
-    from scipy.spatial.transform import Rotation
-
     n = len(root_orient)
     local = np.concatenate([root_orient[:, None], body_pose], 1).reshape(-1, 3)
     local = Rotation.from_rotvec(local).as_matrix().reshape(n, 22, 3, 3)
@@ -100,10 +107,6 @@ def pose_character(
     ``arkit (T, 51)`` turns the eye joints (when mapped); ``skeleton`` is the SMPL-X rest
     skeleton of the clip (default: the embedded one).
     """
-    import torch
-
-    from b2f.fk import forward_kinematics
-
     source = default_skeleton() if skeleton is None else skeleton
     idx = source.indices(BODY_JOINT_NAMES)
     with torch.no_grad():
@@ -126,6 +129,22 @@ def pose_character(
     world[:, head_k] = rot[:, head_k] @ align[head_k]
     smplx_rot = world @ np.swapaxes(align, -1, -2)[None]
 
+    gaze = {}
+    if arkit is not None:
+        a_head = align[head_k]
+        for side, j in zip(("left", "right"), skel_map.eyes, strict=True):
+            if j >= 0:
+                gaze[j] = a_head.T @ _gaze(np.asarray(arkit, np.float64), side) @ a_head
+    rots, poss = _character_joints(character, skel_map, world, res.trans, gaze)
+    collapsed = _smplx_positions(skel_map, target, world, poss)
+    return CharacterPose(rotations=rots, positions=poss, smplx_positions=collapsed,
+                         smplx_rotations=smplx_rot, root_scale=res.root_scale)
+
+
+def _character_joints(character: Character, skel_map: SkeletonMap, world: np.ndarray, trans: np.ndarray,
+                      gaze: dict[int, np.ndarray]) -> tuple[np.ndarray, np.ndarray]:
+    """Every character joint's rotations ``(T, J, 3, 3)`` and positions ``(T, J, 3)``: mapped joints
+    from ``world``, unmapped ones following their parent, eyes turned by ``gaze``."""
     n_t, n_j = len(world), character.n_joints
     of_joint = {j: k for k, j in enumerate(skel_map.joints) if j >= 0}
     pelvis = skel_map.joints[0]
@@ -133,13 +152,7 @@ def pose_character(
     r_rest = character.joint_rest
     rots = np.empty((n_t, n_j, 3, 3))
     poss = np.empty((n_t, n_j, 3))
-    p_pelvis = r_rest[pelvis] + res.trans
-    gaze = {}
-    if arkit is not None:
-        a_head = align[head_k]
-        for side, j in zip(("left", "right"), skel_map.eyes, strict=True):
-            if j >= 0:
-                gaze[j] = a_head.T @ _gaze(np.asarray(arkit, np.float64), side) @ a_head
+    p_pelvis = r_rest[pelvis] + trans
     for j in range(n_j):
         p = character.joint_parents[j]
         if j not in below:
@@ -153,8 +166,13 @@ def pose_character(
         if j in gaze:
             rots[:, j] = rots[:, p] @ gaze[j]
         poss[:, j] = poss[:, p] + np.einsum("tab,b->ta", rots[:, p], r_rest[j] - r_rest[p])
-    # SMPL-X keyed positions: mapped joints from the character; others along the target chain
-    collapsed = np.empty((n_t, 22, 3))
+    return rots, poss
+
+
+def _smplx_positions(skel_map: SkeletonMap, target: Skeleton, world: np.ndarray, poss: np.ndarray) -> np.ndarray:
+    """SMPL-X keyed positions ``(T, 22, 3)``: mapped joints from the character, the others along
+    the target chain."""
+    collapsed = np.empty((len(world), 22, 3))
     for k in range(22):
         j = skel_map.joints[k]
         if j >= 0:
@@ -162,8 +180,7 @@ def pose_character(
         else:
             pk = target.parents[k]
             collapsed[:, k] = collapsed[:, pk] + np.einsum("tab,b->ta", world[:, pk], target.rest_joints[k] - target.rest_joints[pk])
-    return CharacterPose(rotations=rots, positions=poss, smplx_positions=collapsed,
-                         smplx_rotations=smplx_rot, root_scale=res.root_scale)
+    return collapsed
 
 
 def _yaw_only(r: np.ndarray) -> np.ndarray:
@@ -181,4 +198,28 @@ def _descendants(parents: np.ndarray, root: int) -> set[int]:
     for j in range(len(parents)):  # parents precede children
         if parents[j] in out:
             out.add(j)
+    return out
+
+
+def pose_arrays(character: Path, body: Path, mapping: Path | None = None, max_frames: int | None = None) -> dict[str, np.ndarray]:
+    """``{smplx joint name: (T, 3)}`` world positions (metres, y up) per mapped SMPL-X body joint,
+    plus ``fps`` and ``meta_json`` (character hash, skeleton convention, joint map, root scale,
+    the clip): what ``b2f character pose`` writes. Compare with the toolkit's forward kinematics
+    (``b2f.motion.fk``) of the same clip to check a retarget."""
+    rig = load_rig(character, mapping)
+    clip = load_any_clip(body)
+    motion = BodyMotion.from_clip(clip)
+    if max_frames is not None:
+        motion = motion.take(np.arange(min(max_frames, motion.n_frames)))
+    pose = pose_character(rig.character, rig.skeleton, motion.root_orient, motion.body_pose, motion.trans)
+    out: dict[str, np.ndarray] = {}
+    for k, name in enumerate(BODY_JOINT_NAMES):
+        j = rig.skeleton.joints[k]
+        if j >= 0:
+            out[name] = pose.positions[:, j].astype(np.float32)
+    meta = {"character": str(rig.character.path), "character_sha256": rig.key, "body": str(body),
+            "skeleton_convention": rig.skeleton.convention, "joints_mapped": rig.skeleton.named(rig.character),
+            "root_scale": pose.root_scale, "height_m": rig.character.height_m, "frames": motion.n_frames}
+    out["fps"] = np.array(FPS)
+    out["meta_json"] = np.array(json.dumps(meta))
     return out

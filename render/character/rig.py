@@ -8,7 +8,7 @@ from pathlib import Path
 
 import numpy as np
 
-from b2f.skeleton import BODY_JOINT_NAMES
+from b2f.motion.skeleton import BODY_JOINT_NAMES
 from contracts.files import sha256_file
 from render.character.mapping import (
     FaceMap,

@@ -14,10 +14,11 @@ from dataclasses import dataclass
 from pathlib import Path
 
 import numpy as np
+from scipy.spatial.transform import Rotation
 
 from b2f.arkit.names import ARKIT_NAMES_52
 from b2f.mocap.conventions import NAME_MAPS
-from b2f.skeleton import BODY_JOINT_NAMES, default_skeleton
+from b2f.motion.skeleton import BODY_JOINT_NAMES, default_skeleton
 from render.character.gltf_writer import GltfBuilder
 from render.character.mapping import VRM_BONES
 
@@ -176,15 +177,41 @@ def write_humanoid(path: str | Path, spec: HumanoidSpec | None = None) -> Path:
     # joint rest frames G_j (world): rotated bone axes when asked
     frames = np.tile(np.eye(3), (n_j, 1, 1))
     if spec.bone_axes:
-        from scipy.spatial.transform import Rotation
-
         frames = Rotation.random(n_j, random_state=spec.seed).as_matrix()
     world = np.tile(np.eye(4), (n_j, 1, 1))
     world[:, :3, :3] = flip @ frames
     world[:, :3, 3] = pos @ flip.T
-    arm = np.diag([spec.armature_scale] * 3 + [1.0])
+    # --- mesh pieces (world rest, before the flip)
+    d = spec.detail
+    body = _body_tubes(spec, pos, parents, smplx)
+    hv, ht, tp, huv = _ellipsoid(pos[smplx.index("head")] + HEAD_CENTRE, HEAD_RADII, max(12, int(36 * np.sqrt(d))), max(16, int(48 * np.sqrt(d))))
+    head_j = smplx.index("head")
+    morph_names = (list(ARKIT_NAMES_52) if spec.arkit else []) + ([f"viseme_{v}" for v in VISEMES] if spec.visemes else [])
+    unit_front = (hv - (pos[head_j] + HEAD_CENTRE))[:, 2] / HEAD_RADII[2]
+    deltas = _morphs(morph_names, tp, unit_front, rng) if morph_names else np.zeros((0, len(hv), 3), np.float32)
+    eyes = [_ellipsoid(pos[smplx.index(f"{s}_eye")], np.array([0.012] * 3), 8, 10) for s in ("left", "right")]
 
-    # --- mesh pieces (world rest, before the flip) -------------------------------------------
+    b = GltfBuilder()
+    joint_node, armature = _skeleton_nodes(b, spec, names, parents, world)
+    tex = b.png_texture(_texture()) if spec.texture else None
+    m_skin = b.material(tex)
+    m_body = b.material(None, (0.25, 0.42, 0.68, 1.0))
+    m_eye = b.material(None, (0.12, 0.10, 0.10, 1.0))
+    meshes = _MeshWriter(b, spec, flip, morph_names)
+    meshes.add("Body", *body, m_body)
+    head_node = meshes.add("Head", hv, ht, np.full((len(hv), 1), head_j), np.ones((len(hv), 1)), m_skin, uv=huv, targets=deltas)
+    for k, (ev, et, _, _) in enumerate(eyes):
+        meshes.add("EyeLeft" if k == 0 else "EyeRight", ev, et, np.full((len(ev), 1), n_j - 2 + k), np.ones((len(ev), 1)), m_eye)
+    b.doc.scenes = [b.g.Scene(nodes=[armature, *meshes.nodes])]
+    b.doc.scene = 0
+    if spec.vrm:
+        _vrm_extension(b, spec.vrm, smplx, joint_node, head_node, morph_names)
+    return b.save(path)
+
+
+def _body_tubes(spec: HumanoidSpec, pos: np.ndarray, parents: list[int], smplx: list[str]
+                ) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
+    """The body mesh as tubes along the bones: vertices, triangles, joints ``(N, 2)``, weights ``(N, 2)``."""
     d = spec.detail
     around, along = max(8, int(round(16 * np.sqrt(d)))), max(6, int(round(14 * np.sqrt(d))))
     radius = {"pelvis": 0.13, "spine1": 0.13, "spine2": 0.14, "spine3": 0.15, "neck": 0.05, "left_hip": 0.085,
@@ -213,17 +240,14 @@ def write_humanoid(path: str | Path, spec: HumanoidSpec | None = None) -> Path:
         body_j.append(np.stack([np.full(len(s), p), np.full(len(s), c)], 1))
         body_w.append(_blend(s))
         offset += len(v)
-    hv, ht, tp, huv = _ellipsoid(pos[smplx.index("head")] + HEAD_CENTRE, HEAD_RADII, max(12, int(36 * np.sqrt(d))), max(16, int(48 * np.sqrt(d))))
-    head_j = smplx.index("head")
-    morph_names = (list(ARKIT_NAMES_52) if spec.arkit else []) + ([f"viseme_{v}" for v in VISEMES] if spec.visemes else [])
-    unit_front = (hv - (pos[head_j] + HEAD_CENTRE))[:, 2] / HEAD_RADII[2]
-    deltas = _morphs(morph_names, tp, unit_front, rng) if morph_names else np.zeros((0, len(hv), 3), np.float32)
-    eyes = [_ellipsoid(pos[smplx.index(f"{s}_eye")], np.array([0.012] * 3), 8, 10) for s in ("left", "right")]
+    return np.concatenate(body_v), np.concatenate(body_t), np.concatenate(body_j), np.concatenate(body_w)
 
-    b = GltfBuilder()
-    # nodes: the joints (under an optional scaled Armature), then the mesh nodes
-    from scipy.spatial.transform import Rotation
 
+def _skeleton_nodes(b: GltfBuilder, spec: HumanoidSpec, names: list[str], parents: list[int], world: np.ndarray
+                    ) -> tuple[list[int], int]:
+    """The joint nodes under an optional scaled Armature (and the skin): ``(joint nodes, armature)``."""
+    n_j = len(names)
+    arm = np.diag([spec.armature_scale] * 3 + [1.0])
     joint_node = [b.node(name=n) for n in names]
     inner = world.copy()  # joint frames inside the armature, in its units (FBX: centimetres)
     inner[:, :3, 3] /= spec.armature_scale
@@ -239,16 +263,22 @@ def write_humanoid(path: str | Path, spec: HumanoidSpec | None = None) -> Path:
     ibm_acc = b.accessor(ibm.transpose(0, 2, 1).reshape(-1, 16).astype(np.float32), "MAT4")
     if spec.skin:
         b.doc.skins.append(b.g.Skin(joints=joint_node, inverseBindMatrices=ibm_acc, skeleton=joint_node[0]))
+    return joint_node, armature
 
-    tex = b.png_texture(_texture()) if spec.texture else None
-    m_skin = b.material(tex)
-    m_body = b.material(None, (0.25, 0.42, 0.68, 1.0))
-    m_eye = b.material(None, (0.12, 0.10, 0.10, 1.0))
-    to_file = lambda v: ((v @ flip.T) / spec.armature_scale).astype(np.float32)  # noqa: E731
-    mesh_nodes = []
 
-    def add_mesh(name, verts, tris, joints, weights, material, uv=None, targets=None) -> int:
-        attrs = b.g.Attributes(POSITION=b.accessor(to_file(verts), "VEC3", bounds=True))
+class _MeshWriter:
+    """Adds skinned meshes (with optional UVs and morph targets) to a :class:`GltfBuilder`."""
+
+    def __init__(self, b: GltfBuilder, spec: HumanoidSpec, flip: np.ndarray, morph_names: list[str]) -> None:
+        self.b, self.spec, self.flip, self.morph_names = b, spec, flip, morph_names
+        self.nodes: list[int] = []
+
+    def _to_file(self, v: np.ndarray) -> np.ndarray:
+        return ((v @ self.flip.T) / self.spec.armature_scale).astype(np.float32)
+
+    def add(self, name, verts, tris, joints, weights, material, uv=None, targets=None) -> int:
+        b, spec = self.b, self.spec
+        attrs = b.g.Attributes(POSITION=b.accessor(self._to_file(verts), "VEC3", bounds=True))
         if uv is not None:
             attrs.TEXCOORD_0 = b.accessor(uv.astype(np.float32), "VEC2")
         if spec.skin:
@@ -259,23 +289,13 @@ def write_humanoid(path: str | Path, spec: HumanoidSpec | None = None) -> Path:
         prim = b.g.Primitive(attributes=attrs, indices=b.accessor(tris.astype(np.uint32).ravel(), "SCALAR", indices=True), material=material)
         extras = {}
         if targets is not None and len(targets):
-            prim.targets = [{"POSITION": b.accessor(((t @ flip.T) / spec.armature_scale).astype(np.float32), "VEC3", bounds=True)} for t in targets]
-            names_out = [f"morph_{k:02d}" for k in range(len(targets))] if spec.vrm else morph_names
+            prim.targets = [{"POSITION": b.accessor(self._to_file(t), "VEC3", bounds=True)} for t in targets]
+            names_out = [f"morph_{k:02d}" for k in range(len(targets))] if spec.vrm else self.morph_names
             extras = {"targetNames": names_out[:-1] if spec.target_names_short else names_out}
         b.doc.meshes.append(b.g.Mesh(name=name, primitives=[prim], extras=extras))
         node = b.node(name=name, mesh=len(b.doc.meshes) - 1, skin=0 if spec.skin else None)
-        mesh_nodes.append(node)
+        self.nodes.append(node)
         return node
-
-    add_mesh("Body", np.concatenate(body_v), np.concatenate(body_t), np.concatenate(body_j), np.concatenate(body_w), m_body)
-    head_node = add_mesh("Head", hv, ht, np.full((len(hv), 1), head_j), np.ones((len(hv), 1)), m_skin, uv=huv, targets=deltas)
-    for k, (ev, et, _, _) in enumerate(eyes):
-        add_mesh("EyeLeft" if k == 0 else "EyeRight", ev, et, np.full((len(ev), 1), n_j - 2 + k), np.ones((len(ev), 1)), m_eye)
-    b.doc.scenes = [b.g.Scene(nodes=[armature, *mesh_nodes])]
-    b.doc.scene = 0
-    if spec.vrm:
-        _vrm_extension(b, spec.vrm, smplx, joint_node, head_node, morph_names)
-    return b.save(path)
 
 
 def _blend(s: np.ndarray) -> np.ndarray:

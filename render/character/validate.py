@@ -1,6 +1,6 @@
 """How far a character's retargeted pose is from the toolkit's forward kinematics of the clip.
 
-Two references, both from :func:`b2f.fk.forward_kinematics` on the clip's own rotations:
+Two references, both from :func:`b2f.motion.fk.forward_kinematics` on the clip's own rotations:
 
 * ``fk``: the SMPL-X rest skeleton, scaled by the retarget's root scale (leg-length ratio);
   differences include the character's other proportions (hip width, arm length, neck);
@@ -13,17 +13,15 @@ Errors are per joint and frame, pelvis-relative positions, in % of the character
 from __future__ import annotations
 
 import numpy as np
+import torch
 
-from b2f.skeleton import BODY_JOINT_NAMES, Skeleton, default_skeleton
+from b2f.motion.fk import forward_kinematics
+from b2f.motion.skeleton import BODY_JOINT_NAMES, Skeleton, default_skeleton
 from render.character.pose import pose_character
 from render.character.rig import CharacterRig
 
 
 def _fk(skeleton: Skeleton, root_orient, body_pose, trans) -> np.ndarray:
-    import torch
-
-    from b2f.fk import forward_kinematics
-
     with torch.no_grad():
         fk = forward_kinematics(skeleton, root_orient, body_pose, trans, dtype=torch.float64)
     return fk.positions.numpy()[:, skeleton.indices(BODY_JOINT_NAMES)]

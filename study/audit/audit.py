@@ -10,6 +10,7 @@ Python API::
 
 from __future__ import annotations
 
+import io
 import json
 import logging
 from dataclasses import asdict, dataclass, field
@@ -19,11 +20,22 @@ from typing import Any
 import numpy as np
 import pandas as pd
 
+from contracts.arkit import ARKIT_DIM
+from contracts.files import atomic_write_bytes, atomic_write_text
+from render.conditions import step_indices
+from render.config import RenderConfig
 from study.audit import coupling as cp
 from study.audit import motion
+from study.audit.figure import audit_figure
 from study.audit.flags import flag_row
+from study.audit.onscreen import inset_motion_energy
 from study.audit.ood import clip_ood, ood_line
-from study.build.config import AuditConfig
+from study.audit.settings import audit_config, render_config
+from study.audit.summary import summary_markdown
+from study.manifest.model import Manifest
+from study.manifest.reader import load_manifest
+from study.stimuli.config import AuditConfig
+from study.stimuli.face_track import fit_face_length
 
 log = logging.getLogger(__name__)
 
@@ -48,11 +60,11 @@ class AuditInputs:
     """What the audit reads from a package."""
 
     root: Path
-    manifest: Any
+    manifest: Manifest
     pairs: dict[str, dict[str, dict[str, Any]]]
     config: AuditConfig
-    render: Any
-    bodies: dict[str, Any] = field(default_factory=dict)  # body file -> Kinematics
+    render: RenderConfig
+    bodies: dict[tuple[str, int], motion.Kinematics] = field(default_factory=dict)  # (body file, step hold) ->
 
 
 def read_inputs(package: str | Path) -> AuditInputs:
@@ -60,9 +72,6 @@ def read_inputs(package: str | Path) -> AuditInputs:
 
     Raises ``FileNotFoundError`` for a package built before the audit existed (no sides file).
     """
-    from study.audit.settings import audit_config, render_config
-    from study.package.manifest import load_manifest
-
     root = Path(package)
     manifest = load_manifest(root)
     sides = root / SIDES_FILE
@@ -81,8 +90,6 @@ def _kinematics(inp: AuditInputs, side: dict[str, Any]) -> motion.Kinematics:
         with np.load(inp.root / "faces" / side["body"], allow_pickle=False) as z:
             ro, bp, tr = z["root_orient"], z["body_pose"], z["trans"]
         if key[1]:
-            from render.conditions import step_indices
-
             idx = step_indices(ro.shape[0], key[1])
             ro, bp, tr = ro[idx], bp[idx], tr[idx]
         inp.bodies[key] = motion.kinematics(ro, bp, tr)
@@ -92,17 +99,13 @@ def _kinematics(inp: AuditInputs, side: dict[str, Any]) -> motion.Kinematics:
 def _arkit(inp: AuditInputs, side: dict[str, Any]) -> np.ndarray:
     n = int(side["frames"])
     if side.get("face") is None:
-        return np.zeros((n, 51), dtype=np.float32)
-    from study.build.builder import fit_face_length
-
+        return np.zeros((n, ARKIT_DIM), dtype=np.float32)
     with np.load(inp.root / "faces" / side["face"], allow_pickle=False) as z:
         return fit_face_length(z["arkit"].astype(np.float32), n)
 
 
 def _screen(inp: AuditInputs, pair: str) -> tuple[float, float]:
     """On-screen inset energy ``(method, baseline)`` from the pair's video with the method on A."""
-    from study.audit.onscreen import inset_motion_energy
-
     stim = next(s for s in inp.manifest.stimuli if s.pair == pair and s.method_side == "A")
     return inset_motion_energy(inp.root / stim.file, inp.render)
 
@@ -198,10 +201,6 @@ def write_audit(package: str | Path, *, screen: bool = True, seed: int = 0,
 
     Returns the written paths by name (``csv``, ``figure``, ``summary``, ``json``).
     """
-    from contracts.files import atomic_write_bytes, atomic_write_text
-    from study.audit.figure import audit_figure
-    from study.audit.summary import summary_markdown
-
     root = Path(package)
     table = audit_package(root, screen=screen, seed=seed) if table is None else table
     out = root / AUDIT_DIR
@@ -212,8 +211,6 @@ def write_audit(package: str | Path, *, screen: bool = True, seed: int = 0,
              "json": out / "audit.json"}
     atomic_write_bytes(paths["csv"], csv.to_csv(index=False, lineterminator="\n", float_format="%.6g").encode())
     fig = audit_figure(table)
-    import io
-
     buf = io.BytesIO()
     fig.savefig(buf, format="png", dpi=110, metadata={"Software": None})
     atomic_write_bytes(paths["figure"], buf.getvalue())

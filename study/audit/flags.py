@@ -4,7 +4,7 @@ from __future__ import annotations
 
 from typing import Any
 
-from study.build.config import AuditConfig
+from study.stimuli.config import AuditConfig
 
 #: baseline conditions whose face is the neutral face (it must not move)
 STILL_CONDITIONS: tuple[str, ...] = ("static", "step")

@@ -2,7 +2,7 @@
 pose-hold jerk. Every measure is defined in ``docs/audit.md``.
 
 The inputs are the arrays the renderer shows: the body ``root_orient (T, 3)``, ``body_pose
-(T, 21, 3)``, ``trans (T, 3)`` and the face's ARKit weights ``(T, 51)``.
+(T, 21, 3)``, ``trans (T, 3)`` and the face's ARKit weights ``(T, ARKIT_DIM)``.
 """
 
 from __future__ import annotations
@@ -11,6 +11,8 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from b2f.arkit.names import ARKIT_NAMES
+from b2f.motion.skeleton import default_skeleton
 from contracts.face import FPS
 
 #: ARKit channel groups of the face signals (substrings of the ARKit names, converter order)
@@ -30,18 +32,12 @@ _FEET = ("left_foot", "right_foot")
 CONTACT_HEIGHT_M = 0.04
 
 
-def _arkit_names() -> tuple[str, ...]:
-    from b2f.arkit.names import ARKIT_NAMES
-
-    return ARKIT_NAMES
-
-
 def _channels(prefixes: tuple[str, ...]) -> list[int]:
-    return [i for i, n in enumerate(_arkit_names()) if n.startswith(prefixes)]
+    return [i for i, n in enumerate(ARKIT_NAMES) if n.startswith(prefixes)]
 
 
 def face_std(arkit: np.ndarray) -> float:
-    """Face motion amplitude: the mean over the 51 ARKit channels of the temporal std (weights 0..1)."""
+    """Face motion amplitude: the mean over the ARKit channels (``ARKIT_DIM``) of the temporal std (weights 0..1)."""
     return float(np.asarray(arkit, dtype=np.float64).std(axis=0).mean())
 
 
@@ -53,9 +49,9 @@ def mouth_std(arkit: np.ndarray) -> float:
 
 def face_signals(arkit: np.ndarray) -> dict[str, np.ndarray]:
     """Face action signals ``{name: (T,)}``: the mean weight of each :data:`FACE_GROUPS` group and
-    ``face_speed`` (the norm of the frame-to-frame change of all 51 weights, per second)."""
+    ``face_speed`` (the norm of the frame-to-frame change of all ARKit weights, per second)."""
     a = np.asarray(arkit, dtype=np.float64)
-    out = {name: a[:, [i for i, n in enumerate(_arkit_names()) if any(p in n for p in pats)]].mean(axis=1)
+    out = {name: a[:, [i for i, n in enumerate(ARKIT_NAMES) if any(p in n for p in pats)]].mean(axis=1)
            for name, pats in FACE_GROUPS.items()}
     out["face_speed"] = _speed(a)
     return out
@@ -81,10 +77,9 @@ class Kinematics:
 
 def kinematics(root_orient: np.ndarray, body_pose: np.ndarray, trans: np.ndarray) -> Kinematics:
     """Forward kinematics of the default skeleton (the procedural avatar's)."""
-    import torch
+    import torch  # lazy: torch (forward kinematics) only when an audit runs, not for its --help
 
-    from b2f.fk import forward_kinematics
-    from b2f.skeleton import default_skeleton
+    from b2f.motion.fk import forward_kinematics  # lazy: imports torch
 
     skel = default_skeleton()
     with torch.no_grad():

@@ -8,12 +8,16 @@ rendering or conversion that mutes it) shows up as a side with energy near 0.
 
 from __future__ import annotations
 
+import subprocess
 from pathlib import Path
 
 import numpy as np
 
+from render.config import RenderConfig
+from study.manifest.media import find_exe, probe_video
 
-def inset_regions(render_config) -> tuple[tuple[slice, slice], tuple[slice, slice]]:
+
+def inset_regions(render_config: RenderConfig) -> tuple[tuple[slice, slice], tuple[slice, slice]]:
     """``(rows, cols)`` of the left and the right inset's interior in the composed frame."""
     x0, y0, x1, y1 = render_config.inset_box()
     b = render_config.inset_border
@@ -26,13 +30,9 @@ def decode_grey(video: str | Path) -> np.ndarray:
     """Every frame of ``video`` as ``(T, H, W)`` uint8 grey levels, decoded by the ffmpeg that
     imageio-ffmpeg ships (or the system's): a plain subprocess whose pipes are closed, which
     imageio's frame generator does not guarantee."""
-    import subprocess
-
-    from study.build.media import _exe, probe_video
-
     video = Path(video)
     probe = probe_video(video)
-    out = subprocess.run([_exe("ffmpeg"), "-v", "error", "-i", str(video), "-f", "rawvideo",
+    out = subprocess.run([find_exe("ffmpeg"), "-v", "error", "-i", str(video), "-f", "rawvideo",
                           "-pix_fmt", "gray", "-"], capture_output=True, timeout=600)
     if out.returncode != 0:
         raise ValueError(f"{video}: ffmpeg cannot decode it ({out.stderr.decode(errors='replace')[:200]})")
@@ -41,7 +41,7 @@ def decode_grey(video: str | Path) -> np.ndarray:
     return np.frombuffer(out.stdout, np.uint8)[: n * size].reshape(n, probe.height, probe.width)
 
 
-def inset_motion_energy(video: str | Path, render_config) -> tuple[float, float]:
+def inset_motion_energy(video: str | Path, render_config: RenderConfig) -> tuple[float, float]:
     """``(left, right)`` inset motion energy of a side-by-side stimulus: grey levels per pixel per
     frame (mean |frame-to-frame change| of the inset interior)."""
     frames = decode_grey(video)

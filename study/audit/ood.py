@@ -1,5 +1,5 @@
 """The audit's out-of-range report: clips whose bodies lie outside the checkpoint's training bodies
-(as the build measured them, ``manifest.clips.<id>.ood``; :mod:`b2f.ood`)."""
+(as the build measured them, ``manifest.clips.<id>.ood``; :mod:`b2f.inference.ood`)."""
 
 from __future__ import annotations
 

@@ -7,7 +7,10 @@ import sys
 from pathlib import Path
 from typing import Any
 
-from study.build.config import AuditConfig
+from render.config import RenderConfig
+from study.manifest.fields import Table
+from study.stimuli.config import AuditConfig
+from study.stimuli.parse_study import parse_audit
 
 if sys.version_info >= (3, 11):
     import tomllib
@@ -24,17 +27,12 @@ def _study_tables(study_file: str, where: Path) -> dict[str, Any]:
 
 def audit_config(study_file: str, where: Path) -> AuditConfig:
     """The ``[audit]`` table of the study file (defaults where absent)."""
-    from study.build.parsers import parse_audit
-    from study.build.tables import Table
-
     data = _study_tables(study_file, where)
     return parse_audit(Table(data["audit"], "audit", where) if "audit" in data else None)
 
 
-def render_config(study_file: str, where: Path):
+def render_config(study_file: str, where: Path) -> RenderConfig:
     """The ``render.config.RenderConfig`` the package was rendered with (layout keys only matter)."""
-    from render.config import RenderConfig
-
     raw = dict(_study_tables(study_file, where).get("render", {}))
     raw.pop("smplx_model", None)  # a path next to the study file; irrelevant for the layout
     try:

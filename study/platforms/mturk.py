@@ -1,4 +1,4 @@
-"""``b2f study mturk create|status|approve|bonus|expire``: MTurk HITs with boto3.
+"""MTurk HITs with boto3 (``b2f study mturk create|status|approve|bonus|expire``, ``study.platforms.cli``).
 
 The sandbox is the default; the live marketplace needs ``--live``. HITs are ExternalQuestions that
 frame the study server. ``create`` takes every HIT setting from the package's
@@ -14,7 +14,6 @@ know, that did not complete, or whose code does not match are **flagged, never r
 
 from __future__ import annotations
 
-import argparse
 import hashlib
 import logging
 import re
@@ -22,17 +21,16 @@ from collections.abc import Sequence
 from dataclasses import dataclass, field
 from datetime import datetime, timezone
 from decimal import Decimal, InvalidOperation
-from pathlib import Path
 from typing import Any
 from xml.sax.saxutils import escape
 
 from sqlalchemy import select
 from sqlalchemy.orm import Session
 
-from study.platforms.settings import MturkSettings
+from study.manifest.platform_settings import MturkSettings
 from study.server.lifecycle import Status
 from study.server.models import Participant
-from study.server.package import Package, load_package
+from study.server.served_study import Package
 
 log = logging.getLogger(__name__)
 SANDBOX_ENDPOINT = "https://mturk-requester-sandbox.us-east-1.amazonaws.com"
@@ -47,7 +45,7 @@ _EQ_NS = "http://mechanicalturk.amazonaws.com/AWSMechanicalTurkDataSchemas/2006-
 
 def make_client(live: bool = False, **kwargs: Any):  # noqa: ANN201 - botocore client
     """A boto3 MTurk client for the sandbox (default) or, with ``live=True``, the marketplace."""
-    import boto3
+    import boto3  # lazy: boto3 is the optional [mturk] extra
 
     return boto3.client("mturk", region_name="us-east-1",
                         endpoint_url=LIVE_ENDPOINT if live else SANDBOX_ENDPOINT, **kwargs)
@@ -81,7 +79,7 @@ def qualification_requirements(settings: dict[str, Any]) -> list[dict[str, Any]]
     return reqs
 
 
-def _money(value: str | float) -> str:
+def money(value: str | float) -> str:
     try:
         amount = Decimal(str(value))
     except InvalidOperation:
@@ -138,7 +136,7 @@ def hit_request(package: Package, spec: HitSpec) -> dict[str, Any]:
         "AssignmentDurationInSeconds": _seconds(spec.duration_s, s.duration_minutes, 60, DEFAULT_DURATION_MINUTES),
         "AutoApprovalDelayInSeconds": _seconds(spec.auto_approve_s, s.auto_approval_hours, 3600,
                                                DEFAULT_AUTO_APPROVAL_HOURS),
-        "Reward": _money(spec.reward or s.reward),
+        "Reward": money(spec.reward or s.reward),
         "Title": s.title or package.title,
         "Keywords": s.keywords or DEFAULT_KEYWORDS,
         "Description": s.description or DEFAULT_DESCRIPTION,
@@ -214,7 +212,7 @@ def reconcile(session: Session, assignments: Sequence[dict[str, Any]], study: st
 
 def send_bonus(client, worker_id: str, assignment_id: str, amount: str, reason: str) -> None:  # noqa: ANN001
     """Pay a bonus once: the token is derived from the assignment, so a retry cannot pay twice."""
-    client.send_bonus(WorkerId=worker_id, AssignmentId=assignment_id, BonusAmount=_money(amount),
+    client.send_bonus(WorkerId=worker_id, AssignmentId=assignment_id, BonusAmount=money(amount),
                       Reason=reason, UniqueRequestToken=f"bonus-{assignment_id}"[:64])
 
 
@@ -245,75 +243,3 @@ def hit_status(client, hit_id: str) -> dict[str, Any]:  # noqa: ANN001
 def expire(client, hit_id: str) -> None:  # noqa: ANN001
     """Stop new workers from accepting the HIT (MTurk's way: set the expiration in the past)."""
     client.update_expiration_for_hit(HITId=hit_id, ExpireAt=datetime(2015, 1, 1, tzinfo=timezone.utc))
-
-
-def _db_session(args: argparse.Namespace) -> Session:
-    from study.server.db import make_engine
-    from study.server.export import default_db_url
-
-    url = args.db or default_db_url(args.package)
-    return Session(make_engine(url))
-
-
-def main(argv: Sequence[str] | None = None) -> int:
-    parser = argparse.ArgumentParser(prog="b2f study mturk", description=__doc__.splitlines()[0])
-    parser.add_argument("--live", action="store_true", help="use the live marketplace (default: sandbox)")
-    sub = parser.add_subparsers(dest="action", required=True)
-    c = sub.add_parser("create", help="create the HIT (ExternalQuestion)")
-    c.add_argument("package")
-    c.add_argument("--url", required=True, help="public https:// URL of the study server's entry page")
-    c.add_argument("--max-assignments", type=int,
-                   help=f"default: [platforms.mturk] assignments, else {DEFAULT_ASSIGNMENTS}")
-    c.add_argument("--lifetime-hours", type=float,
-                   help=f"default: [platforms.mturk] lifetime_hours, else {DEFAULT_LIFETIME_HOURS}")
-    c.add_argument("--duration-minutes", type=float,
-                   help=f"default: [platforms.mturk] duration_minutes, else {DEFAULT_DURATION_MINUTES}")
-    c.add_argument("--reward", help="dollars (default: the package's platforms.mturk.reward)")
-    c.add_argument("--batch", default="1", help="a new value creates a new HIT for the same URL")
-    for name in ("status", "approve"):
-        p = sub.add_parser(name, help=f"{name} a HIT's submitted assignments (reconciled with the DB)")
-        p.add_argument("--hit-id", required=True)
-        p.add_argument("package", nargs="?", help="package folder (its instance DB) if no --db")
-        p.add_argument("--db", help="study database URL")
-        p.add_argument("--study", help="study id to match (default: any)")
-        if name == "approve":
-            p.add_argument("--bonus", help="bonus in dollars for every approved assignment")
-            p.add_argument("--reason", default="Thank you for your careful answers.")
-    b = sub.add_parser("bonus", help="pay one bonus")
-    b.add_argument("--worker-id", required=True)
-    b.add_argument("--assignment-id", required=True)
-    b.add_argument("--amount", required=True)
-    b.add_argument("--reason", required=True)
-    e = sub.add_parser("expire", help="expire a HIT now")
-    e.add_argument("--hit-id", required=True)
-    args = parser.parse_args(argv)
-    client = make_client(live=args.live)
-    where = "LIVE marketplace" if args.live else "sandbox"
-    if args.action == "create":
-        package = load_package(Path(args.package))
-        hit = create_hit(client, package, HitSpec(
-            url=args.url, max_assignments=args.max_assignments,
-            lifetime_s=None if args.lifetime_hours is None else int(args.lifetime_hours * 3600),
-            duration_s=None if args.duration_minutes is None else int(args.duration_minutes * 60),
-            reward=args.reward, batch=args.batch))
-        print(f"created HIT {hit['HITId']} on the {where}: "
-              f"{(LIVE_WORKER_URL if args.live else SANDBOX_WORKER_URL)}{hit['HITGroupId']}")
-    elif args.action in ("status", "approve"):
-        if not args.db and not args.package:
-            parser.error("give the package folder or --db")
-        with _db_session(args) as session:
-            if args.action == "status":
-                print(hit_status(client, args.hit_id))
-                result = reconcile(session, submitted_assignments(client, args.hit_id), args.study)
-            else:
-                result = approve(client, session, args.hit_id, study=args.study, bonus=args.bonus, reason=args.reason)
-        print(f"{len(result.approvable)} assignment(s) {'approved' if args.action == 'approve' else 'approvable'}")
-        for asg, why in result.flagged:
-            print(f"FLAGGED {asg['AssignmentId']} (worker {asg['WorkerId']}): {why}")
-    elif args.action == "bonus":
-        send_bonus(client, args.worker_id, args.assignment_id, args.amount, args.reason)
-        print(f"bonus of ${_money(args.amount)} sent to {args.worker_id} on the {where}")
-    else:
-        expire(client, args.hit_id)
-        print(f"HIT {args.hit_id} expired on the {where}")
-    return 0

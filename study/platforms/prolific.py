@@ -1,7 +1,6 @@
-"""``b2f study prolific DIR --url BASE``: print the study URL to paste into Prolific and the codes.
-
-``b2f study prolific create|status|approve|bonus|test-study`` use Prolific's API instead
-(``study.platforms.prolific_api``).
+"""Prolific without its API: the study URL to paste into Prolific and the completion codes
+(``b2f study prolific DIR --url BASE``, ``study.platforms.cli``; the API commands:
+``study.platforms.prolific_api``).
 
 Prolific replaces the ``{{%PROLIFIC_PID%}}``, ``{{%STUDY_ID%}}`` and ``{{%SESSION_ID%}}``
 placeholders; the server refuses a link where they were left unfilled. At the end the server
@@ -11,13 +10,10 @@ redirects to Prolific's completion URL with the package's ``completion_code`` (o
 
 from __future__ import annotations
 
-import argparse
-import sys
-from collections.abc import Sequence
 from pathlib import Path
 
-from study.platforms.settings import PlatformSettings, ProlificSettings
-from study.server.package import load_package
+from study.manifest.platform_settings import PlatformSettings, ProlificSettings
+from study.server.served_study import load_package
 
 PLACEHOLDERS = "PROLIFIC_PID={{%PROLIFIC_PID%}}&STUDY_ID={{%STUDY_ID%}}&SESSION_ID={{%SESSION_ID%}}"
 
@@ -38,25 +34,3 @@ def codes(package_dir: str | Path) -> dict[str, str]:
     if missing:
         raise ValueError(f"{package.root / 'manifest.json'}: study.platforms.prolific lacks {', '.join(missing)}")
     return {k: str(v) for k, v in found.items()}
-
-
-#: the API commands (study.platforms.prolific_api); without one, the URL and codes are printed
-API_ACTIONS = ("create", "status", "approve", "bonus", "test-study")
-
-
-def main(argv: Sequence[str] | None = None) -> int:
-    argv = list(sys.argv[1:] if argv is None else argv)
-    if argv and argv[0] in API_ACTIONS:
-        from study.platforms.prolific_api import main as api_main
-
-        return api_main(argv)
-    parser = argparse.ArgumentParser(prog="b2f study prolific", description=__doc__.splitlines()[0])
-    parser.add_argument("package")
-    parser.add_argument("--url", required=True, help="public base URL of the study server")
-    args = parser.parse_args(argv)
-    found = codes(args.package)
-    print(f"Study URL (paste into Prolific, 'I'll use URL parameters'):\n  {study_url(args.url)}")
-    print(f"Completion code (completed):          {found['completion_code']}")
-    print(f"Completion code (failed attention):   {found['failed_check_code']}")
-    print("Set Prolific's completion option to 'redirect'; the server sends participants there.")
-    return 0

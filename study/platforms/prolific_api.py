@@ -1,4 +1,5 @@
-"""``b2f study prolific create|status|approve|bonus|test-study``: Prolific through its API.
+"""Prolific through its API (``b2f study prolific create|status|approve|bonus|test-study``,
+``study.platforms.cli``).
 
 The token comes from ``PROLIFIC_TOKEN``, the base URL from ``PROLIFIC_API_URL`` (default
 :data:`DEFAULT_API_URL`). Reads and idempotent calls are retried on a dropped connection, 429 and
@@ -19,7 +20,6 @@ out when a token is set).
 
 from __future__ import annotations
 
-import argparse
 import csv
 import json
 import logging
@@ -31,15 +31,16 @@ from decimal import Decimal, InvalidOperation
 from pathlib import Path
 from typing import Any
 
+import requests
 from sqlalchemy import select
 from sqlalchemy.orm import Session
 
+from study.manifest.platform_settings import PlatformSettings, ProlificSettings
 from study.platforms.prolific import codes, study_url
-from study.platforms.settings import PlatformSettings, ProlificSettings
 from study.server.endings import FAILED_CHECKS, PROBLEMS
 from study.server.lifecycle import Status
 from study.server.models import Participant, PlatformPayment, Worker, utcnow
-from study.server.package import Package, load_package
+from study.server.served_study import Package
 
 log = logging.getLogger(__name__)
 DEFAULT_API_URL = "https://api.prolific.com"
@@ -78,8 +79,6 @@ class ProlificClient:
         ------
         ProlificError : no token, a 4xx, or a 5xx / dropped connection after the last try.
         """
-        import requests
-
         url = self.base_url.rstrip("/") + path
         write = method != "GET"
         if self.dry_run and (write or not self.token):
@@ -317,20 +316,7 @@ def pay_bonuses(client: ProlificClient, session: Session, package: Package, stud
     ledger = {p.participant: p for p in session.scalars(select(PlatformPayment).where(
         PlatformPayment.platform == "prolific", PlatformPayment.platform_study == study_id,
         PlatformPayment.batch == batch))}
-    todo: list[tuple[str, int]] = []
-    for pid, cents in rows:
-        held = session.scalar(select(Participant.id).join(Worker, Participant.worker_pk == Worker.id).where(
-            Participant.platform == "prolific", Participant.hit_id == study_id,
-            Participant.study == package.study_id, Worker.worker_id == pid))
-        paid = ledger.get(pid)
-        if held is None:
-            result.unknown.append(pid)
-        elif paid is not None and paid.state == "paid":
-            result.already_paid.append(pid)
-        elif paid is not None and paid.state in ("paying", "unconfirmed") and not repay_unconfirmed:
-            result.unconfirmed.append(pid)
-        else:
-            todo.append((pid, cents))
+    todo = _bonuses_to_pay(session, package, study_id, rows, ledger, result, repay_unconfirmed)
     if not todo:
         return result
     csv_bonuses = "".join(f"{pid},{cents / 100:.2f}\n" for pid, cents in todo)
@@ -351,25 +337,46 @@ def pay_bonuses(client: ProlificClient, session: Session, package: Package, stud
         client.request("POST", f"/api/v1/bulk-bonus-payments/{bulk}/pay/", None, retry=False)
     except ProlificError as exc:
         refused = exc.status is not None and 400 <= exc.status < 500
-        for pid, _cents in todo:
-            ledger_row = session.scalar(select(PlatformPayment).where(
-                PlatformPayment.platform == "prolific", PlatformPayment.platform_study == study_id,
-                PlatformPayment.batch == batch, PlatformPayment.participant == pid))
-            ledger_row.state, ledger_row.updated_at = ("failed" if refused else "unconfirmed"), utcnow()
-        session.commit()
+        _mark(session, study_id, batch, todo, "failed" if refused else "unconfirmed")
         if refused:
             raise
         raise ProlificError(f"{exc}: the bonuses of {len(todo)} participant(s) are unconfirmed (bulk payment "
                             f"{bulk}); check the study's bonuses on Prolific, and only if they were not paid "
                             "rerun with --repay-unconfirmed", exc.status) from None
+    _mark(session, study_id, batch, todo, "paid")
+    result.paid = list(todo)
+    return result
+
+
+def _mark(session: Session, study_id: str, batch: str, todo: list[tuple[str, int]], state: str) -> None:
+    """Set the ledger rows of ``todo`` to ``state`` and commit."""
     for pid, _cents in todo:
         ledger_row = session.scalar(select(PlatformPayment).where(
             PlatformPayment.platform == "prolific", PlatformPayment.platform_study == study_id,
             PlatformPayment.batch == batch, PlatformPayment.participant == pid))
-        ledger_row.state, ledger_row.updated_at = "paid", utcnow()
+        ledger_row.state, ledger_row.updated_at = state, utcnow()
     session.commit()
-    result.paid = list(todo)
-    return result
+
+
+def _bonuses_to_pay(session: Session, package: Package, study_id: str, rows: Sequence[tuple[str, int]],
+                    ledger: dict[str, PlatformPayment], result: BonusResult,
+                    repay_unconfirmed: bool) -> list[tuple[str, int]]:
+    """The rows still to pay; the others are sorted into ``result`` (unknown, paid, unconfirmed)."""
+    todo: list[tuple[str, int]] = []
+    for pid, cents in rows:
+        held = session.scalar(select(Participant.id).join(Worker, Participant.worker_pk == Worker.id).where(
+            Participant.platform == "prolific", Participant.hit_id == study_id,
+            Participant.study == package.study_id, Worker.worker_id == pid))
+        paid = ledger.get(pid)
+        if held is None:
+            result.unknown.append(pid)
+        elif paid is not None and paid.state == "paid":
+            result.already_paid.append(pid)
+        elif paid is not None and paid.state in ("paying", "unconfirmed") and not repay_unconfirmed:
+            result.unconfirmed.append(pid)
+        else:
+            todo.append((pid, cents))
+    return todo
 
 
 def study_status(client: ProlificClient, study_id: str) -> dict[str, Any]:
@@ -391,82 +398,3 @@ def test_study(client: ProlificClient, study_id: str, email: str | None = None) 
                                                  retry=False).get("participant_id")
     out.update(client.request("POST", f"/api/v1/studies/{study_id}/test-study/", None, retry=False))
     return out
-
-
-def _db_session(package_dir: str | None, db: str | None) -> Session:
-    from study.server.db import init_db, make_engine
-    from study.server.export import default_db_url
-
-    engine = make_engine(db or default_db_url(package_dir))
-    init_db(engine)  # the ledger table of an older database
-    return Session(engine)
-
-
-def main(argv: Sequence[str] | None = None) -> int:
-    parser = argparse.ArgumentParser(prog="b2f study prolific", description=__doc__.splitlines()[0])
-    common = argparse.ArgumentParser(add_help=False)
-    common.add_argument("--dry-run", action="store_true", help="print the writes instead of sending them")
-    sub = parser.add_subparsers(dest="action", required=True)
-    c = sub.add_parser("create", parents=[common], help="create a draft study from the package")
-    c.add_argument("package")
-    c.add_argument("--url", required=True, help="public https:// base URL of the study server")
-    c.add_argument("--places", type=int, help=f"default: [platforms.prolific] places, else {DEFAULT_PLACES}")
-    c.add_argument("--reward-cents", type=int, help="default: [platforms.prolific] reward_cents")
-    c.add_argument("--minutes", type=int, help=f"default: [platforms.prolific] minutes, else {DEFAULT_MINUTES}")
-    c.add_argument("--publish", action="store_true", help="publish it at once (default: a draft)")
-    for name, text in (("status", "the study and its submissions (reconciled with the DB if given)"),
-                       ("approve", "approve the submissions the database confirms; flag the rest"),
-                       ("bonus", "pay bonuses from a CSV once (recorded in the study database)")):
-        p = sub.add_parser(name, parents=[common], help=text)
-        p.add_argument("study_id", help="the Prolific study id")
-        p.add_argument("--package", help="package folder (its instance DB and settings)", required=name != "status")
-        p.add_argument("--db", help="study database URL (default: the package's)")
-        if name == "bonus":
-            p.add_argument("--csv", required=True, help="participant_id,amount (amount in the study currency)")
-            p.add_argument("--batch", default="1", help="a new value pays the same participants again")
-            p.add_argument("--repay-unconfirmed", action="store_true",
-                           help="pay again the bonuses whose pay call got no answer (check Prolific first)")
-    t = sub.add_parser("test-study", parents=[common], help="Prolific's own test run of a draft study")
-    t.add_argument("study_id")
-    t.add_argument("--email", help="create a test participant with this email first")
-    args = parser.parse_args(argv)
-    client = make_client(dry_run=args.dry_run)
-    if args.action == "create":
-        package = load_package(Path(args.package))
-        study = create_study(client, package, args.url, publish=args.publish, places=args.places,
-                             reward_cents=args.reward_cents, minutes=args.minutes)
-        if not args.dry_run:
-            print(f"created Prolific study {study.get('id')} ({'published' if args.publish else 'draft'})")
-    elif args.action == "test-study":
-        found = test_study(client, args.study_id, args.email)
-        if not args.dry_run:
-            print(f"test study {found.get('study_id')}: {found.get('study_url')}"
-                  + (f" (test participant {found['test_participant']})" if found.get("test_participant") else ""))
-    elif args.action == "status":
-        print(json.dumps(study_status(client, args.study_id), indent=2))
-        if args.package or args.db:
-            with _db_session(args.package, args.db) as session:
-                result = reconcile(session, load_package(args.package), args.study_id,
-                                   submissions(client, args.study_id))
-            print(f"{len(result.approvable)} submission(s) approvable")
-            for s, why in result.flagged:
-                print(f"FLAGGED {s.get('id')} (participant {s.get('participant_id')}): {why}")
-    elif args.action == "approve":
-        with _db_session(args.package, args.db) as session:
-            result = approve(client, session, load_package(args.package), args.study_id)
-        print(f"{len(result.approvable)} submission(s) {'to approve' if args.dry_run else 'approved'}")
-        for s, why in result.flagged:
-            print(f"FLAGGED {s.get('id')} (participant {s.get('participant_id')}): {why}")
-    else:
-        rows = read_bonus_csv(args.csv)
-        with _db_session(args.package, args.db) as session:
-            result = pay_bonuses(client, session, load_package(args.package), args.study_id, rows,
-                                 batch=args.batch, repay_unconfirmed=args.repay_unconfirmed)
-        total = sum(c for _p, c in result.paid)
-        print(f"{'would pay' if args.dry_run else 'paid'} {len(result.paid)} bonus(es), {total / 100:.2f} in all; "
-              f"{len(result.already_paid)} already paid")
-        for pid in result.unconfirmed:
-            print(f"UNCONFIRMED {pid}: an earlier pay call got no answer; check Prolific (--repay-unconfirmed)")
-        for pid in result.unknown:
-            print(f"SKIPPED {pid}: not a participant of this study in the database")
-    return 0

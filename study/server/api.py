@@ -12,8 +12,16 @@ from .db import get_session
 from .enrol import device_message, is_phone, is_tablet, refuse_device
 from .errors import StudyError
 from .lifecycle import NEXT_PAGE, Status, advance
-from .models import Participant, utcnow
-from .responses import answered, complete, next_trial, record_answer, record_event
+from .models import Answer, Participant, utcnow
+from .responses import (
+    answered,
+    complete,
+    next_trial,
+    parse_answer,
+    parse_batch,
+    record_answers,
+    record_event,
+)
 from .tokens import check_csrf, csrf_token
 
 bp = Blueprint("api", __name__, url_prefix="/api/s/<token>")
@@ -145,13 +153,22 @@ def _ended(participant: Participant) -> dict[str, bool]:
     return {"ended": True} if Status(participant.status) == Status.ENDED else {}
 
 
+def _ack(answer: Answer, created: bool) -> dict[str, Any]:
+    return {"duplicate": not created, "trial": answer.trial, "question": answer.question, "plays": answer.plays}
+
+
 @bp.post("/answers")
 def answers(token: str):  # noqa: ANN201
+    """One answer, or a trial's answers together (``{"answers": [...]}``, one transaction)."""
     participant, payload = _post(token)
-    answer, created = record_answer(get_session(), context.package(), participant, payload)
-    return jsonify({"ok": True, "duplicate": not created, "trial": answer.trial,
-                    "question": answer.question, "plays": answer.plays,
-                    **_ended(participant)}), (201 if created else 200)
+    pkg = context.package()
+    batch = "answers" in payload
+    items = parse_batch(pkg, participant, payload) if batch else [parse_answer(pkg, participant, payload)]
+    result = record_answers(get_session(), pkg, participant, items)
+    created = any(c for _a, c in result)
+    body = ({"ok": True, "duplicate": not created, "answers": [_ack(a, c) for a, c in result]} if batch
+            else {"ok": True, **_ack(*result[0])})
+    return jsonify({**body, **_ended(participant)}), (201 if created else 200)
 
 
 @bp.post("/complete")

@@ -14,16 +14,17 @@ import secrets
 from pathlib import Path
 from typing import Any
 
-from flask import Flask, jsonify, redirect, render_template, request, url_for
+from flask import Flask, Request, Response, jsonify, redirect, render_template, request, url_for
 from flask.json.provider import DefaultJSONProvider
+from flask.sessions import NullSession, SessionInterface
 from werkzeug.exceptions import HTTPException
 from werkzeug.middleware.proxy_fix import ProxyFix
 
-from study.package.manifest import missing_consent_parts
+from study.manifest.model import missing_consent_parts
 
-from . import db
+from . import admin, api, db, media, openapi, participant
 from .errors import StudyError
-from .package import load_package
+from .served_study import load_package
 
 log = logging.getLogger(__name__)
 
@@ -69,6 +70,18 @@ HTTP_ERROR_CODES = {400: "bad_request", 404: "not_found", 405: "method_not_allow
                     500: "server_error"}
 
 
+class NoSessionInterface(SessionInterface):
+    """No Flask cookie session: the server keeps its state in the database and its own signed
+    tokens, so it never reads or writes ``flask.session`` — and does not pay for a signing
+    serializer on every request (Flask's default builds one per request)."""
+
+    def open_session(self, app: Flask, request: Request) -> NullSession:  # noqa: ARG002
+        return self.make_null_session(app)
+
+    def save_session(self, app: Flask, session: NullSession, response: Response) -> None:  # noqa: ARG002
+        return None
+
+
 def _no_constant(name: str) -> float:
     raise ValueError(f"{name} is not valid JSON")
 
@@ -104,21 +117,9 @@ def _check_video_settings(config: dict[str, Any]) -> None:
             raise ValueError(f"{key} must be a number from {lo} to 1000, got {value!r}")
 
 
-def create_app(test_config: dict[str, Any] | None = None) -> Flask:
-    """Build the app for one study package.
-
-    Parameters
-    ----------
-    test_config : settings that override everything else (tests, ``b2f study serve``).
-    """
-    cfg = dict(test_config or {})
-    package_dir = cfg.get("PACKAGE_DIR") or os.environ.get("B2F_STUDY_PACKAGE")
-    if not package_dir:
-        raise ValueError("no study package: set PACKAGE_DIR or B2F_STUDY_PACKAGE")
-    instance = Path(cfg.get("INSTANCE_PATH") or os.environ.get("B2F_STUDY_INSTANCE")
-                    or Path(package_dir).resolve() / "instance")
-    app = Flask(__name__, instance_path=str(instance.resolve()), instance_relative_config=True)
-    app.json = StrictJSONProvider(app)
+def _configure(app: Flask, cfg: dict[str, Any], package_dir: str) -> None:
+    """The app's settings, lowest to highest precedence (the module docstring), and the defaults
+    that need the instance folder (the secret, the SQLite file)."""
     app.config.from_mapping(DEFAULTS)
     app.config.from_pyfile("config.py", silent=True)
     for env, key in ENV.items():
@@ -135,26 +136,19 @@ def create_app(test_config: dict[str, Any] | None = None) -> Flask:
         app.config["SECRET_KEY"] = _instance_secret(Path(app.instance_path))
     if not app.config["DATABASE_URL"]:
         app.config["DATABASE_URL"] = f"sqlite:///{Path(app.instance_path) / 'study.sqlite3'}"
-    app.extensions["b2f_package"] = load_package(package_dir)
-    db.init_app(app)
+    _check_video_settings(app.config)
+
+
+def _trust_proxies(app: Flask) -> None:
     hops = int(app.config["PROXY_FIX"] or 0)
     if hops < 0:
         raise ValueError(f"PROXY_FIX must be the number of trusted proxies (>= 0), got {hops}")
     if hops:
         app.wsgi_app = ProxyFix(app.wsgi_app, x_for=hops, x_proto=hops, x_host=hops, x_port=hops)
-    _check_video_settings(app.config)
-    missing = missing_consent_parts(app.extensions["b2f_package"].texts)
-    if missing:  # b2f study check / serve refuse this without --allow-incomplete-consent
-        log.warning("%s: [texts.consent] lacks %s; participants cannot reach the researcher — "
-                    "set them before a real launch", Path(package_dir) / "manifest.json", ", ".join(missing))
 
-    from . import admin, api, media, openapi, participant
 
-    app.register_blueprint(participant.bp)
-    app.register_blueprint(api.bp)
-    app.register_blueprint(media.bp)
-    app.register_blueprint(admin.bp)
-    app.register_blueprint(openapi.bp)
+def _install_handlers(app: Flask) -> None:
+    """The favicon, the error pages (JSON under /api/) and the headers of every response."""
 
     @app.get("/favicon.ico")
     def _favicon():  # noqa: ANN202 - Flask response
@@ -181,4 +175,32 @@ def create_app(test_config: dict[str, Any] | None = None) -> Flask:
             resp.headers.setdefault("Cache-Control", "no-store")
         return resp
 
+
+def create_app(test_config: dict[str, Any] | None = None) -> Flask:
+    """Build the app for one study package.
+
+    Parameters
+    ----------
+    test_config : settings that override everything else (tests, ``b2f study serve``).
+    """
+    cfg = dict(test_config or {})
+    package_dir = cfg.get("PACKAGE_DIR") or os.environ.get("B2F_STUDY_PACKAGE")
+    if not package_dir:
+        raise ValueError("no study package: set PACKAGE_DIR or B2F_STUDY_PACKAGE")
+    instance = Path(cfg.get("INSTANCE_PATH") or os.environ.get("B2F_STUDY_INSTANCE")
+                    or Path(package_dir).resolve() / "instance")
+    app = Flask(__name__, instance_path=str(instance.resolve()), instance_relative_config=True)
+    app.json = StrictJSONProvider(app)
+    app.session_interface = NoSessionInterface()
+    _configure(app, cfg, package_dir)
+    app.extensions["b2f_package"] = load_package(package_dir)
+    db.init_app(app)
+    _trust_proxies(app)
+    missing = missing_consent_parts(app.extensions["b2f_package"].texts)
+    if missing:  # b2f study check / serve refuse this without --allow-incomplete-consent
+        log.warning("%s: [texts.consent] lacks %s; participants cannot reach the researcher — "
+                    "set them before a real launch", Path(package_dir) / "manifest.json", ", ".join(missing))
+    for blueprint in (participant.bp, api.bp, media.bp, admin.bp, openapi.bp):
+        app.register_blueprint(blueprint)
+    _install_handlers(app)
     return app

@@ -1,5 +1,6 @@
-"""``b2f study serve DIR``: serve a study package with Flask's threaded server (pilots only;
-docs/deploy.md has the production recipe with gunicorn and PostgreSQL)."""
+"""The server room's commands: ``b2f study serve`` (:func:`serve_main`), ``b2f study init-db``
+(:func:`init_db_main`), ``b2f study export`` (:func:`export_main`) and ``b2f study nginx-config``
+(:func:`nginx_config_main`)."""
 
 from __future__ import annotations
 
@@ -7,9 +8,22 @@ import argparse
 from collections.abc import Sequence
 from pathlib import Path
 
+from study.manifest.model import missing_consent_parts
+from study.manifest.reader import load_manifest
+from study.server.app import DEFAULTS, create_app
+from study.server.db import init_db, make_engine
+from study.server.export import default_db_url, export_responses
+from study.server.nginx_conf import NginxSite, server_block
 
-def main(argv: Sequence[str] | None = None) -> int:
-    parser = argparse.ArgumentParser(prog="b2f study serve", description=__doc__.splitlines()[0])
+SERVE_DOC = ("``b2f study serve DIR``: serve a study package with Flask's threaded server (pilots only;\n"
+             "docs/deploy.md has the production recipe with gunicorn and PostgreSQL).")
+INIT_DB_DOC = ("``b2f study init-db``: create the study database's tables, or upgrade an older database "
+               "(idempotent).")
+EXPORT_DOC = "``b2f study export``: the study database to ``responses.csv`` in the analysis schema."
+
+
+def _serve_parser() -> argparse.ArgumentParser:
+    parser = argparse.ArgumentParser(prog="b2f study serve", description=SERVE_DOC.splitlines()[0])
     parser.add_argument("package", help="built study package folder (with manifest.json)")
     parser.add_argument("--db", help="database URL (default: sqlite in DIR/instance/study.sqlite3)")
     parser.add_argument("--host", default="127.0.0.1")
@@ -23,19 +37,20 @@ def main(argv: Sequence[str] | None = None) -> int:
                         help="serve a consent without researcher, contact and approval (pilots only)")
     parser.add_argument("--pilot", action="store_true",
                         help="every new participant is a pilot (left out of b2f study export)")
-    args = parser.parse_args(argv)
+    return parser
+
+
+def serve_main(argv: Sequence[str] | None = None) -> int:
+    """``b2f study serve DIR``."""
+    args = _serve_parser().parse_args(argv)
     manifest_path = Path(args.package) / "manifest.json"
     if not manifest_path.is_file():
         raise FileNotFoundError(f"{manifest_path}: not a study package")
-    from study.package.manifest import load_manifest, missing_consent_parts
-
     missing = missing_consent_parts(load_manifest(args.package).study.texts)
     if missing and not args.allow_incomplete_consent:
         raise ValueError(f"{manifest_path}: [texts.consent] lacks {', '.join(missing)}: participants could not "
                          "reach the researcher; set them in the study TOML and rebuild, or pass "
                          "--allow-incomplete-consent for a pilot")
-    from .app import DEFAULTS, create_app
-
     config: dict = {"PACKAGE_DIR": args.package}
     for key, value in (("DATABASE_URL", args.db), ("SECRET_KEY", args.secret),
                        ("ADMIN_SECRET", args.admin_secret), ("INSTANCE_PATH", args.instance)):
@@ -49,4 +64,71 @@ def main(argv: Sequence[str] | None = None) -> int:
     print(f"serving {app.extensions['b2f_package'].study_id} on http://{args.host}:{args.port}/ "
           f"(database {app.config['DATABASE_URL']})", flush=True)
     app.run(host=args.host, port=args.port, threaded=True, use_reloader=False)
+    return 0
+
+
+def init_db_main(argv: Sequence[str] | None = None) -> int:
+    """``b2f study init-db --db URL``: an older database gets the columns added since it was created
+    (``ALTER TABLE ... ADD COLUMN``, nullable; see ``study.server.db``); nothing is dropped."""
+    parser = argparse.ArgumentParser(prog="b2f study init-db", description=INIT_DB_DOC)
+    parser.add_argument("--db", required=True, help="database URL (sqlite:///path, postgresql+psycopg2://...)")
+    args = parser.parse_args(argv)
+    engine = make_engine(args.db)
+    try:
+        added = init_db(engine)
+    finally:
+        engine.dispose()
+    if added:
+        print("upgraded: added columns " + ", ".join(added))
+    print(f"tables ready in {engine.url.render_as_string(hide_password=True)}")
+    return 0
+
+
+def export_main(argv: Sequence[str] | None = None) -> int:
+    """``b2f study export [DIR] [--db URL] --out responses.csv``."""
+    parser = argparse.ArgumentParser(prog="b2f study export", description=EXPORT_DOC)
+    parser.add_argument("package", nargs="?", help="study package folder (its instance/study.sqlite3)")
+    parser.add_argument("--db", help="database URL (sqlite:///..., postgresql+psycopg2://...)")
+    parser.add_argument("--study", help="only this study id (default: every study in the database)")
+    parser.add_argument("--out", required=True, help="output responses.csv")
+    parser.add_argument("--events", help="also write every event (problem reports included) to this CSV")
+    parser.add_argument("--include-pilot", action="store_true", help="include pilot participants (default: left out)")
+    args = parser.parse_args(argv)
+    if not args.db and not args.package:
+        parser.error("give a package folder or --db URL")
+    url = args.db or default_db_url(args.package)
+    n = export_responses(url, args.out, study=args.study, include_pilot=args.include_pilot, events=args.events)
+    print(f"wrote {n} answers to {args.out}" + (f" and the events to {args.events}" if args.events else "")
+          + ("" if args.include_pilot else " (pilot participants left out)"))
+    return 0
+
+
+NGINX_DOC = ("``b2f study nginx-config DIR``: the nginx site of a study: the package's media served by nginx, "
+             "the rest proxied to the app instances (docs/deploy.md).")
+
+
+def nginx_config_main(argv: Sequence[str] | None = None) -> int:
+    parser = argparse.ArgumentParser(prog="b2f study nginx-config", description=NGINX_DOC.splitlines()[0])
+    parser.add_argument("package", help="built study package folder (with manifest.json)")
+    parser.add_argument("--upstream", action="append", default=[], metavar="HOST:PORT",
+                        help="an app instance (gunicorn -b HOST:PORT); repeat for several (default 127.0.0.1:8000)")
+    parser.add_argument("--listen", default="443 ssl", help="nginx's listen value (default: '443 ssl')")
+    parser.add_argument("--server-name", default="_", help="nginx's server_name, e.g. study.example.org")
+    parser.add_argument("--tls-cert", type=Path, help="certificate (fullchain PEM) when nginx ends TLS")
+    parser.add_argument("--tls-key", type=Path, help="its private key")
+    parser.add_argument("--max-age", type=int, default=DEFAULTS["VIDEO_MAX_AGE_S"],
+                        help="cache lifetime of the media in seconds (default: the app's VIDEO_MAX_AGE_S)")
+    parser.add_argument("--out", type=Path, help="write here (default: print)")
+    args = parser.parse_args(argv)
+    if "ssl" in args.listen.split() and args.tls_cert is None:
+        raise ValueError(f"--listen {args.listen!r} ends TLS: give --tls-cert and --tls-key, or --listen 80")
+    site = NginxSite(package_dir=Path(args.package), upstreams=args.upstream or ["127.0.0.1:8000"],
+                     listen=args.listen, server_name=args.server_name, media_max_age_s=args.max_age,
+                     tls_certificate=args.tls_cert, tls_certificate_key=args.tls_key)
+    text = server_block(site)
+    if args.out is None:
+        print(text, end="")
+    else:
+        args.out.write_text(text)
+        print(f"wrote {args.out} (include it in nginx's http block; 'nginx -t' checks it)")
     return 0

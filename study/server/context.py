@@ -12,8 +12,8 @@ from .endings import expire_if_stale
 from .enrol import device_message
 from .errors import StudyError
 from .models import Participant, Refusal
-from .package import Package, min_viewport
 from .responses import ViewRules
+from .served_study import Package, min_viewport
 from .texts import Texts, texts_for
 from .tokens import read_participant_token
 
@@ -31,8 +31,11 @@ def check_timeout() -> timedelta:
 
 
 def viewport() -> tuple[int, int]:
-    """The minimum viewport the trial page needs (``study.server.package.min_viewport``)."""
-    return min_viewport(package())
+    """The minimum viewport the trial page needs (``min_viewport``), computed once per app."""
+    cached = current_app.extensions.get("b2f_viewport")
+    if cached is None:
+        cached = current_app.extensions["b2f_viewport"] = min_viewport(package())
+    return cached
 
 
 def texts() -> Texts:

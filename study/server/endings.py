@@ -25,7 +25,7 @@ from sqlalchemy.orm import Session
 
 from .lifecycle import Status
 from .models import Event, Participant, utcnow
-from .package import Package
+from .served_study import Package
 
 FAILED_CHECKS, PROBLEMS, EXPIRED = "failed_checks", "problems", "expired"
 CHECK_KINDS = ("catch", "instructed")

@@ -21,16 +21,16 @@ from dataclasses import dataclass
 from datetime import datetime, timedelta
 from urllib.parse import urlsplit
 
-from sqlalchemy import delete, func, select, update
+from sqlalchemy import delete, select
 from sqlalchemy.exc import IntegrityError
 from sqlalchemy.orm import Session
 
-from .assignment import fill_counts, least_filled
+from .assignment import add_round, release_slot, take_slot
 from .errors import StudyError
 from .lifecycle import Status
-from .models import Event, Participant, Refusal, StudyLock, Worker, utcnow
-from .package import Package
+from .models import Event, Participant, Refusal, Worker, utcnow
 from .plan import make_plan, participant_seed
+from .served_study import Package
 
 log = logging.getLogger(__name__)
 PREVIEW_ASSIGNMENT = "ASSIGNMENT_ID_NOT_AVAILABLE"
@@ -73,6 +73,7 @@ def is_provisional(participant: Participant) -> bool:
 
 def _drop(session: Session, participant: Participant) -> None:
     """Delete a provisional allocation (and its few page events): its slot is free again."""
+    release_slot(session, participant.id)
     session.execute(delete(Event).where(Event.participant_id == participant.id))
     session.delete(participant)
     session.flush()
@@ -199,52 +200,38 @@ def refuse_device(session: Session, package: Package, reason: str, device: dict,
     return refusal
 
 
-def _fill(session: Session, package: Package, names: list[str], now: datetime, timeout: timedelta,
-          check_timeout: timedelta | None) -> dict[str, int]:
-    """The participants filling each experiment (``assignment.fill_counts``) in two statements whose
-    cost does not grow with the finished participants: finished ones counted by the database, only
-    those in progress (at most the concurrent ones) fetched to apply the timeouts."""
-    finished = dict(session.execute(
-        select(Participant.experiment, func.count()).where(
-            Participant.study == package.study_id, Participant.status >= int(Status.COMPLETED))
-        .group_by(Participant.experiment)).all())
-    rows = session.execute(select(Participant.experiment, Participant.status, Participant.started_at).where(
-        Participant.study == package.study_id, Participant.status >= int(Status.ALLOCATED),
-        Participant.status < int(Status.COMPLETED))).all()
-    rows = [(e, Status(s), t if t.tzinfo else t.replace(tzinfo=now.tzinfo)) for e, s, t in rows]
-    counts = fill_counts(names, rows, now, timeout, check_timeout)
-    return {name: counts[name] + int(finished.get(name, 0)) for name in names}
-
-
 def enrol(session: Session, package: Package, ids: EntryIds, *, timeout: timedelta,
           check_timeout: timedelta | None = None, now: datetime | None = None,
           pilot: bool = False) -> tuple[Participant, bool]:
     """Find the participant of ``ids`` or allocate a new one; returns ``(participant, created)``.
     A new participant is flagged ``pilot`` when ``pilot`` is true (study.server.pilot).
 
-    The allocation is one transaction that starts by updating the study's lock row, so concurrent
-    entries are serialized and the least-filled choice sees every earlier allocation.
+    The checks read first (their own short transaction); the allocation is one write
+    transaction: take the lowest free slot (study.server.assignment: concurrent entries skip
+    each other's slots on PostgreSQL, and hold SQLite's write lock only this long), the worker row
+    on a first entry, the participant, commit.
     """
-    for _attempt in range(5):
+    names = [e.name for e in package.experiments]
+    for _attempt in range(8):
         now = now or utcnow()
         try:
-            if session.execute(update(StudyLock).where(StudyLock.study == package.study_id)
-                               .values(assignments=StudyLock.assignments + 1)).rowcount == 0:
-                session.add(StudyLock(study=package.study_id, assignments=1))
-                session.flush()
             found = _refusal_for_existing(session, package, ids)
             if found is not None:
                 session.rollback()
                 return found, False
-            worker = session.scalar(select(Worker).where(
-                Worker.platform == ids.platform, Worker.worker_id == ids.worker_id))
+            worker = session.scalar(select(Worker).where(Worker.platform == ids.platform,
+                                                         Worker.worker_id == ids.worker_id))
+            session.commit()  # ends the read transaction (keeps a dropped provisional allocation)
+            pid = secrets.token_hex(16)
+            experiment = take_slot(session, package.study_id, names, pid, now, timeout, check_timeout)
+            if experiment is None:
+                session.rollback()
+                add_round(session, package.study_id, names)
+                continue
             if worker is None:
                 worker = Worker(platform=ids.platform, worker_id=ids.worker_id)
                 session.add(worker)
                 session.flush()
-            names = [e.name for e in package.experiments]
-            experiment = least_filled(names, _fill(session, package, names, now, timeout, check_timeout))
-            pid = secrets.token_hex(16)
             seed = participant_seed(package.presentation.seed, pid)
             plan = [t.to_dict() for t in make_plan(package, experiment, seed)]
             participant = Participant(
@@ -258,7 +245,7 @@ def enrol(session: Session, package: Package, ids: EntryIds, *, timeout: timedel
             log.info("allocated participant %s to %s", pid, experiment)
             return participant, True
         except IntegrityError:
-            session.rollback()  # a concurrent entry with the same ids won: look again
+            session.rollback()  # a concurrent entry with the same ids or worker won: look again
         except StudyError:
             session.rollback()
             raise

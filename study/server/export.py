@@ -1,4 +1,5 @@
-"""``b2f study export``: the study database to ``responses.csv`` in the analysis schema.
+"""The study database to ``responses.csv`` in the analysis schema (``b2f study export``,
+``study.server.cli``).
 
 One row per answer, columns exactly :data:`COLUMNS` in order (docs/architecture.md, "Response
 schema"). Worker ids leave the database only as salted hashes (the salt is stored with the data).
@@ -6,7 +7,6 @@ schema"). Worker ids leave the database only as salted hashes (the salt is store
 
 from __future__ import annotations
 
-import argparse
 import csv
 import hashlib
 import json
@@ -137,21 +137,3 @@ def default_db_url(package_dir: str | Path) -> str:
     if not path.is_file():
         raise FileNotFoundError(f"{path}: no study database (pass --db URL?)")
     return f"sqlite:///{path}"
-
-
-def main(argv: Sequence[str] | None = None) -> int:
-    parser = argparse.ArgumentParser(prog="b2f study export", description=__doc__.splitlines()[0])
-    parser.add_argument("package", nargs="?", help="study package folder (its instance/study.sqlite3)")
-    parser.add_argument("--db", help="database URL (sqlite:///..., postgresql+psycopg2://...)")
-    parser.add_argument("--study", help="only this study id (default: every study in the database)")
-    parser.add_argument("--out", required=True, help="output responses.csv")
-    parser.add_argument("--events", help="also write every event (problem reports included) to this CSV")
-    parser.add_argument("--include-pilot", action="store_true", help="include pilot participants (default: left out)")
-    args = parser.parse_args(argv)
-    if not args.db and not args.package:
-        parser.error("give a package folder or --db URL")
-    url = args.db or default_db_url(args.package)
-    n = export_responses(url, args.out, study=args.study, include_pilot=args.include_pilot, events=args.events)
-    print(f"wrote {n} answers to {args.out}" + (f" and the events to {args.events}" if args.events else "")
-          + ("" if args.include_pilot else " (pilot participants left out)"))
-    return 0

@@ -46,12 +46,22 @@ class Setting(Base):
     value: Mapped[str] = mapped_column(Text)
 
 
-class StudyLock(Base):
-    """One row per study, updated at the start of every assignment transaction to serialize them."""
+class Slot(Base):
+    """A place in a study's allocation order (study.server.assignment): slot ``seq`` belongs to
+    experiment ``seq % E`` of the manifest's E experiments, so taking the lowest free slot keeps
+    the experiments balanced. ``participant_id`` is its holder; a slot is free again when its holder
+    stops filling it (never passed the device check in time, abandoned, declined, refused).
+    Made 16 rounds (one slot per experiment each) at a time, as they run out."""
 
-    __tablename__ = "study_lock"
-    study: Mapped[str] = mapped_column(String(128), primary_key=True)
-    assignments: Mapped[int] = mapped_column(Integer, default=0)
+    __tablename__ = "slots"
+    __table_args__ = (UniqueConstraint("study", "seq", name="uq_slot_study_seq"),)
+    id: Mapped[int] = mapped_column(Integer, primary_key=True, autoincrement=True)
+    study: Mapped[str] = mapped_column(String(128))
+    seq: Mapped[int] = mapped_column(Integer)
+    experiment: Mapped[str] = mapped_column(String(128))
+    # no foreign key: a provisional holder may be deleted (a refused phone), which frees the slot
+    participant_id: Mapped[str | None] = mapped_column(String(32), nullable=True, index=True)
+    taken_at: Mapped[datetime | None] = mapped_column(DateTime(timezone=True), nullable=True)
 
 
 class Worker(Base):

@@ -285,8 +285,8 @@
       ],
       "post": {
         "operationId": "answers",
-        "summary": "One answer (idempotent by key, and by trial+question+response)",
-        "description": "The server counts plays itself. A retry answers 200 with duplicate true and stores nothing.",
+        "summary": "One answer, or one trial's answers together (idempotent by key, and by trial+question+response)",
+        "description": "The server counts plays itself. A retry answers 200 with duplicate true and stores nothing. The batch form {\"answers\": [...]} carries one trial's answers (1 to one per question, distinct questions and keys) and is all or nothing: stored in one transaction, or refused as a whole; each item is idempotent as in the single form, so a resent batch answers 200 and one that repeats some items stores only the new ones (201).",
         "parameters": [
           {
             "$ref": "#/components/parameters/csrf"
@@ -297,28 +297,28 @@
           "content": {
             "application/json": {
               "schema": {
-                "$ref": "#/components/schemas/AnswerRequest"
+                "$ref": "#/components/schemas/AnswersRequest"
               }
             }
           }
         },
         "responses": {
           "200": {
-            "description": "a retry of a stored answer (duplicate true)",
+            "description": "a retry of stored answers (duplicate true)",
             "content": {
               "application/json": {
                 "schema": {
-                  "$ref": "#/components/schemas/AnswerReply"
+                  "$ref": "#/components/schemas/AnswersReply"
                 }
               }
             }
           },
           "201": {
-            "description": "stored",
+            "description": "stored (in a batch: at least one item new)",
             "content": {
               "application/json": {
                 "schema": {
-                  "$ref": "#/components/schemas/AnswerReply"
+                  "$ref": "#/components/schemas/AnswersReply"
                 }
               }
             }
@@ -913,6 +913,97 @@
             "maxItems": 2
           }
         }
+      },
+      "AnswerBatchRequest": {
+        "type": "object",
+        "required": [
+          "answers"
+        ],
+        "properties": {
+          "answers": {
+            "type": "array",
+            "minItems": 1,
+            "maxItems": 20,
+            "items": {
+              "$ref": "#/components/schemas/AnswerRequest"
+            },
+            "description": "one trial's answers: the same trial, distinct questions and keys"
+          }
+        }
+      },
+      "AnswerBatchReply": {
+        "type": "object",
+        "additionalProperties": false,
+        "required": [
+          "ok",
+          "duplicate",
+          "answers"
+        ],
+        "properties": {
+          "ok": {
+            "const": true
+          },
+          "duplicate": {
+            "type": "boolean",
+            "description": "true when every item was a retry"
+          },
+          "answers": {
+            "type": "array",
+            "minItems": 1,
+            "items": {
+              "type": "object",
+              "additionalProperties": false,
+              "required": [
+                "duplicate",
+                "trial",
+                "question",
+                "plays"
+              ],
+              "properties": {
+                "duplicate": {
+                  "type": "boolean"
+                },
+                "trial": {
+                  "type": "integer",
+                  "minimum": 1
+                },
+                "question": {
+                  "type": "string"
+                },
+                "plays": {
+                  "type": "integer",
+                  "minimum": 1
+                }
+              }
+            }
+          },
+          "ended": {
+            "const": true,
+            "description": "the server ended the session early (failed checks or problem reports): GET state for the page"
+          }
+        }
+      },
+      "AnswersRequest": {
+        "description": "one answer, or one trial's answers together (the batch form)",
+        "anyOf": [
+          {
+            "$ref": "#/components/schemas/AnswerRequest"
+          },
+          {
+            "$ref": "#/components/schemas/AnswerBatchRequest"
+          }
+        ]
+      },
+      "AnswersReply": {
+        "description": "the reply of the single form, or of the batch form",
+        "oneOf": [
+          {
+            "$ref": "#/components/schemas/AnswerReply"
+          },
+          {
+            "$ref": "#/components/schemas/AnswerBatchReply"
+          }
+        ]
       }
     }
   }

@@ -5,6 +5,9 @@ which main pairs (``presentation.main_trials`` of the experiment's main pairs), 
 (``presentation.catch_trials`` of the catch/instructed pairs shared or owned by the experiment), the
 order, the catch positions (never the first trial) and the side the method appears on (balanced:
 half A, half B, shuffled), realised by choosing the stimulus of the pair with that ``method_side``.
+In a multi-system experiment (``design`` ``tournament`` or ``appropriateness``) the main pairs are
+a balanced subset: drawn round-robin over the pairs of systems compared, so every participant sees
+each comparison equally often (within one) on different clips.
 """
 
 from __future__ import annotations
@@ -13,7 +16,7 @@ import hashlib
 import random
 from dataclasses import asdict, dataclass
 
-from .package import Package, Stimulus
+from .served_study import Package, Stimulus
 
 
 @dataclass(frozen=True)
@@ -55,6 +58,34 @@ def _sides(rng: random.Random, n: int, randomize: bool) -> list[str]:
     return sides
 
 
+def balanced_subset(rng: random.Random, mains: dict[str, dict[str, Stimulus]], n: int) -> list[str]:
+    """``n`` main pairs drawn round-robin over their comparisons (the unordered pair of conditions
+    shown side by side), in a random order of comparisons and of clips within each."""
+    groups: dict[tuple[str, str], list[str]] = {}
+    for key, sides in mains.items():
+        stim = next(iter(sides.values()))
+        groups.setdefault(tuple(sorted((stim.side_a, stim.side_b))), []).append(key)
+    order = sorted(groups)
+    rng.shuffle(order)
+    for comparison in order:
+        rng.shuffle(groups[comparison])
+    picked: list[str] = []
+    while len(picked) < n:
+        for comparison in order:
+            if groups[comparison] and len(picked) < n:
+                picked.append(groups[comparison].pop())
+    return picked
+
+
+def _main_keys(rng: random.Random, package: Package, experiment: str, mains: dict[str, dict[str, Stimulus]]) -> list[str]:
+    pres = package.presentation
+    if package.experiment(experiment).design in ("tournament", "appropriateness"):
+        keys = balanced_subset(rng, mains, pres.main_trials)
+        return rng.sample(keys, len(keys)) if pres.randomize_order else sorted(keys)
+    keys = list(mains)
+    return rng.sample(keys, pres.main_trials) if pres.randomize_order else keys[: pres.main_trials]
+
+
 def make_plan(package: Package, experiment: str, seed: int) -> list[Trial]:
     """Draw the trial plan; the same ``(package, experiment, seed)`` always gives the same plan.
 
@@ -73,8 +104,7 @@ def make_plan(package: Package, experiment: str, seed: int) -> list[Trial]:
     if len(catches) < pres.catch_trials:
         raise ValueError(f"experiment {experiment!r} has {len(catches)} catch pairs, "
                          f"presentation asks for {pres.catch_trials}")
-    main_keys = list(mains)
-    main_keys = rng.sample(main_keys, pres.main_trials) if pres.randomize_order else main_keys[: pres.main_trials]
+    main_keys = _main_keys(rng, package, experiment, mains)
     catch_keys = rng.sample(list(catches), pres.catch_trials)
     n = pres.main_trials + pres.catch_trials
     if pres.randomize_order:

@@ -12,7 +12,7 @@ from dataclasses import dataclass
 from datetime import datetime, timezone
 from typing import Any
 
-from sqlalchemy import and_, bindparam, case, func, null, or_, select, union_all
+from sqlalchemy import and_, bindparam, case, func, insert, null, or_, select, union_all
 from sqlalchemy.exc import IntegrityError
 from sqlalchemy.orm import Session
 
@@ -20,7 +20,7 @@ from .endings import CHECK_KINDS, end_on_failures, end_on_problems
 from .errors import StudyError
 from .lifecycle import Status, advance
 from .models import Answer, Event, Participant, utcnow
-from .package import Package
+from .served_study import Package
 from .timing import MIN_WALL_FRACTION, flag_text, too_fast, watch_floor_s
 
 _KEY = re.compile(r"^[A-Za-z0-9_-]{8,64}$")
@@ -89,6 +89,17 @@ def _judge_timing(package: Package, participant: Participant, what: str, trial: 
     floor = watch_floor_s(package, participant.plan, trial)
     if too_fast(participant.trials_started_at, now, floor):
         participant.timing_flag = flag_text(what, trial, participant.trials_started_at, now, floor)
+
+
+_EVENT_COLUMNS = ("participant_id", "trial", "type", "data", "full_view", "idempotency_key", "at")
+_ANSWER_COLUMNS = ("participant_id", "trial", "question", "response", "rt_ms", "plays", "idempotency_key",
+                   "answered_at")
+_INSERT_EVENT, _INSERT_ANSWER = insert(Event), insert(Answer)
+
+
+def _row(obj: Event | Answer, columns: tuple[str, ...]) -> dict[str, Any]:
+    """The INSERT parameters of a transient row object (it stays out of the session)."""
+    return {c: getattr(obj, c) for c in columns}
 
 
 def _require_started(participant: Participant) -> None:
@@ -171,8 +182,8 @@ def record_event(session: Session, package: Package, participant: Participant, p
             raise
     event = Event(participant_id=participant.id, trial=trial, type=etype, data=data,
                   full_view=full, idempotency_key=key, at=now)
-    session.add(event)
-    try:
+    try:  # a Core INSERT: the unit of work's flush costs more than the statement
+        session.execute(_INSERT_EVENT, _row(event, _EVENT_COLUMNS))
         session.commit()
     except IntegrityError:  # the key is stored already: a retry (or another participant's key)
         session.rollback()
@@ -187,10 +198,10 @@ def record_event(session: Session, package: Package, participant: Participant, p
 
 def _held_upto_statement():  # noqa: ANN202 - a SQLAlchemy statement
     """The statement of :func:`_held_upto`, built once (building it costs more than running it)."""
-    pid, trial, key = bindparam("pid"), bindparam("trial"), bindparam("key")
+    pid, trial, keys = bindparam("pid"), bindparam("trial"), bindparam("keys", expanding=True)
     held = (select(Answer.id, Answer.participant_id, Answer.trial, Answer.question, Answer.response,
                    Answer.idempotency_key, null().label("viewed"), null().label("plays"))
-            .where(or_(Answer.idempotency_key == key,
+            .where(or_(Answer.idempotency_key.in_(keys),
                        and_(Answer.participant_id == pid, Answer.trial <= trial))))
     views = (select(null(), null(), null(), null(), null(), null(),
                     func.count(case((Event.full_view.is_(True), 1))), func.count(case((Event.type == "play", 1))))
@@ -201,12 +212,57 @@ def _held_upto_statement():  # noqa: ANN202 - a SQLAlchemy statement
 _HELD_UPTO = _held_upto_statement()
 
 
-def _held_upto(session: Session, participant: Participant, trial: int, key: str) -> tuple[list[Any], int, int]:
+def _held_upto(session: Session, participant: Participant, trial: int,
+               keys: list[str]) -> tuple[list[Any], int, int]:
     """One statement (one round trip): the participant's answers of trials ``<= trial`` and any
-    answer of ``key``, plus the trial's full viewings and plays; returns ``(answers, viewed, plays)``."""
-    rows = session.execute(_HELD_UPTO, {"pid": participant.id, "trial": trial, "key": key}).all()
+    answer of ``keys``, plus the trial's full viewings and plays; returns ``(answers, viewed, plays)``."""
+    rows = session.execute(_HELD_UPTO, {"pid": participant.id, "trial": trial, "keys": keys}).all()
     counts = next(r for r in rows if r.id is None)  # the aggregate row (exactly one)
     return [r for r in rows if r.id is not None], int(counts.viewed or 0), int(counts.plays or 0)
+
+
+@dataclass(frozen=True)
+class AnswerItem:
+    """One validated answer of a request (the single form, or one item of a batch)."""
+
+    trial: int
+    question: str
+    response: str
+    rt_ms: int
+    key: str
+
+    def mine(self, participant: Participant) -> tuple:
+        return participant.id, self.trial, self.question, self.response
+
+
+def parse_answer(package: Package, participant: Participant, payload: Any) -> AnswerItem:
+    """Validate one answer object (docs/participant_api.md); raises ``StudyError`` naming the field."""
+    if not isinstance(payload, dict):
+        raise StudyError("invalid_json", "An answer must be a JSON object.", 400)
+    key = _key(payload)
+    trial = _int(payload, "trial", 1, len(participant.plan))
+    question = payload.get("question")
+    if question not in package.question_ids:
+        raise StudyError("unknown_question", f"question must be one of {', '.join(package.question_ids)}.", 422)
+    response = payload.get("response")
+    if response not in package.scale_values:
+        raise StudyError("out_of_range", f"response must be one of {', '.join(package.scale_values)}.", 422)
+    return AnswerItem(trial, question, response, _int(payload, "rt_ms", 0, MAX_RT_MS), key)
+
+
+def parse_batch(package: Package, participant: Participant, payload: Any) -> list[AnswerItem]:
+    """The items of a batch ``{"answers": [...]}``: 1 to one-per-question answers of one trial,
+    distinct questions and keys."""
+    items = payload.get("answers") if isinstance(payload, dict) else None
+    if not isinstance(items, list) or not 1 <= len(items) <= len(package.question_ids):
+        raise StudyError("invalid_field", f"answers must be a list of 1 to {len(package.question_ids)} "
+                         "answers (one trial's).", 422)
+    parsed = [parse_answer(package, participant, item) for item in items]
+    if len({a.trial for a in parsed}) != 1:
+        raise StudyError("invalid_field", "the answers of one request must all be of one trial.", 422)
+    if len({a.question for a in parsed}) != len(parsed) or len({a.key for a in parsed}) != len(parsed):
+        raise StudyError("invalid_field", "the answers of one request need distinct questions and keys.", 422)
+    return parsed
 
 
 def _held_match(rows: list[Any], key: str, mine: tuple) -> Any | None:
@@ -227,61 +283,83 @@ def _trial_order(package: Package, participant: Participant, trial: int, rows: l
             raise StudyError("trial_order", f"Trial {t['position']} must be answered before trial {trial}.", 409)
 
 
-def record_answer(session: Session, package: Package, participant: Participant, payload: Any,
-                  now: datetime | None = None) -> tuple[Answer, bool]:
-    """Validate and store one answer; returns ``(answer, created)`` (``created`` False for a retry).
+def _repeats(participant: Participant, items: list[AnswerItem], rows: list[Any]) -> list[Any | None]:
+    """Per item the held answer it repeats (``None`` for a new one); 409 ``conflict`` when an item
+    contradicts a held answer (another response, or its key used for other content)."""
+    out = []
+    for item in items:
+        row = _held_match(rows, item.key, item.mine(participant))
+        if row is not None and (row.participant_id, row.trial, row.question, row.response) != item.mine(participant):
+            raise StudyError("conflict", "This answer was already given differently; answers cannot be changed.", 409)
+        out.append(row)
+    return out
 
-    Two statements on the way to a new answer (besides loading the participant): what is held
+
+def _store(session: Session, package: Package, participant: Participant, items: list[AnswerItem],
+           now: datetime) -> list[tuple[Answer, bool]] | None:
+    """One try at storing ``items`` (one trial) in one transaction; ``None`` when a concurrent
+    request stored one of them first (the caller looks again)."""
+    trial = items[0].trial
+    rows, viewed, plays = _held_upto(session, participant, trial, [a.key for a in items])
+    repeats = _repeats(participant, items, rows)
+    new = [a for a, row in zip(items, repeats, strict=True) if row is None]
+    stored = {}
+    if new:
+        _require_started(participant)
+        _trial_order(package, participant, trial, rows)
+        if not viewed:
+            raise StudyError("not_viewed", "Please watch the whole video before answering.", 409)
+        for a in new:
+            stored[a.key] = Answer(participant_id=participant.id, trial=a.trial, question=a.question,
+                                   response=a.response, rt_ms=a.rt_ms, plays=max(1, plays),
+                                   idempotency_key=a.key, answered_at=now)
+        _judge_timing(package, participant, "answer", trial, now)
+        try:  # Core INSERTs (the unit of work's flush costs more than the statement)
+            session.execute(_INSERT_ANSWER, [_row(a, _ANSWER_COLUMNS) for a in stored.values()])
+            session.commit()
+        except IntegrityError:  # a concurrent duplicate in another process
+            session.rollback()
+            return None
+    return [(stored[a.key], True) if row is None else (session.get(Answer, row.id), False)
+            for a, row in zip(items, repeats, strict=True)]
+
+
+def record_answers(session: Session, package: Package, participant: Participant, items: list[AnswerItem],
+                   now: datetime | None = None) -> list[tuple[Answer, bool]]:
+    """Store the validated answers of one trial in one transaction; ``(answer, created)`` per item
+    (``created`` False for a retry). All or nothing: an item that is refused refuses the request.
+
+    Two statements on the way to new answers (besides loading the participant): what is held
     (:func:`_held_upto`) and the insert.
 
     Raises
     ------
-    StudyError : invalid or out-of-range values, a trial out of order or not fully viewed, an
-        answer that contradicts one already held, a key reused for other content.
+    StudyError : a trial out of order or not fully viewed, an answer that contradicts one already
+        held, a key reused for other content.
     """
-    if not isinstance(payload, dict):
-        raise StudyError("invalid_json", "The body must be a JSON object.", 400)
     now = now or utcnow()
-    key = _key(payload)
-    trial = _int(payload, "trial", 1, len(participant.plan))
-    question = payload.get("question")
-    if question not in package.question_ids:
-        raise StudyError("unknown_question", f"question must be one of {', '.join(package.question_ids)}.", 422)
-    response = payload.get("response")
-    if response not in package.scale_values:
-        raise StudyError("out_of_range", f"response must be one of {', '.join(package.scale_values)}.", 422)
-    rt_ms = _int(payload, "rt_ms", 0, MAX_RT_MS)
-    mine = (participant.id, trial, question, response)
-
-    def same(row: Any) -> tuple[Answer, bool]:
-        if (row.participant_id, row.trial, row.question, row.response) != mine:
-            raise StudyError("conflict", "This answer was already given differently; answers cannot be changed.", 409)
-        return session.get(Answer, row.id), False
-
-    rows, viewed, plays = _held_upto(session, participant, trial, key)
-    old = _held_match(rows, key, mine)
-    if old is not None:
-        return same(old)
-    _require_started(participant)
-    _trial_order(package, participant, trial, rows)
-    if not viewed:
-        raise StudyError("not_viewed", "Please watch the whole video before answering.", 409)
-    answer = Answer(participant_id=participant.id, trial=trial, question=question, response=response,
-                    rt_ms=rt_ms, plays=max(1, plays), idempotency_key=key, answered_at=now)
-    _judge_timing(package, participant, "answer", trial, now)
-    session.add(answer)
-    try:
-        session.commit()
-    except IntegrityError:  # a concurrent duplicate in another process
-        session.rollback()
-        old = _held_match(_held_upto(session, participant, trial, key)[0], key, mine)
-        if old is None:
-            raise
-        return same(old)
-    if package.presentation.end_after_failures and participant.plan[trial - 1]["kind"] in CHECK_KINDS:
+    for _attempt in range(3):
+        result = _store(session, package, participant, items, now)
+        if result is not None:
+            break
+    else:
+        raise StudyError("busy", "The server is busy; please send the answers again.", 503)
+    if (any(created for _a, created in result) and package.presentation.end_after_failures
+            and participant.plan[items[0].trial - 1]["kind"] in CHECK_KINDS):
         if end_on_failures(package, participant, answered(session, participant)):
             session.commit()
-    return answer, True
+    return result
+
+
+def record_answer(session: Session, package: Package, participant: Participant, payload: Any,
+                  now: datetime | None = None) -> tuple[Answer, bool]:
+    """Validate and store one answer; returns ``(answer, created)`` (``created`` False for a retry).
+
+    Raises
+    ------
+    StudyError : invalid or out-of-range values, and everything :func:`record_answers` refuses.
+    """
+    return record_answers(session, package, participant, [parse_answer(package, participant, payload)], now)[0]
 
 
 def catch_failed(package: Package, participant: Participant, held: dict[int, dict[str, str]]) -> bool:

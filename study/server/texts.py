@@ -18,7 +18,7 @@ from functools import lru_cache
 from markdown_it import MarkdownIt
 from markupsafe import Markup
 
-from .package import Package
+from .served_study import Package
 
 #: seconds a participant needs per trial beyond watching the video once: reading, answering
 #: each question (per question) and moving on -- for the duration estimate of the texts

@@ -21,7 +21,7 @@ from __future__ import annotations
 
 from datetime import datetime, timezone
 
-from .package import Package
+from .served_study import Package
 
 #: a full viewing needs this fraction of the duration (the same rule as ``responses``)
 MIN_WALL_FRACTION = 0.95

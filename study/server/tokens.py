@@ -16,7 +16,14 @@ from .errors import StudyError
 
 
 def _serializer(salt: str) -> URLSafeSerializer:
-    return URLSafeSerializer(current_app.config["SECRET_KEY"], salt=salt)
+    """The app's serializer of ``salt``, made once per app and secret (making one costs more than
+    signing with it)."""
+    cache = current_app.extensions.setdefault("b2f_serializers", {})
+    key = (current_app.config["SECRET_KEY"], salt)
+    serializer = cache.get(key)
+    if serializer is None:
+        serializer = cache[key] = URLSafeSerializer(key[0], salt=salt)
+    return serializer
 
 
 def participant_token(participant_id: str) -> str:
@@ -39,6 +46,11 @@ def csrf_token(participant_id: str) -> str:
 
 
 def check_csrf(participant_id: str, sent: str | None) -> None:
-    """Raise ``StudyError`` (403) unless ``sent`` is this participant's CSRF token."""
-    if not sent or not hmac.compare_digest(sent, csrf_token(participant_id)):
+    """Raise ``StudyError`` (403) unless ``sent`` is this participant's CSRF token (its signature
+    is verified and its id compared: cheaper than signing the id again)."""
+    try:
+        value = _serializer("b2f-csrf").loads(sent) if sent else None
+    except BadSignature:
+        value = None
+    if not isinstance(value, str) or not hmac.compare_digest(value, participant_id):
         raise StudyError("csrf", "Missing or wrong CSRF token; please reload the page.", 403)

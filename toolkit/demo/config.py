@@ -8,7 +8,7 @@ from typing import Any
 
 
 def _default_checkpoint() -> Path:
-    from b2f.inference import DEFAULT_CHECKPOINT
+    from b2f.inference.face_generator import DEFAULT_CHECKPOINT
 
     return DEFAULT_CHECKPOINT
 

@@ -1,6 +1,6 @@
 """Step 5 of the demo: the real HIT server and simulated participants answering through it.
 
-The retained participants are model observers (``study.server.simulate_client.observer``): their
+The retained participants are model observers (``study.simulate.observer.observer``): their
 answers follow the stimulus audit's between-side differences, so the demo's result comes from the
 stimuli, not from a planted preference. They are not people."""
 
@@ -69,14 +69,14 @@ def make_policy(kind: str, stimuli: dict[str, dict[str, Any]], *, audit: dict[st
                 seed: int | None = None) -> Callable:
     """A simulated participant's answers.
 
-    ``observer``: the **model observer** of ``study.server.simulate_client.observer`` (answers
+    ``observer``: the **model observer** of ``study.simulate.observer.observer`` (answers
     caused by the stimuli, through the package's audit ``audit``; ``seed`` draws its position bias
     and lapse rate). Planted policies that ignore the videos, for testing the analysis:
     ``mild`` prefers the side showing the aligned B2F face a little (catch trials: picks the
     animated side); ``catch_failer`` is like ``mild`` but rates the step-motion side more natural.
     """
     if kind == "observer":
-        from study.server.simulate_client import observer
+        from study.simulate.observer import observer
 
         if audit is None:
             raise ValueError("the observer policy needs the package's audit (b2f study audit)")
@@ -119,7 +119,8 @@ def _recording_catch_failures(policy: Callable, stimuli: dict[str, dict[str, Any
 def simulate_participants(cfg: DemoConfig, package: Path) -> tuple[Path, dict[str, Any]]:
     """Run the simulated crowd through the real server; export ``responses.csv``."""
     from study.server.export import export_responses
-    from study.server.simulate_client import SimulatedParticipant, read_audit
+    from study.simulate.http_participant import SimulatedParticipant
+    from study.simulate.observer import read_audit
 
     db_path = cfg.out / "demo_study.sqlite3"
     db_path.unlink(missing_ok=True)  # a fresh simulated crowd on every run

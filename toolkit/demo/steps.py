@@ -34,9 +34,9 @@ def make_worlds(cfg: DemoConfig, cache: StepCache) -> tuple[Path, Path]:
 def train_models(cfg: DemoConfig, cache: StepCache, world: Path) -> tuple[Path, Path]:
     """A ``tiny`` B2F (the shipped default fine-tuned on the training world, see
     :class:`DemoConfig`) and a FLAME->ARKit converter trained on it."""
-    from b2f.arkit.train import TrainSettings
-    from b2f.arkit.train import run as train_arkit
-    from b2f.train import TrainConfig, train
+    from b2f.arkit.training import TrainSettings
+    from b2f.arkit.training import run as train_arkit
+    from b2f.training.train import TrainConfig, train
 
     world_stamp = cache.state.get("world", "")
     run_dir = cfg.out / "runs" / "b2f_tiny"
@@ -62,7 +62,7 @@ def train_models(cfg: DemoConfig, cache: StepCache, world: Path) -> tuple[Path, 
 
 def evaluate_model(cfg: DemoConfig, cache: StepCache, ckpt: Path, study_world: Path) -> Path:
     """The aligned / deranged / static table on the study world's clips (never trained on)."""
-    from b2f.evaluate import evaluate, format_table, read_csv, write_csv
+    from b2f.evaluation.evaluate import evaluate, format_table, read_csv, write_csv
 
     out = cfg.out / "evaluation.csv"
     stamp = cache.stamp("evaluate", sha256_file(ckpt), cache.state.get("study_world", ""))
@@ -92,37 +92,26 @@ def _style_clip(study_world: Path, persona: str = "happy") -> Path:
 DEMO_CLIPS = Path(__file__).parent / "clips"
 
 
-def write_study_toml(cfg: DemoConfig, study_world: Path, ckpt: Path, converter: Path) -> Path:
-    """The demo's study file: both paper experiments on real captured motion (:data:`DEMO_CLIPS`,
-    imported from BVH; the style from a synthetic clip's face), step catch trials, small videos,
-    and consent parts that say they are placeholders."""
-    from render.config import RenderConfig
-
-    clips_dir = DEMO_CLIPS
-    style = _style_clip(study_world)
-    rc = RenderConfig.for_size(cfg.render_size, cfg.render_size)
-    render_table = "\n".join(f"{k} = {getattr(rc, k)}" for k in
-                              ("width", "height", "inset_size", "inset_margin", "inset_border",
-                               "label_size", "divider"))
-    text = f"""# Written by `b2f demo`: the paper's two experiments on real captured motion (Bandai Namco
+#: the demo's study file (``write_study_toml`` fills it in)
+STUDY_TEMPLATE = """# Written by `b2f demo`: the paper's two experiments on real captured motion (Bandai Namco
 # Research Motiondataset-1, CC BY-NC 4.0), with a synthetic clip's face as the style reference.
 [study]
 id = "b2f-demo"
 title = "Character animation study (demo)"
-seed = {cfg.seed}
+seed = {seed}
 
 [model]
-checkpoint = "{ckpt.resolve()}"
-converter = "{converter.resolve()}"
+checkpoint = "{ckpt}"
+converter = "{converter}"
 
 [clips]
-directory = "{clips_dir.resolve()}"
-main = {cfg.study_clips}
-duration_s = {cfg.stimulus_seconds}
+directory = "{clips_dir}"
+main = {study_clips}
+duration_s = {stimulus_seconds}
 offset_s = 0.5
 
 [style]
-clip = "{style.resolve()}"
+clip = "{style}"
 
 [[experiments]]
 preset = "static"
@@ -136,7 +125,7 @@ clips = 2
 hold_frames = 30
 
 [presentation]
-main_trials = {cfg.study_clips}
+main_trials = {study_clips}
 catch_trials = 2
 seed = 1234
 
@@ -154,13 +143,31 @@ approval = "PLACEHOLDER ethics approval (b2f demo: none)"
 [render]
 {render_table}
 """
+
+
+def write_study_toml(cfg: DemoConfig, study_world: Path, ckpt: Path, converter: Path) -> Path:
+    """The demo's study file: both paper experiments on real captured motion (:data:`DEMO_CLIPS`,
+    imported from BVH; the style from a synthetic clip's face), step catch trials, small videos,
+    and consent parts that say they are placeholders."""
+    from render.config import RenderConfig
+
+    clips_dir = DEMO_CLIPS
+    style = _style_clip(study_world)
+    rc = RenderConfig.for_size(cfg.render_size, cfg.render_size)
+    render_table = "\n".join(f"{k} = {getattr(rc, k)}" for k in
+                              ("width", "height", "inset_size", "inset_margin", "inset_border",
+                               "label_size", "divider"))
+    text = STUDY_TEMPLATE.format(seed=cfg.seed, ckpt=ckpt.resolve(), converter=converter.resolve(),
+                                 clips_dir=clips_dir.resolve(), study_clips=cfg.study_clips,
+                                 stimulus_seconds=cfg.stimulus_seconds, style=style.resolve(),
+                                 render_table=render_table)
     path = cfg.out / "study.toml"
     path.write_text(text)
     return path
 
 
 def build_package(cfg: DemoConfig, study_toml: Path) -> Path:
-    from study.build.builder import build_study
+    from study.stimuli.builder import build_study
 
     package = cfg.out / "study"
     result = build_study(study_toml, package, workers=cfg.workers)

@@ -30,7 +30,12 @@
   // start one when none runs, so the queue can never stall with items waiting.
   function loadQ() { try { return JSON.parse(localStorage.getItem(QKEY) || "[]"); } catch (e) { return []; } }
   function saveQ(q) { localStorage.setItem(QKEY, JSON.stringify(q)); }
-  function enqueue(path, body) { const q = loadQ(); q.push({ path, body }); saveQ(q); showSaving(); flush(); }
+  // an item leaves the queue by its id (a batch of answers has no key of its own); items queued by
+  // an older page have none and leave by their body's key
+  const itemId = (x) => x.id || x.body.key;
+  function enqueue(path, body) { const q = loadQ(); q.push({ path, body, id: uid() }); saveQ(q); showSaving(); flush(); }
+  // the answers an item carries: a batch's items, or the single answer itself
+  const answersOf = (x) => (x.path !== "answers" ? [] : x.body.answers || [x.body]);
   const banner = (on) => { if ($("offline")) $("offline").hidden = !on; };
   function notice(text) {
     const box = $("notice");
@@ -68,7 +73,7 @@
     if (item.path !== "answers") return;
     if (code === "conflict" || code === "trial_order" || code === "already_completed") {
       stale = true;
-      notice("Video " + item.body.trial + " was already answered in another tab or window of this " +
+      notice("Video " + answersOf(item)[0].trial + " was already answered in another tab or window of this " +
         "study; the answers given there are kept. Please use only one tab: this one goes on with " +
         "the next open video.");
     }
@@ -98,7 +103,7 @@
           if (res && res.status < 500 && res.status !== 429) {
             if (res.status >= 400) onRefusal(item, res);
             else if (res.body && res.body.ended) goEnded();
-            saveQ(loadQ().filter((x) => x.body.key !== item.body.key));
+            saveQ(loadQ().filter((x) => itemId(x) !== itemId(item)));
             banner(false);
             delay = 400;
           } else {
@@ -474,7 +479,7 @@
       watchViewport(state.min_viewport);
       // a trial is done when the server holds its answers or they wait in this browser's queue
       const done = (t) => {
-        const queued = new Set(loadQ().filter((x) => x.path === "answers").map((x) => x.body.trial + ":" + x.body.question));
+        const queued = new Set(loadQ().flatMap(answersOf).map((a) => a.trial + ":" + a.question));
         return state.questions.every((q) => (state.answered[t] && state.answered[t][q.id]) || queued.has(t + ":" + q.id));
       };
       const refresh = async () => {  // another tab or browser may have answered meanwhile
@@ -491,9 +496,9 @@
         $("finish").hidden = true; $("trial").hidden = false; $("trial-title").hidden = false;
         $("trial-number").textContent = spec.trial;
         runTrial(spec, spec.trial, (answers, rt) => {
-          for (const q of state.questions) {
-            enqueue("answers", { trial: spec.trial, question: q.id, response: answers[q.id], rt_ms: Math.min(rt[q.id] || 0, 3600000), key: uid() });
-          }
+          // the trial's answers in one request (one transaction on the server; each item idempotent)
+          enqueue("answers", { answers: state.questions.map((q) => (
+            { trial: spec.trial, question: q.id, response: answers[q.id], rt_ms: Math.min(rt[q.id] || 0, 3600000), key: uid() })) });
           show(i + 1);
         });
       };

@@ -1,0 +1,411 @@
+"""Training loop for B2F (single process, or DistributedDataParallel under ``torchrun``).
+
+Per step (paper §4): batches A and B from two orders; one update on A (with B's style for the
+cross terms), then a fresh forward and one update on B (with A's style). Python use::
+
+    from b2f.training.train import TrainConfig, train
+    ckpt = train(TrainConfig(data="world/", out="runs/tiny", preset="tiny", steps=600))
+
+Outputs in ``out``: ``log.csv`` (every loss term of every update), ``step_NNNNNN.pt`` every
+``ckpt_every`` steps, ``last.pt`` (with the optimizer, for ``resume``) and ``final.pt``
+(weights only).
+"""
+
+from __future__ import annotations
+
+import csv
+import dataclasses
+import logging
+import math
+import os
+import time
+from dataclasses import dataclass, field
+from pathlib import Path
+
+import torch
+import torch.distributed as dist
+from torch import nn
+from tqdm import tqdm
+
+from b2f.model import B2F, B2FOutput
+from b2f.model.checkpoint import load_checkpoint, load_weights, save_checkpoint
+from b2f.model.config import B2FConfig, config_from_dict, make_config
+from b2f.training.dataset import (
+    Batch,
+    ClipSet,
+    PairSampler,
+    Segments,
+    balance_segments,
+    load_clip_set,
+    make_segments,
+    segment_sources,
+    split_clips,
+)
+from b2f.training.losses import LossTerms, b2f_loss
+
+log = logging.getLogger(__name__)
+
+LOG_FIELDS = ["step", "update", "epoch", "lr", "total", "recon", "recon_expr", "recon_jaw", "align",
+              "kl", "consi_content", "consi_style", "cross_content", "cross_style", "motion", "w_kl", "w_jaw",
+              "seconds"]
+
+
+@dataclass
+class TrainConfig:
+    """What to train and for how long (``steps`` wins over ``epochs``; one step = A + B update)."""
+
+    data: str | Path | list[str | Path]  # one folder, or several read together
+    out: str | Path
+    preset: str = "tiny"
+    variant: str = "fixed"
+    ablation: str = "none"
+    steps: int | None = None
+    epochs: float | None = None
+    resume: bool = False
+    seed: int = 0
+    holdout: float = 0.1
+    ckpt_every: int = 500
+    device: str = "cpu"
+    overrides: dict = field(default_factory=dict)
+    progress_bar: bool = True
+    #: stop after this many seconds (the final checkpoint records the steps done)
+    time_limit_s: float | None = None
+    #: fine-tune: start from this checkpoint's configuration and weights (and its body/face
+    #: statistics, so the network keeps its input units) instead of a seeded initialisation;
+    #: ``preset``/``variant``/``ablation`` are then taken from it and ``overrides`` applied on top
+    init_from: str | Path | None = None
+    #: fine-tune on new body data: recompute the body statistics from this run's training clips
+    #: (with the floor of ``B2F.set_body_stats``) instead of keeping the checkpoint's
+    refit_body_stats: bool = False
+    #: several data folders: each gets about the same share of the segments (a smaller folder's
+    #: repeated, at most ``b2f.training.dataset.MAX_REPEAT`` times) and of the body statistics
+    balance_sources: bool = False
+
+
+class Objective(nn.Module):
+    """Wraps the network so one DDP forward computes a whole update's loss."""
+
+    def __init__(self, model: B2F, fuse: bool = True) -> None:
+        super().__init__()
+        self.model = model
+        self.fuse = fuse
+
+    def forward(self, own: Batch, other_style: torch.Tensor, progress: float) -> LossTerms:
+        m = self.model
+        cross = bool(m.cfg.w_cross_content or m.cfg.w_cross_style)
+        # the fixed variant is per-sample, so the own and crossed passes share one call per module;
+        # the faithful one mixes samples (batch-axis bugs) and must see each batch alone.
+        if (self.fuse and cross and m.cfg.decoder_axis == "time" and m.cfg.content_positions == "time"
+                and other_style.shape[1] == own.style.shape[1]):
+            return self._fused(own, other_style, progress)
+        s_own = m.encode_style(own.style)
+        content = m.encode_body(own.body)
+        face_content = m.encode_face(own.face)
+
+        def run(style_out) -> B2FOutput:
+            gen = m.generator(content, style_out.embedding)
+            return B2FOutput(gen.face, style_out, style_out.embedding, content, gen, face_content,
+                             m.critic_face(gen.face), m.critic_style(gen.face))
+
+        out_own = run(s_own)
+        crossed = run(m.encode_style(other_style)) if cross else None
+        return b2f_loss(m.cfg, own.face, out_own, crossed, progress, m.face_scale())
+
+    def _fused(self, own: Batch, other_style: torch.Tensor, progress: float) -> LossTerms:
+        m = self.model
+        n = own.body.shape[0]
+        styles = m.encode_style(torch.cat([own.style, other_style]))  # (2B, ...)
+        content = m.encode_body(own.body)
+        gen = m.generator(torch.cat([content, content]), styles.embedding)
+        faces = gen.face  # (2B, T, 53): own style, then the other batch's
+        if m.cfg.critic_consistency:
+            fc = torch.cat([m.encode_face(own.face), m.critic_face(faces)])  # (3B, T, C)
+        else:
+            fc = m.encode_face(torch.cat([own.face, faces]))  # (3B, T, C)
+        out_styles = m.critic_style(faces)
+
+        def part(s, i):
+            sl = slice(i * n, (i + 1) * n)
+            return type(s)(**{k: (v[sl] if isinstance(v, torch.Tensor) and v.dim() else v)
+                              for k, v in s.__dict__.items()})
+
+        outs = []
+        for i in (0, 1):
+            sl = slice(i * n, (i + 1) * n)
+            g = type(gen)(faces[sl], gen.tgt[sl], gen.memory[sl], gen.hidden[sl])
+            outs.append(B2FOutput(faces[sl], part(styles, i), styles.embedding[sl], content, g, fc[:n],
+                                  fc[(i + 1) * n:(i + 2) * n], part(out_styles, i)))
+        return b2f_loss(m.cfg, own.face, outs[0], outs[1], progress, m.face_scale())
+
+
+def lr_factor(cfg: B2FConfig, progress: float) -> float:
+    """Learning-rate multiplier at training progress in [0, 1).
+
+    Fixed: linear warm-up over ``lr_warmup``, then cosine decay to ``lr_final`` (``lr_schedule="cosine"``), or
+    constant (the paper). Faithful: the authors' cosine warm restarts (T_0 = 50, T_mult = 2 over
+    150 loop epochs), mapped onto training progress.
+    """
+    if not cfg.faithful:
+        if cfg.lr_schedule == "constant":
+            return 1.0
+        if progress < cfg.lr_warmup:
+            return (progress + 1e-3) / cfg.lr_warmup
+        rest = (progress - cfg.lr_warmup) / max(1e-9, 1.0 - cfg.lr_warmup)
+        return cfg.lr_final + (1.0 - cfg.lr_final) * 0.5 * (1 + math.cos(math.pi * min(1.0, rest)))
+    e = progress * 150.0
+    pos, length = (e, 50.0) if e < 50 else (e - 50.0, 100.0)
+    return 0.5 * (1 + math.cos(math.pi * pos / length))
+
+
+def _dist_info() -> tuple[int, int]:
+    if int(os.environ.get("WORLD_SIZE", "1")) > 1:
+        if not dist.is_initialized():
+            dist.init_process_group("gloo" if not torch.cuda.is_available() else "nccl")
+        return dist.get_rank(), dist.get_world_size()
+    return 0, 1
+
+
+def build_model(cfg: B2FConfig, seed: int) -> B2F:
+    torch.manual_seed(seed)
+    return B2F(cfg)
+
+
+def body_kind_of(cfg: B2FConfig) -> str:
+    """The body input a configuration trains on: ``"smpl_pose"`` for the Table 1 ablation, else
+    ``"features"`` (recorded in the checkpoint's ``extra["body_kind"]``)."""
+    return "smpl_pose" if cfg.ablation == "smpl_pose_input" else "features"
+
+
+@dataclass
+class TrainRun:
+    """Everything a training run holds between its stages (see :func:`train`)."""
+
+    tc: TrainConfig
+    out: Path
+    rank: int
+    world: int
+    device: torch.device
+    cfg: B2FConfig
+    clips: ClipSet
+    train_idx: list[int]
+    held_idx: list[int]
+    sampler: PairSampler
+    total: int
+    model: B2F
+    opt: torch.optim.Optimizer
+    face_mean: torch.Tensor
+    extra: dict = field(default_factory=dict)
+
+    def save(self, path: Path, step: int, with_optimizer: bool = True) -> Path:
+        """A checkpoint of the model (and optimizer) at ``step``."""
+        return save_checkpoint(path, kind="b2f", model=self.model.state_dict(), model_config=self.cfg.to_dict(),
+                               optimizer=self.opt.state_dict() if with_optimizer else None, step=step,
+                               extra=self.extra)
+
+
+def setup_run(tc: TrainConfig) -> TrainRun:
+    """Data, split, segments, sampler, the seeded model (with its body statistics) and the optimizer.
+
+    Raises ``FileExistsError`` if ``out`` holds a run and ``resume`` is False.
+    """
+    out = Path(tc.out)
+    rank, world = _dist_info()
+    device = torch.device(tc.device if tc.device != "cuda" else f"cuda:{rank % max(1, torch.cuda.device_count())}")
+    if (out / "last.pt").exists() and not tc.resume:
+        raise FileExistsError(f"{out}: already holds a run (use resume)")
+    init = load_checkpoint(tc.init_from, kind="b2f") if tc.init_from is not None else None
+    cfg = run_config(tc, init)
+    clips = load_clip_set(tc.data, body_kind_of(cfg))
+    train_idx, held_idx = split_clips(len(clips), tc.holdout, tc.seed)
+    train_clips = clips.subset(train_idx)
+    seg = make_segments(train_clips)
+    sources = segment_sources(seg, train_clips)
+    stats_seg, stats_weight = seg, None  # the statistics weigh each folder, not its repeats
+    if tc.balance_sources and int(sources.max()) > 0:
+        counts = torch.bincount(sources).float()
+        stats_weight = 1.0 / counts[sources]  # each folder's segments weigh the same in total
+        seg = balance_segments(seg, sources)
+        log.info("balanced %d data folders: %s segments -> %d", len(counts), counts.long().tolist(), len(seg))
+    sampler = PairSampler(seg, cfg.batch_size, tc.seed, rank, world, cfg.t_min, cfg.t_max)
+    total = tc.steps if tc.steps is not None else max(1, int(round((tc.epochs or 1.0) * sampler.steps_per_epoch)))
+
+    model = build_model(cfg, tc.seed)
+    faces = seg.face.reshape(-1, seg.face.shape[-1])
+    if init is not None:  # fine-tuning keeps the checkpoint's weights and statistics
+        load_weights(model, init, tc.init_from)
+        log.info("fine-tuning from %s (step %s)", tc.init_from, init.get("step"))
+    if cfg.normalize_body and (init is None or tc.refit_body_stats):
+        model.set_body_stats(*body_stats(stats_seg, stats_weight))
+    if init is None:
+        if cfg.normalize_face:
+            model.set_face_stats(faces.mean(0), faces.std(0))
+    face_mean = faces.mean(0)
+    model.to(device)
+    opt = torch.optim.AdamW(model.parameters(), lr=cfg.lr, weight_decay=cfg.weight_decay)
+    return TrainRun(tc, out, rank, world, device, cfg, clips, train_idx, held_idx, sampler, total, model,
+                    opt, face_mean)
+
+
+def body_stats(seg: Segments, weight: torch.Tensor | None = None) -> tuple[torch.Tensor, torch.Tensor]:
+    """Per-feature mean and std ``(Db,)`` of the training segments' real (unpadded) frames,
+    each segment weighted by ``weight (N,)`` (default: equally)."""
+    n, t = seg.body.shape[:2]
+    valid = seg.valid if seg.valid is not None else torch.full((n,), t)
+    keep = (torch.arange(t)[None, :] < valid[:, None]).double()  # (N, T)
+    w = keep * (torch.ones(n, dtype=torch.float64) if weight is None else weight.double())[:, None]
+    w = w / w.sum()
+    x = seg.body.double()
+    mean = torch.einsum("nt,ntd->d", w, x)
+    var = torch.einsum("nt,ntd->d", w, (x - mean) ** 2)
+    return mean.float(), var.sqrt().float()
+
+
+def run_config(tc: TrainConfig, init: dict | None = None) -> B2FConfig:
+    """The run's configuration: preset/variant/ablation plus overrides, or, when fine-tuning, the
+    initial checkpoint's own configuration plus the overrides (so its network is rebuilt as it was).
+
+    Raises ``ValueError`` for an unknown field.
+    """
+    if init is None:
+        return make_config(tc.preset, tc.variant, tc.ablation, **tc.overrides)
+    try:
+        return dataclasses.replace(config_from_dict(init["model_config"]), **tc.overrides)
+    except TypeError as exc:
+        raise ValueError(f"{tc.init_from}: cannot apply the overrides {sorted(tc.overrides)} ({exc})") from None
+
+
+def resume_run(run: TrainRun) -> int:
+    """Load ``out/last.pt`` into the model and optimizer when resuming; returns the start step."""
+    tc, out = run.tc, run.out
+    if not (tc.resume and (out / "last.pt").exists()):
+        return 0
+    ck = load_checkpoint(out / "last.pt", kind="b2f")
+    if ck["model_config"] != run.cfg.to_dict():
+        raise ValueError(f"{out / 'last.pt'}: was trained with another configuration")
+    load_weights(run.model, ck, out / "last.pt")
+    run.opt.load_state_dict(ck["optimizer"])
+    start = int(ck["step"])
+    log.info("resuming %s at step %d", out, start)
+    return start
+
+
+def _plain(v: object) -> object:
+    """A TrainConfig value as a checkpoint-safe plain value (paths as strings)."""
+    if isinstance(v, list | tuple):
+        return [_plain(x) for x in v]
+    return str(v) if isinstance(v, Path) else v
+
+
+def _run_extra(run: TrainRun) -> dict:
+    """The checkpoint's ``extra``: body kind, face mean, the split, the training settings."""
+    tc, cfg, clips = run.tc, run.cfg, run.clips
+    extra = {"body_kind": body_kind_of(cfg),
+             "face_mean": run.face_mean.tolist(), "train_clips": [clips.names[i] for i in run.train_idx],
+             "heldout_clips": [clips.names[i] for i in run.held_idx], "data": _plain(tc.data),
+             "train": {k: _plain(v) for k, v in dataclasses.asdict(tc).items()},
+             "total_steps": run.total, "world_size": run.world}
+    if cfg.normalize_body:
+        extra["body_mean"] = run.model.body_mean.tolist()
+        extra["body_std"] = run.model.body_std.tolist()
+    return extra
+
+
+def _open_log(run: TrainRun, start: int):
+    """``(file, csv writer)`` of ``out/log.csv`` on rank 0 (appended to when resuming), else ``(None, None)``."""
+    if run.rank != 0:
+        return None, None
+    run.out.mkdir(parents=True, exist_ok=True)
+    new = not (run.out / "log.csv").exists() or start == 0
+    fh = open(run.out / "log.csv", "w" if new else "a", newline="")  # noqa: SIM115 - closed by train_loop
+    writer = csv.DictWriter(fh, LOG_FIELDS)
+    if new:
+        writer.writeheader()
+    return fh, writer
+
+
+def _step(run: TrainRun, objective: nn.Module, step: int, writer, t0: float) -> LossTerms:
+    """One step: the A update (B's style crossed in), then the B update (A's style); rows logged."""
+    cfg, opt, sampler = run.cfg, run.opt, run.sampler
+    progress = step / run.total
+    for g in opt.param_groups:
+        g["lr"] = cfg.lr * lr_factor(cfg, progress)
+    a, b = (x.to(run.device) for x in sampler.pair(step))
+    for update, (own, other) in enumerate(((a, b), (b, a))):
+        terms = objective(own, other.style, progress)
+        opt.zero_grad(set_to_none=True)
+        terms.total.backward()
+        opt.step()
+        if writer is not None:
+            values = terms.as_floats()
+            row = {k: values[k] for k in LOG_FIELDS if k in values}
+            row.update(step=step + 1, update="AB"[update], epoch=step // sampler.steps_per_epoch,
+                       lr=opt.param_groups[0]["lr"], seconds=round(time.perf_counter() - t0, 3))
+            writer.writerow(row)
+    return terms
+
+
+def _time_is_up(run: TrainRun, t0: float) -> bool:
+    """Whether the time limit is reached (rank 0 decides for every process)."""
+    stop = run.tc.time_limit_s is not None and time.perf_counter() - t0 > run.tc.time_limit_s
+    if run.world > 1:
+        flag = torch.tensor([float(stop)])
+        dist.broadcast(flag, 0)
+        stop = bool(flag.item())
+    return stop
+
+
+def train_loop(run: TrainRun, objective: nn.Module, start: int) -> tuple[int, float]:
+    """Steps ``start .. total`` (periodic checkpoints on rank 0); returns ``(steps done, t0)``."""
+    tc, rank, total = run.tc, run.rank, run.total
+    fh, writer = _open_log(run, start)
+    run.model.train()
+    done = start
+    t0 = time.perf_counter()
+    bar = tqdm(range(start, total), initial=start, total=total, desc="train", disable=rank != 0 or not tc.progress_bar)
+    try:
+        for step in bar:
+            terms = _step(run, objective, step, writer, t0)
+            done = step + 1
+            if not math.isfinite(float(terms.total.detach())):
+                raise FloatingPointError(f"loss became {float(terms.total.detach())} at step {step + 1}")
+            if rank == 0:
+                bar.set_postfix(loss=f"{float(terms.total.detach()):.3f}", recon=f"{float(terms.recon.detach()):.3f}")
+                if (step + 1) % tc.ckpt_every == 0 and step + 1 < total:
+                    run.save(run.out / f"step_{step + 1:06d}.pt", step + 1)
+                    run.save(run.out / "last.pt", step + 1)
+            if _time_is_up(run, t0):
+                log.info("time limit reached after %d of %d steps", done, total)
+                break
+    finally:
+        if fh is not None:
+            fh.close()
+    return done, t0
+
+
+def save_final(run: TrainRun, done: int, t0: float) -> Path:
+    """``last.pt`` (with the optimizer) and ``final.pt`` (weights only) on rank 0; returns ``final.pt``."""
+    final = run.out / "final.pt"
+    run.extra["steps_done"] = done
+    run.extra["train_seconds"] = round(time.perf_counter() - t0, 1)
+    if run.rank == 0:
+        run.save(run.out / "last.pt", done)
+        run.save(final, done, with_optimizer=False)
+    if run.world > 1:
+        dist.barrier()
+    return final
+
+
+def train(tc: TrainConfig) -> Path:
+    """Train and return the path of ``final.pt``: :func:`setup_run`, :func:`resume_run`,
+    :func:`train_loop`, :func:`save_final`.
+
+    Raises ``FileExistsError`` if ``out`` holds a run and ``resume`` is False.
+    """
+    run = setup_run(tc)
+    start = resume_run(run)
+    objective: nn.Module = Objective(run.model)
+    if run.world > 1:
+        objective = nn.parallel.DistributedDataParallel(objective)
+    run.extra = _run_extra(run)
+    done, t0 = train_loop(run, objective, start)
+    return save_final(run, done, t0)
