@@ -80,6 +80,14 @@ class Walker:
                 assert resp.status_code == 201, resp.get_json()
 
 
+def started_walker(client, query: dict[str, str] | None = None) -> Walker:  # noqa: ANN001
+    """A participant who entered, passed the device check, consented and started the trials."""
+    w = Walker(client, query)
+    w.enter()
+    w.to_trials()
+    return w
+
+
 def plan_of(app, token: str) -> list[dict[str, Any]]:  # noqa: ANN001
     """The server-side plan of the participant of ``token`` (tests only: the API never shows it)."""
     from sqlalchemy.orm import Session

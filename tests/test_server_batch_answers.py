@@ -6,7 +6,7 @@ from __future__ import annotations
 import secrets
 import threading
 
-from server_support import Walker, count
+from server_support import Walker, count, started_walker
 from sqlalchemy import select
 from sqlalchemy.orm import Session
 
@@ -20,15 +20,8 @@ def _items(w: Walker, trial: int, response: str = "slightly_a") -> list[dict]:
             for q in w.state["questions"]]
 
 
-def _walker(client) -> Walker:  # noqa: ANN001
-    w = Walker(client)
-    w.enter()
-    w.to_trials()
-    return w
-
-
 def test_a_trials_answers_in_one_request(app, client):
-    w = _walker(client)
+    w = started_walker(client)
     w.view(1)
     items = _items(w, 1)
     resp = w.post("answers", {"answers": items})
@@ -46,7 +39,7 @@ def test_a_trials_answers_in_one_request(app, client):
 
 
 def test_a_batch_that_repeats_some_items_stores_only_the_others(app, client):
-    w = _walker(client)
+    w = started_walker(client)
     w.view(1)
     items = _items(w, 1)
     assert w.post("answers", items[0]).status_code == 201  # the single form, then the batch
@@ -57,7 +50,7 @@ def test_a_batch_that_repeats_some_items_stores_only_the_others(app, client):
 
 
 def test_a_refused_item_refuses_the_whole_batch(app, client):
-    w = _walker(client)
+    w = started_walker(client)
     w.view(1)
     held = _items(w, 1)
     assert w.post("answers", held[0]).status_code == 201
@@ -72,7 +65,7 @@ def test_a_refused_item_refuses_the_whole_batch(app, client):
 
 
 def test_batch_shape_errors(app, client):
-    w = _walker(client)
+    w = started_walker(client)
     w.view(1)
     w.view(2)
     one, two = _items(w, 1), _items(w, 2)
@@ -94,7 +87,7 @@ def test_batch_shape_errors(app, client):
 
 def test_concurrent_copies_of_a_batch_store_each_answer_once(app, db_url):
     client = app.test_client()
-    w = _walker(client)
+    w = started_walker(client)
     w.view(1)
     items = _items(w, 1)
     barrier, codes = threading.Barrier(6), []

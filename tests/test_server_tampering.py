@@ -2,22 +2,15 @@
 
 from __future__ import annotations
 
-from server_support import MTURK_QS, Walker, count
+from server_support import MTURK_QS, Walker, count, started_walker
 
 from study.server.models import Answer, Participant, Worker
 
 pytest_plugins = ("server_fixtures",)  # fixtures: package_dir, db_url, app, client
 
 
-def started(client) -> Walker:  # noqa: ANN001
-    w = Walker(client)
-    w.enter()
-    w.to_trials()
-    return w
-
-
 def test_changed_worker_id_for_the_same_assignment(app, client):
-    started(client)
+    started_walker(client)
     resp = client.get("/", query_string={**MTURK_QS, "workerId": "SOMEONE_ELSE"})
     assert resp.status_code == 409 and b"ids cannot change mid-session" in resp.data
     prolific = {"PROLIFIC_PID": "P1", "STUDY_ID": "S1", "SESSION_ID": "X1"}
@@ -29,14 +22,14 @@ def test_changed_worker_id_for_the_same_assignment(app, client):
 
 
 def test_ids_changing_mid_session_in_the_same_browser(app, client):
-    started(client)  # the test client keeps the session cookie, like a browser
+    started_walker(client)  # the test client keeps the session cookie, like a browser
     resp = client.get("/", query_string={**MTURK_QS, "assignmentId": "ASG2", "workerId": "WORKER2"})
     assert resp.status_code == 409 and b"in the middle of another session" in resp.data
     assert count(app, Participant) == 1
 
 
 def test_second_participation_by_the_same_worker(app, client):
-    w = started(client)
+    w = started_walker(client)
     w.answer_all()
     w.post("complete")
     other = app.test_client()  # another browser, another assignment, the same worker
@@ -46,7 +39,7 @@ def test_second_participation_by_the_same_worker(app, client):
 
 
 def test_second_participation_across_experiments_unfinished(app, client):
-    started(client)
+    started_walker(client)
     # an unfinished first participation (in whichever experiment) also blocks a new one
     resp = app.test_client().get("/", query_string={**MTURK_QS, "assignmentId": "ASG-B"})
     assert resp.status_code == 403 and count(app, Participant) == 1
@@ -80,7 +73,7 @@ def test_worker_from_a_listed_other_study(package_dir, db_url, tmp_path):
 
 
 def test_forged_and_foreign_tokens(app, client):
-    w = started(client)
+    w = started_walker(client)
     token = w.token
     forged = token[:-2] + ("AA" if not token.endswith("AA") else "BB")
     resp = client.post(f"/api/s/{forged}/answers", json={}, headers={"X-CSRF-Token": w.csrf})
@@ -96,7 +89,7 @@ def test_forged_and_foreign_tokens(app, client):
 
 
 def test_missing_csrf_token(app, client):
-    w = started(client)
+    w = started_walker(client)
     w.view(1)
     resp = client.post(f"/api/s/{w.token}/answers", json={"trial": 1, "question": "naturalness",
                        "response": "slightly_a", "rt_ms": 10, "key": "abcdefgh1"})
@@ -106,7 +99,7 @@ def test_missing_csrf_token(app, client):
 
 
 def test_replayed_answers_are_idempotent(app, client):
-    w = started(client)
+    w = started_walker(client)
     w.view(1)
     assert w.answer(1, "naturalness", "slightly_a", key="replay-key-1").status_code == 201
     again = w.answer(1, "naturalness", "slightly_a", key="replay-key-1")
@@ -119,7 +112,7 @@ def test_replayed_answers_are_idempotent(app, client):
 
 
 def test_out_of_range_and_malformed_answers(app, client):
-    w = started(client)
+    w = started_walker(client)
     w.view(1)
     cases = [
         ({"trial": 1, "question": "naturalness", "response": "very_a", "rt_ms": 5, "key": "k0000001"}, "out_of_range"),
@@ -140,7 +133,7 @@ def test_out_of_range_and_malformed_answers(app, client):
 
 
 def test_answers_out_of_order_or_unviewed(app, client):
-    w = started(client)
+    w = started_walker(client)
     w.view(2)
     order = w.answer(2, "naturalness", "slightly_a")
     assert order.status_code == 409 and order.get_json()["error"] == "trial_order"
@@ -150,7 +143,7 @@ def test_answers_out_of_order_or_unviewed(app, client):
 
 
 def test_answers_after_completion_are_closed(app, client):
-    w = started(client)
+    w = started_walker(client)
     w.answer_all()
     w.post("complete")
     # a retry of a held answer is still acknowledged, a new one is refused
