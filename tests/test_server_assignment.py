@@ -112,6 +112,21 @@ def test_freed_slots_are_taken_first_and_experiments_stay_balanced(app):
     assert len(held) == len(set(held)) == 6 and [pid is not None for *_x, pid in slots[:6]] == [True] * 6
 
 
+def test_a_completed_participants_slot_is_closed_and_skipped(app):
+    from study.server.models import Slot
+
+    done = Walker(app.test_client(), {**MTURK_QS, "workerId": "H0", "assignmentId": "H0"})
+    done.enter()
+    done.to_trials()
+    done.answer_all(passing_catches(app, done.token))
+    assert done.post("complete").status_code == 200
+    Walker(app.test_client(), {**MTURK_QS, "workerId": "H1", "assignmentId": "H1"}).enter()
+    with Session(app.extensions["b2f_study_db.engine"]) as s:
+        rows = s.execute(select(Slot.seq, Slot.closed, Participant.assignment_id)
+                         .join(Participant, Participant.id == Slot.participant_id).order_by(Slot.seq)).all()
+    assert [(seq, closed, aid) for seq, closed, aid in rows] == [(0, True, "H0"), (1, False, "H1")]
+
+
 def test_export_holds_exactly_the_answers(app, db_url, tmp_path):
     done = Walker(app.test_client())
     done.enter()

@@ -16,7 +16,7 @@ from __future__ import annotations
 from collections.abc import Sequence
 from datetime import datetime, timedelta
 
-from sqlalchemy import DateTime, and_, bindparam, func, insert, or_, select, update
+from sqlalchemy import DateTime, and_, bindparam, false, func, insert, or_, select, update
 from sqlalchemy.exc import IntegrityError
 from sqlalchemy.orm import Session, aliased
 
@@ -67,7 +67,7 @@ def _take_statement():  # noqa: ANN202 - a SQLAlchemy statement
     """The one statement that takes the lowest free slot (built once: building costs more than running)."""
     inner, holder = aliased(Slot), aliased(Participant)
     lowest_free = (select(inner.id).outerjoin(holder, holder.id == inner.participant_id)
-                   .where(inner.study == bindparam("slot_study"),
+                   .where(inner.study == bindparam("slot_study"), inner.closed == false(),
                           inner.experiment.in_(bindparam("experiments", expanding=True)),
                           free_slot_clause(inner, holder))
                    .order_by(inner.seq).limit(1)
@@ -106,6 +106,11 @@ def add_round(session: Session, study: str, experiments: Sequence[str], rounds: 
         session.commit()
     except IntegrityError:  # another entry made this round
         session.rollback()
+
+
+def close_slot(session: Session, participant_id: str) -> None:
+    """Close the slot of a participant who completed (in the session's transaction)."""
+    session.execute(update(Slot).where(Slot.participant_id == participant_id).values(closed=True))
 
 
 def release_slot(session: Session, participant_id: str) -> None:

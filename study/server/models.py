@@ -22,6 +22,7 @@ from sqlalchemy import (
     Boolean,
     DateTime,
     ForeignKey,
+    Index,
     Integer,
     String,
     Text,
@@ -54,7 +55,8 @@ class Slot(Base):
     Made 16 rounds (one slot per experiment each) at a time, as they run out."""
 
     __tablename__ = "slots"
-    __table_args__ = (UniqueConstraint("study", "seq", name="uq_slot_study_seq"),)
+    __table_args__ = (UniqueConstraint("study", "seq", name="uq_slot_study_seq"),
+                      Index("ix_slot_open", "study", "closed", "seq"))
     id: Mapped[int] = mapped_column(Integer, primary_key=True, autoincrement=True)
     study: Mapped[str] = mapped_column(String(128))
     seq: Mapped[int] = mapped_column(Integer)
@@ -62,6 +64,9 @@ class Slot(Base):
     # no foreign key: a provisional holder may be deleted (a refused phone), which frees the slot
     participant_id: Mapped[str | None] = mapped_column(String(32), nullable=True, index=True)
     taken_at: Mapped[datetime | None] = mapped_column(DateTime(timezone=True), nullable=True)
+    # the holder completed: the slot is never free again, and the free-slot search skips it (by
+    # the index), so an entry's cost does not grow with the participants who finished
+    closed: Mapped[bool] = mapped_column(Boolean, default=False)
 
 
 class Worker(Base):

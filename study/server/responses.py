@@ -16,6 +16,7 @@ from sqlalchemy import and_, bindparam, case, func, insert, null, or_, select, u
 from sqlalchemy.exc import IntegrityError
 from sqlalchemy.orm import Session
 
+from .assignment import close_slot
 from .endings import CHECK_KINDS, end_on_failures, end_on_problems
 from .errors import StudyError
 from .lifecycle import Status, advance
@@ -391,5 +392,6 @@ def complete(session: Session, package: Package, participant: Participant,
     participant.catch_failed = catch_failed(package, participant, held)
     participant.status = int(advance(Status(participant.status), Status.COMPLETED))
     participant.completed_at = now or utcnow()
+    close_slot(session, participant.id)
     session.commit()
     return participant
