@@ -33,6 +33,7 @@ import time
 from pathlib import Path
 
 import bench_server  # the closed-loop benchmark's helpers: gunicorn, the test modules
+import floor_app
 from sqlalchemy import create_engine, func, select, text
 from sqlalchemy.orm import Session
 
@@ -134,9 +135,9 @@ def _endpoint(method: str, path: str) -> str:
     return "GET entry" if path == "/" else f"{method} other"
 
 
-def _server_times(log: Path, offset: int) -> dict[str, dict]:
-    """p50/p95/p99 per endpoint of the gunicorn access log from byte ``offset`` on: the worker's
-    own time per request (parse to response written), without the load generator's scheduling."""
+def request_times(log: Path, offset: int = 0) -> dict[str, list[float]]:
+    """The worker's own ms per request (parse to response written), by endpoint, from a gunicorn
+    access log (``bench_server.ACCESS_FORMAT``) from byte ``offset`` on."""
     times: dict[str, list[float]] = {}
     with open(log, "rb") as fh:
         fh.seek(offset)
@@ -144,12 +145,20 @@ def _server_times(log: Path, offset: int) -> dict[str, dict]:
             parts = line.split()
             if len(parts) == 4 and parts[3].isdigit():
                 times.setdefault(_endpoint(parts[0], parts[1]), []).append(int(parts[3]) / 1000.0)
-    out = {}
-    for name, ms in times.items():
-        ms.sort()
-        out[name] = {"n": len(ms), **{f"p{round(100 * p)}_ms": ms[min(len(ms) - 1, int(p * len(ms)))]
-                                      for p in (0.50, 0.95, 0.99)}, "max_ms": ms[-1]}
-    return out
+    return times
+
+
+def percentiles(ms: list[float]) -> dict[str, float]:
+    """``n``, p50/p95/p99 and max of ``ms``."""
+    ms = sorted(ms)
+    return {"n": len(ms), **{f"p{round(100 * p)}_ms": ms[min(len(ms) - 1, int(p * len(ms)))]
+                             for p in (0.50, 0.95, 0.99)}, "max_ms": ms[-1]}
+
+
+def _server_times(log: Path, offset: int) -> dict[str, dict]:
+    """p50/p95/p99 per endpoint of the access log from byte ``offset`` on, without the load
+    generator's scheduling."""
+    return {name: percentiles(ms) for name, ms in request_times(log, offset).items()}
 
 
 def run_pace(name: str, db_url: str, base: str, gunicorn_pid: int, pg_port: int | None, pace: float,
@@ -204,7 +213,6 @@ def run_pace(name: str, db_url: str, base: str, gunicorn_pid: int, pg_port: int 
 def run_floor(name: str, db_url: str, args: argparse.Namespace, tmp: Path) -> dict:
     """The framework's floor: CPU ms per request of ``bench/floor_app.py`` under the same gunicorn
     settings on the same database (one row inserted per request)."""
-    floor_app = bench_server._load_bench("floor_app")
     floor_app.create_table(db_url)
     proc, base = bench_server._gunicorn(tmp / "package", db_url, args.workers, args.threads, tmp / f"floor-{name}",
                                         access_log=tmp / f"access-floor-{name}.log",  # as the app's: same cost

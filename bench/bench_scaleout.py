@@ -86,18 +86,11 @@ def burst(base: str, n: int, seconds: float, prefix: str) -> dict:
     return {"entries": n, "seconds": seconds, "codes": dict(codes), "wall_s": time.monotonic() - t0}
 
 
-def entry_times(logs: list[Path]) -> dict:
-    """Worker-side p50/p95/p99 of ``GET entry`` over every instance's access log."""
-    ms = []
-    for log in logs:
-        if log.exists():
-            ms += [int(p[3]) / 1000 for p in (line.split() for line in log.read_text().splitlines())
-                   if len(p) == 4 and p[0] == "GET" and p[1] == "/" and p[3].isdigit()]
-    ms.sort()
-    if not ms:
-        return {"n": 0}
-    return {"n": len(ms), **{f"p{round(100 * q)}_ms": ms[min(len(ms) - 1, int(q * len(ms)))] for q in (0.5, 0.95, 0.99)},
-            "max_ms": ms[-1]}
+def entry_times(logs: list[Path], offsets: list[int]) -> dict:
+    """Worker-side p50/p95/p99 of ``GET entry`` over every instance's access log, from ``offsets`` on."""
+    ms = [t for log, off in zip(logs, offsets, strict=True) if log.exists()
+          for t in bench_load.request_times(log, off).get("GET entry", [])]
+    return bench_load.percentiles(ms) if ms else {"n": 0}
 
 
 def database_checks(db_url: str, prefix: str) -> dict:
@@ -154,21 +147,11 @@ def burst_phase(name: str, base: str, logs: list[Path], db_url: str, args: argpa
     offsets = [log.stat().st_size if log.exists() else 0 for log in logs]
     got = burst(base, args.burst, args.burst_s, f"burst-{name}")
     time.sleep(1.0)  # gunicorn writes its access log after the response
-    times = entry_times_since(logs, offsets)
+    times = entry_times(logs, offsets)
     checks = database_checks(db_url, f"burst-{name}")
     ok = (got["codes"] == {302: args.burst} and warm["codes"] == {302: warm["entries"]} and not checks["without_slot"] and checks["participants"] == args.burst
           and checks["fill_spread"] <= 1 and times.get("p99_ms", 1e9) <= BURST_P99_MS)
     return {"backend": name, **got, "entry": times, **checks, "ok": ok}
-
-
-def entry_times_since(logs: list[Path], offsets: list[int]) -> dict:
-    """:func:`entry_times` of what the logs gained after ``offsets``."""
-    parts = []
-    for log, off in zip(logs, offsets, strict=True):
-        part = log.with_suffix(".since")
-        part.write_bytes(log.read_bytes()[off:] if log.exists() else b"")
-        parts.append(part)
-    return entry_times(parts)
 
 
 def scaleout_phase(base: str, instances: list, db_url: str, args: argparse.Namespace, tmp: Path) -> dict:

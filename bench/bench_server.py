@@ -42,13 +42,6 @@ def _load(name: str):  # noqa: ANN202 - a helper module of the tests (package fa
     return module
 
 
-def _load_bench(name: str):  # noqa: ANN202 - another benchmark module (bench/NAME.py)
-    spec = importlib.util.spec_from_file_location(name, REPO / "bench" / f"{name}.py")
-    module = importlib.util.module_from_spec(spec)
-    spec.loader.exec_module(module)
-    return module
-
-
 def _free_port() -> int:
     with socket.socket() as s:
         s.bind(("127.0.0.1", 0))

@@ -130,8 +130,10 @@ def parse_entry(args: Mapping[str, str], allowed_submit_hosts: Sequence[str]) ->
                      "platform or the local link you were given.", 400)
 
 
-def _refusal_for_existing(session: Session, package: Package, ids: EntryIds) -> Participant | None:
-    """The participant to resume for ``ids``, ``None`` for a new one; raise for a refusal.
+def _refusal_for_existing(session: Session, package: Package, ids: EntryIds,
+                          worker: Worker | None) -> Participant | None:
+    """The participant to resume for ``ids`` (whose worker row is ``worker``, ``None`` on a first
+    entry), ``None`` for a new one; raise for a refusal.
 
     A provisional allocation of the same worker under other ids is deleted (it was never a
     participation), so a worker who was refused or never passed the device check can come back.
@@ -145,8 +147,6 @@ def _refusal_for_existing(session: Session, package: Package, ids: EntryIds) -> 
         if Status(existing.status) != Status.REFUSED:
             return existing
         _drop(session, existing)
-    worker = session.scalar(select(Worker).where(
-        Worker.platform == ids.platform, Worker.worker_id == ids.worker_id))
     if worker is None:
         return None
     studies = []
@@ -215,12 +215,12 @@ def enrol(session: Session, package: Package, ids: EntryIds, *, timeout: timedel
     for _attempt in range(8):
         now = now or utcnow()
         try:
-            found = _refusal_for_existing(session, package, ids)
+            worker = session.scalar(select(Worker).where(Worker.platform == ids.platform,
+                                                         Worker.worker_id == ids.worker_id))
+            found = _refusal_for_existing(session, package, ids, worker)
             if found is not None:
                 session.rollback()
                 return found, False
-            worker = session.scalar(select(Worker).where(Worker.platform == ids.platform,
-                                                         Worker.worker_id == ids.worker_id))
             session.commit()  # ends the read transaction (keeps a dropped provisional allocation)
             pid = secrets.token_hex(16)
             experiment = take_slot(session, package.study_id, names, pid, now, timeout, check_timeout)
