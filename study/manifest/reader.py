@@ -8,7 +8,7 @@ and the field (``study.manifest.fields``). Unknown keys are ignored, as everywhe
 from __future__ import annotations
 
 import json
-from collections.abc import Mapping
+from collections.abc import Iterator, Mapping
 from pathlib import Path
 from typing import Any
 
@@ -109,18 +109,24 @@ def _study(d: Fields) -> StudyInfo:
     )
 
 
-def _questions(d: Fields) -> list[Question]:
-    raw = d.get("questions", list)
+def _named_items(d: Fields, key: str, what: str, name_key: str) -> Iterator[tuple[Fields, str]]:
+    """Each item of the non-empty list ``key`` with its ``name_key`` text, refusing a repeated
+    name; items are yielded one at a time, so the caller reads (and refuses) each in turn."""
+    raw = d.get(key, list)
     if not raw:
-        raise d.error("at least one question is needed", "questions")
-    questions: list[Question] = []
+        raise d.error(f"at least one {what} is needed", key)
+    seen: set[str] = set()
     for i, item in enumerate(raw):
-        q = d.child(item, f"questions[{i}]")
-        qid = q.text("id")
-        if qid in {x.id for x in questions}:
-            raise q.error(f"duplicate question id {qid!r}", "id")
-        questions.append(Question(id=qid, text=q.text("text")))
-    return questions
+        child = d.child(item, f"{key}[{i}]")
+        name = child.text(name_key)
+        if name in seen:
+            raise child.error(f"duplicate {what} {name_key} {name!r}", name_key)
+        seen.add(name)
+        yield child, name
+
+
+def _questions(d: Fields) -> list[Question]:
+    return [Question(id=qid, text=q.text("text")) for q, qid in _named_items(d, "questions", "question", "id")]
 
 
 def _scale(d: Fields) -> list[ScaleOption]:
@@ -188,15 +194,8 @@ def _texts(t: Fields) -> StudyTexts:
 
 # --- experiments, clips, practice ----------------------------------------------------------------
 def _experiments(top: Fields) -> list[Experiment]:
-    raw = top.get("experiments", list)
-    if not raw:
-        raise top.error("at least one experiment is needed", "experiments")
     out: list[Experiment] = []
-    for i, item in enumerate(raw):
-        e = top.child(item, f"experiments[{i}]")
-        name = e.text("name")
-        if name in {x.name for x in out}:
-            raise e.error(f"duplicate experiment name {name!r}", "name")
+    for e, name in _named_items(top, "experiments", "experiment", "name"):
         clips = e.get("clips", list)
         if not clips or not all(isinstance(c, str) and c for c in clips):
             raise e.error("expected a non-empty list of clip ids", "clips")
