@@ -3,13 +3,14 @@
 200 participants of a study package with 4 s videos (10 trials x 3 questions) arrive over 10 s and
 take part like people (think times from the video durations, divided by the pace: 1 = real pace).
 gunicorn (4 workers x 4 threads) serves SQLite or PostgreSQL behind a real nginx, which serves the
-package's media itself (``study.server.nginx_conf``); locust runs in its own process. A trial's
-answers go in one request (the batch form). Reported per run: p50/p95/p99 per endpoint (client and
+package's media itself (``study.server.nginx_conf``); locust runs in its own process. A trial is
+one request, its answers with its viewing events, and the pages carry the state, as the page does
+(``B2F_FLOW=page`` of the locust scenario). Reported per run: p50/p95/p99 per endpoint (client and
 worker side), answers/s, the server's CPU ms per answer (CPU time of the gunicorn workers, of the
 PostgreSQL backends and of nginx over the run, divided by the answers stored), the load
 generator's CPU, and 0 lost / 0 duplicated (every acknowledged answer is in the database exactly
 once; every 5th answer request is resent). Anchors in the same run: the old path (one request per
-answer, media from Flask, no nginx) at the first pace, and the framework's floor
+answer and per event, the state fetched after each page, media from Flask, no nginx) at the first pace, and the framework's floor
 (``bench/floor_app.py``: a minimal Flask app inserting one row per request into the same database
 under the same gunicorn settings), whose CPU ms per request the cost per answer is divided by.
 The projected cores of a 300-participant study at x1 / x10 / x100 pace follow from the measured
@@ -163,9 +164,9 @@ def _server_times(log: Path, offset: int) -> dict[str, dict]:
 
 def run_pace(name: str, db_url: str, base: str, gunicorn_pid: int, pg_port: int | None, pace: float,
              args: argparse.Namespace, tmp: Path, access_log: Path | None = None, *,
-             nginx_pid: int | None = None, form: str = "batch") -> dict:
+             nginx_pid: int | None = None, flow: str = "page") -> dict:
     """One locust run of ``args.participants`` at ``pace``; every figure of that run."""
-    acks, prefix = tmp / f"acks-{name}-{form}-{pace:g}.jsonl", tmp / f"locust-{name}-{form}-{pace:g}"
+    acks, prefix = tmp / f"acks-{name}-{flow}-{pace:g}.jsonl", tmp / f"locust-{name}-{flow}-{pace:g}"
     acks.unlink(missing_ok=True)
     held0, n0, _ = bench_server.held_answers(db_url)  # the database is shared by the runs: count this run's rows
     pm = _postmaster(pg_port) if pg_port else None
@@ -174,7 +175,7 @@ def run_pace(name: str, db_url: str, base: str, gunicorn_pid: int, pg_port: int 
     load0 = os.getloadavg()
     log_offset = access_log.stat().st_size if access_log and access_log.exists() else 0
     env = dict(os.environ, B2F_PACE=str(pace), B2F_USERS=str(args.participants), B2F_ACK_FILE=str(acks),
-               B2F_RESEND_EVERY=str(args.resend_every), B2F_ANSWER_FORM=form)
+               B2F_RESEND_EVERY=str(args.resend_every), B2F_FLOW=flow)
     exe = shutil.which("locust", path=str(Path(sys.executable).parent)) or "locust"
     spawn = args.participants / args.arrival_s * pace
     cmd = [exe, "-f", str(LOCUSTFILE), "--headless", "-u", str(args.participants), "-r", f"{spawn:g}",
@@ -197,8 +198,10 @@ def run_pace(name: str, db_url: str, base: str, gunicorn_pid: int, pg_port: int 
     stats = _stats(prefix)
     answers = n1 - n0
     server = _server_times(access_log, log_offset) if access_log and access_log.exists() else {}
-    return {"backend": name, "pace": pace, "form": form, "media": "nginx" if nginx_pid else "flask",
+    app_requests = sum(v["n"] for v in server.values())
+    return {"backend": name, "pace": pace, "flow": flow, "media": "nginx" if nginx_pid else "flask",
             "participants": args.participants, "wall_s": wall,
+            "app_requests": app_requests, "app_requests_per_s": app_requests / wall,
             "stats": stats, "server_stats": server, "answers": answers, "answers_per_s": answers / span if span else float("nan"),
             "server_cpu_ms_per_answer": 1000 * (cpu1 - cpu0) / answers if answers else float("nan"),
             "postgres_cpu_ms_per_answer": 1000 * (pg1 - pg0) / answers if (answers and pm) else None,
@@ -210,9 +213,11 @@ def run_pace(name: str, db_url: str, base: str, gunicorn_pid: int, pg_port: int 
             "locust_stderr": log.read_text()[-500:]}
 
 
-def run_floor(name: str, db_url: str, args: argparse.Namespace, tmp: Path) -> dict:
+def run_floor(name: str, db_url: str, args: argparse.Namespace, tmp: Path, rate: float | None = None) -> dict:
     """The framework's floor: CPU ms per request of ``bench/floor_app.py`` under the same gunicorn
-    settings on the same database (one row inserted per request)."""
+    settings on the same database (one row inserted per request). ``rate``: requests per second to
+    send (a run's own request rate: per-request costs grow as the rate falls); ``None``: as fast as
+    40 users with 50 ms pauses go."""
     floor_app.create_table(db_url)
     proc, base = bench_server._gunicorn(tmp / "package", db_url, args.workers, args.threads, tmp / f"floor-{name}",
                                         access_log=tmp / f"access-floor-{name}.log",  # as the app's: same cost
@@ -223,8 +228,11 @@ def run_floor(name: str, db_url: str, args: argparse.Namespace, tmp: Path) -> di
         engine = create_engine(db_url)
         with engine.connect() as conn:
             n0 = conn.execute(text("SELECT count(*) FROM floor_rows")).scalar()
-        users, per_user = 40, max(20, args.floor_requests // 40)
-        env = dict(os.environ, B2F_USERS=str(users), B2F_FLOOR_REQUESTS=str(per_user), B2F_FLOOR_WAIT_S="0.05")
+        users = 40
+        wait = users / rate if rate else 0.05
+        per_user = (max(2, min(args.floor_requests, int(rate * args.floor_at_rate_s)) // users) if rate
+                    else max(20, args.floor_requests // users))
+        env = dict(os.environ, B2F_USERS=str(users), B2F_FLOOR_REQUESTS=str(per_user), B2F_FLOOR_WAIT_S=f"{wait:g}")
         exe = shutil.which("locust", path=str(Path(sys.executable).parent)) or "locust"
         cpu0 = _tree_cpu_s(proc.pid)
         subprocess.run([exe, "-f", str(FLOOR_LOCUSTFILE), "--headless", "-u", str(users), "-r", str(users),
@@ -240,7 +248,8 @@ def run_floor(name: str, db_url: str, args: argparse.Namespace, tmp: Path) -> di
         proc.wait(30)
     if n1 - n0 < users:
         raise RuntimeError(f"the floor app stored {n1 - n0} rows; see {tmp / f'floor-{name}'}")
-    return {"backend": name, "requests": n1 - n0, "cpu_ms_per_request": 1000 * (cpu1 - cpu0) / (n1 - n0)}
+    return {"backend": name, "requests": n1 - n0, "cpu_ms_per_request": 1000 * (cpu1 - cpu0) / (n1 - n0),
+            "rate": rate}
 
 
 def run_backend(name: str, db_url: str, package: Path, args: argparse.Namespace, tmp: Path,
@@ -257,16 +266,16 @@ def run_backend(name: str, db_url: str, package: Path, args: argparse.Namespace,
     results = []
     try:
         with nginx.running_nginx(package, [app_base.removeprefix("http://")]) as (base, ngx, _prefix):
-            def one(pace: float, form: str = "batch", direct: bool = False, label: str = name) -> dict:
+            def one(pace: float, flow: str = "page", direct: bool = False, label: str = name) -> dict:
                 return run_pace(label, db_url, app_base if direct else base, proc.pid, pg_port, pace, args, tmp,
-                                access_log, nginx_pid=None if direct else ngx.pid, form=form)
+                                access_log, nginx_pid=None if direct else ngx.pid, flow=flow)
 
             if args.warmup:  # every worker loads its templates and connections before the figures
                 warm = argparse.Namespace(**{**vars(args), "participants": args.warmup})
                 run_pace(f"{name}-warmup", db_url, base, proc.pid, pg_port, 50.0, warm, tmp, access_log,
                          nginx_pid=ngx.pid)
             if args.old_anchor and args.paces:
-                results.append({**one(args.paces[0], form="single", direct=True), "anchor": "old path"})
+                results.append({**one(args.paces[0], flow="old", direct=True), "anchor": "old path"})
                 print(_line(results[-1]), flush=True)
             for pace in args.paces:
                 results.append(one(pace))
@@ -280,6 +289,10 @@ def run_backend(name: str, db_url: str, package: Path, args: argparse.Namespace,
         proc.terminate()
         proc.wait(30)
     floor = run_floor(name, db_url, args, tmp) if args.floor else None
+    if args.floor and args.floor_at_rate_s:  # and at each reported run's own request rate
+        for r in results:
+            if not r.get("saturation_step") and r["app_requests"]:
+                r["floor_at_rate"] = run_floor(name, db_url, args, tmp, rate=r["app_requests_per_s"])
     return results, floor
 
 
@@ -340,7 +353,7 @@ def _line(r: dict) -> str:
 
 
 def _print_run(r: dict) -> None:
-    print(f"\n{r['backend']} x{r['pace']:g} ({r.get('anchor') or 'batch answers, media by nginx'}): "
+    print(f"\n{r['backend']} x{r['pace']:g} ({r.get('anchor') or 'one request per trial, media by nginx'}): "
           f"{r['answers']} answers, lost {r['lost']}, duplicated {r['duplicated']}, failures {r['failures']}, "
           f"load {r['load_before'][0]:.2f}->{r['load_after'][0]:.2f}")
     print("  (client side: locust's response times; server side: the worker's own time per request)")
@@ -367,8 +380,14 @@ def _report(results: list[dict], floors: list[dict], args: argparse.Namespace) -
               f"{f['cpu_ms_per_request']:.2f} CPU ms per request ({f['requests']} requests)")
         for r in (r for r in results if r["backend"] == f["backend"]):
             r["floor_ratio"] = r["server_cpu_ms_per_answer"] / f["cpu_ms_per_request"]
-            print(f"  x{r['pace']:g} {r.get('anchor') or 'new'}: {r['server_cpu_ms_per_answer']:.2f} CPU ms per "
-                  f"answer in the workers = {r['floor_ratio']:.2f} x the floor")
+            line = (f"  x{r['pace']:g} {r.get('anchor') or 'new'}: {r['server_cpu_ms_per_answer']:.2f} CPU ms per "
+                    f"answer in the workers = {r['floor_ratio']:.2f} x the floor")
+            matched = r.get("floor_at_rate")
+            if matched:
+                r["floor_ratio_at_rate"] = r["server_cpu_ms_per_answer"] / matched["cpu_ms_per_request"]
+                line += (f"; the floor at this run's {r['app_requests_per_s']:.0f} requests/s: "
+                         f"{matched['cpu_ms_per_request']:.2f} ms per request, {r['floor_ratio_at_rate']:.2f} x")
+            print(line)
     for s in sat:
         print(f"saturation {s}")
     for q in proj:
@@ -398,6 +417,8 @@ def main(argv: list[str] | None = None) -> int:
     parser.add_argument("--floor", action=argparse.BooleanOptionalAction, default=True,
                         help="measure the framework's floor (bench/floor_app.py) on each database")
     parser.add_argument("--floor-requests", type=int, default=4000)
+    parser.add_argument("--floor-at-rate-s", type=float, default=60,
+                        help="seconds of the floor run at each reported run's own request rate")
     parser.add_argument("--keep-alive", type=int, default=75,
                         help="gunicorn --keep-alive seconds (behind nginx: longer than its idle upstream connections)")
     parser.add_argument("--ffmpeg", default=shutil.which("ffmpeg"), help="ffmpeg to build the package with")

@@ -2,10 +2,12 @@
 
 Each simulated participant does what the participant's page does, paced like a person: entry,
 device check, consent, the practice video, then every trial -- the video fetched with an HTTP
-Range request, ``play``, the video's duration, ``ended`` (full viewing), 1.5 s of thought per
-question, the answers -- and ``complete``. A trial's answers go in one request (the batch form,
-as the page sends them; ``B2F_ANSWER_FORM=single``: one request per answer, the old path). Every
-think time is divided by ``B2F_PACE`` (1 = real pace). Every ``B2F_RESEND_EVERY``-th answer request
+Range request, the video's duration, 1.5 s of thought per question -- and ``complete``. With
+``B2F_FLOW=page`` (the default: what ``static/study.js`` sends) the csrf token and the state come
+in the pages themselves, the practice's events go with ``start``, and a trial is
+one request: its answers with its ``play`` and ``ended`` events. ``B2F_FLOW=old`` is the page
+before that, the anchor: ``GET state`` after each page, ``play`` and ``ended`` sent as they happen,
+one request per answer. Every think time is divided by ``B2F_PACE`` (1 = real pace). Every ``B2F_RESEND_EVERY``-th answer request
 is sent twice (the second must be a duplicate). A connection error or a 5xx is resent with the
 same body after a short wait, as the page's queue does. Each acknowledged answer is appended to
 ``B2F_ACK_FILE`` (JSON lines) for the lost/duplicated check. When ``B2F_USERS`` participants have
@@ -17,8 +19,10 @@ finished, locust stops by itself.
 
 from __future__ import annotations
 
+import html
 import json
 import os
+import re
 import secrets
 
 import gevent
@@ -29,13 +33,15 @@ PACE = float(os.environ.get("B2F_PACE", "1"))
 USERS = int(os.environ.get("B2F_USERS", "200"))
 RESEND_EVERY = int(os.environ.get("B2F_RESEND_EVERY", "5"))
 ACK_FILE = os.environ.get("B2F_ACK_FILE", "")
-ANSWER_FORM = os.environ.get("B2F_ANSWER_FORM", "batch")
+FLOW = os.environ.get("B2F_FLOW", "page")
 ENTRY_PREFIX = os.environ.get("B2F_ENTRY_PREFIX", "load")  # the local ids: ENTRY_PREFIX-<random>
 #: resends of a request that met a connection error or a 5xx (an instance going down)
 RESENDS = 6
 #: seconds a person takes per question (the issue's paced probe)
 ANSWER_THINK_S = 1.5
 VIEWPORT = (1600, 1000)
+_CSRF = re.compile(r'data-csrf="([^"]+)"')
+_STATE = re.compile(r'<script type="application/json" id="b2f-state">(.*?)</script>', re.S)
 _finished = {"n": 0}
 
 
@@ -74,8 +80,21 @@ class Participant(FastHttpUser):
                            headers={"X-CSRF-Token": self.csrf})
         return resp.json()
 
-    def page(self, name: str) -> None:
-        self.expect("GET", f"/s/{self.token}/{name}", "GET page", (200,))
+    def page(self, name: str) -> str:
+        return self.expect("GET", f"/s/{self.token}/{name}", "GET page", (200,)).text
+
+    def page_state(self, name: str) -> dict:
+        """A page that carries the participant's state (instructions, trials)."""
+        return json.loads(_STATE.search(self.page(name))[1])
+
+    def viewing(self, trial: int, spec: dict) -> list[dict]:
+        """Watch the trial's video; its ``play`` and ``ended`` events, to be sent with the answers."""
+        self.expect("GET", spec["video"], "GET media (range)", (206, 200), headers={"Range": "bytes=0-"})
+        self.think(spec["duration_s"])
+        ms = int(spec["duration_s"] * 1000) + 20
+        return [{"trial": trial, "type": "play", "key": secrets.token_hex(12), "data": {"n": 1}},
+                {"trial": trial, "type": "ended", "key": secrets.token_hex(12),
+                 "data": {"covered": 1.0, "wall_ms": ms, "n": 1}}]
 
     def watch(self, trial: int, spec: dict) -> None:
         self.expect("GET", spec["video"], "GET media (range)", (206, 200), headers={"Range": "bytes=0-"})
@@ -105,6 +124,37 @@ class Participant(FastHttpUser):
         resp = self.expect("GET", f"/?local={ENTRY_PREFIX}-{secrets.token_hex(8)}", "GET entry", (302,))
         self.token = resp.headers["Location"].split("/")[2]
         self.base = f"/api/s/{self.token}"
+        if FLOW == "old":
+            return self._take_part_old()
+        self.csrf = html.unescape(_CSRF.search(self.page("device"))[1])
+        self.api("device", {"width": VIEWPORT[0], "height": VIEWPORT[1], "mobile": False, "touch": False})
+        self.page("consent")
+        self.think(5.0)  # reading the consent form
+        self.api("consent", {"agree": True})
+        state = self.page_state("instructions")
+        self.think(5.0)  # reading the instructions
+        events = self.viewing(0, state["practice"])
+        self.think(ANSWER_THINK_S * len(state["questions"]))
+        self.api("start", {"events": [*events, {"trial": 0, "type": "practice", "key": secrets.token_hex(12),
+                                                "data": {}}]})
+        state = self.page_state("trials")
+        for n, spec in enumerate(state["trials"], 1):
+            events = self.viewing(spec["trial"], spec)
+            self.think(ANSWER_THINK_S * len(state["questions"]))
+            body = {"answers": [{"trial": spec["trial"], "question": q["id"], "response": "slightly_a",
+                                 "rt_ms": 1500, "key": secrets.token_hex(12)} for q in state["questions"]],
+                    "events": events}
+            reply = self.api("answers", body, (201,))
+            if not reply["events"][-1]["full_view"]:
+                raise RuntimeError(f"trial {spec['trial']}: the full viewing was not accepted")
+            self.acked += [[self.token, a["trial"], a["question"], a["response"]] for a in body["answers"]]
+            if RESEND_EVERY and n % RESEND_EVERY == 0 and not self.api("answers", body, (200,))["duplicate"]:
+                raise RuntimeError("a resent answer was not recognised as a duplicate")
+        self.api("complete", {})
+        self.page("complete")
+
+    def _take_part_old(self) -> None:
+        """The page before one request per trial (the anchor of ``bench/bench_load.py``)."""
         self.page("device")
         state = self.expect("GET", f"{self.base}/state", "GET state", (200,)).json()
         self.csrf = state["csrf_token"]
@@ -127,11 +177,9 @@ class Participant(FastHttpUser):
             self.think(ANSWER_THINK_S * len(state["questions"]))
             items = [{"trial": spec["trial"], "question": q["id"], "response": "slightly_a",
                       "rt_ms": 1500, "key": secrets.token_hex(12)} for q in state["questions"]]
-            # the page sends a trial's answers together (Next): one batch, or one request each
-            for body in ([{"answers": items}] if ANSWER_FORM == "batch" else items):
+            for body in items:  # one request per answer
                 self.api("answers", body, (201,))
-                self.acked += [[self.token, a["trial"], a["question"], a["response"]]
-                               for a in body.get("answers", [body])]
+                self.acked.append([self.token, body["trial"], body["question"], body["response"]])
                 n += 1
                 if RESEND_EVERY and n % RESEND_EVERY == 0 and not self.api("answers", body, (200,))["duplicate"]:
                     raise RuntimeError("a resent answer was not recognised as a duplicate")

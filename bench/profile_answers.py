@@ -1,7 +1,8 @@
 """Profile the answer path of the HIT server in one process (cProfile, Flask test client).
 
-N participants enter and start; then every trial is viewed and answered; the profile covers only
-the ``POST events`` / ``POST answers`` requests. Prints the top functions by cumulative time and
+N participants enter and start; then every trial is answered as the page sends it (one request:
+the answers with the trial's ``play`` and ``ended`` events); the profile covers only those
+``POST answers`` requests. Prints the top functions by cumulative time and
 the CPU ms per request.
 
     .venv/bin/python bench/profile_answers.py --db sqlite --participants 20
@@ -47,7 +48,7 @@ def main(argv: list[str] | None = None) -> int:
                 assert c.post(f"/api/s/{token}/{path}", json=body, headers=h).status_code == 200
             people.append((c, token, h, state))
         prof = cProfile.Profile()
-        cpu = {"events": [0.0, 0], "answers": [0.0, 0]}
+        cpu = {"answers": [0.0, 0]}
 
         def post(c, path: str, body: dict, h: dict, code: int) -> None:  # noqa: ANN001 - test client
             t0 = time.process_time()
@@ -59,13 +60,12 @@ def main(argv: list[str] | None = None) -> int:
             prof.enable()
         for c, token, h, state in people:
             for t in state["trials"]:
-                for body in ({"trial": t["trial"], "type": "play", "key": secrets.token_hex(12)},
-                             {"trial": t["trial"], "type": "ended", "key": secrets.token_hex(12),
-                              "data": {"covered": 1.0, "wall_ms": 1100}}):
-                    post(c, f"/api/s/{token}/events", body, h, 200)
+                events = [{"trial": t["trial"], "type": "play", "key": secrets.token_hex(12), "data": {"n": 1}},
+                          {"trial": t["trial"], "type": "ended", "key": secrets.token_hex(12),
+                           "data": {"covered": 1.0, "wall_ms": 1100, "n": 1}}]
                 items = [{"trial": t["trial"], "question": q["id"], "response": "slightly_a", "rt_ms": 900,
                           "key": secrets.token_hex(12)} for q in state["questions"]]
-                post(c, f"/api/s/{token}/answers", {"answers": items}, h, 201)  # the page's batch form
+                post(c, f"/api/s/{token}/answers", {"answers": items, "events": events}, h, 201)  # the page's form
         prof.disable()
         app.extensions["b2f_study_db.engine"].dispose()
     for kind, (seconds, n) in cpu.items():

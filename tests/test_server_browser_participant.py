@@ -197,6 +197,10 @@ def test_min_viewport_is_the_layout_as_rendered_and_a_1366x657_laptop_passes(wid
             watch_and_unlock(page)
             got = _layout(page)
             assert got["next"] <= h and got["scroll_h"] <= h, (name, got)
+            for key in "123":  # the practice's plays are sent with its answers (Next)
+                page.keyboard.press(key)
+            page.click("#next")
+            page.wait_for_url("**/trials")
             plays = [e.data for e in _events(app, "play")]
             assert plays[-1]["shown"] == [round(got["video_w"]), round(got["video_h"])], plays[-1]
             page.close()

@@ -25,7 +25,7 @@ def test_mturk_preview_shows_the_ad_and_writes_nothing(app, client):
 def test_mturk_entry_allocates_and_resumes(app, client):
     w = Walker(client)
     resp = w.enter()
-    assert resp.headers["Location"].endswith("/") and "WORKER1" not in resp.headers["Location"]
+    assert resp.headers["Location"].endswith("/device") and "WORKER1" not in resp.headers["Location"]
     assert w.state["status"] == "allocated" and len(w.state["trials"]) == 10
     # the same ids again (a refresh of the MTurk frame): the same participant, nothing new
     again = client.get("/", query_string=MTURK_QS)

@@ -5,24 +5,18 @@ from __future__ import annotations
 
 from typing import Any
 
-from flask import Blueprint, current_app, jsonify, request, url_for
+from flask import Blueprint, current_app, jsonify, request
 
 from . import context
 from .db import get_session
 from .enrol import device_message, is_phone, is_tablet, refuse_device
 from .errors import StudyError
-from .lifecycle import NEXT_PAGE, Status, advance
-from .models import Answer, Participant, utcnow
-from .responses import (
-    answered,
-    complete,
-    next_trial,
-    parse_answer,
-    parse_batch,
-    record_answers,
-    record_event,
-)
-from .tokens import check_csrf, csrf_token
+from .lifecycle import Status, advance
+from .models import Answer, Event, Participant, utcnow
+from .responses import complete, parse_answer, parse_batch, record_answers
+from .state import next_page, participant_state
+from .tokens import check_csrf
+from .viewing import parse_events, record_event, record_events
 
 bp = Blueprint("api", __name__, url_prefix="/api/s/<token>")
 
@@ -40,10 +34,6 @@ def _post(token: str) -> tuple[Participant, dict[str, Any]]:
     return participant, payload
 
 
-def _page(token: str, participant: Participant) -> str:
-    return url_for("participant.page", token=token, name=NEXT_PAGE[Status(participant.status)])
-
-
 def _move(participant: Participant, new: Status) -> None:
     try:
         participant.status = int(advance(Status(participant.status), new))
@@ -53,29 +43,7 @@ def _move(participant: Participant, new: Status) -> None:
 
 @bp.get("/state")
 def state(token: str):  # noqa: ANN201 - Flask response
-    participant = context.participant_for(token)
-    pkg = context.package()
-    held = answered(get_session(), participant)
-
-    def video(stim) -> dict:  # noqa: ANN001
-        return {"video": url_for("media.media", kind="videos", name=stim.file.split("/", 1)[1]),
-                "poster": url_for("media.media", kind="posters", name=stim.poster.split("/", 1)[1])
-                if stim.poster else None,
-                "duration_s": stim.duration_s, "width": stim.width, "height": stim.height}
-
-    return jsonify({
-        "ok": True,
-        "status": Status(participant.status).name.lower(),
-        "page": _page(token, participant),
-        "csrf_token": csrf_token(participant.id),
-        "questions": [{"id": q.id, "text": q.text} for q in pkg.questions],
-        "scale": [{"value": s.value, "label": s.label} for s in pkg.scale],
-        "practice": video(pkg.practice),
-        "trials": [{"trial": t["position"], **video(pkg.stimuli[t["stimulus"]])} for t in participant.plan],
-        "answered": {str(k): v for k, v in held.items()},
-        "next_trial": next_trial(pkg, participant, held),
-        "min_viewport": list(context.viewport()),
-    })
+    return jsonify(participant_state(token, context.participant_for(token)))
 
 
 def mobile_hint() -> bool:
@@ -112,7 +80,7 @@ def device(token: str):  # noqa: ANN201
         _move(participant, Status.CHECKED)
         participant.device = info
         get_session().commit()
-    return jsonify({"ok": True, "next": _page(token, participant)})
+    return jsonify({"ok": True, "next": next_page(token, participant)})
 
 
 @bp.post("/consent")
@@ -128,24 +96,38 @@ def consent(token: str):  # noqa: ANN201
     elif not agree and status != Status.DECLINED:
         _move(participant, Status.DECLINED)
     get_session().commit()
-    return jsonify({"ok": True, "next": _page(token, participant)})
+    return jsonify({"ok": True, "next": next_page(token, participant)})
 
 
 @bp.post("/start")
 def start(token: str):  # noqa: ANN201
-    participant, _payload = _post(token)
+    """After the practice; may carry the practice's events (``"events": [...]``, all of trial 0)."""
+    participant, payload = _post(token)
+    if "events" in payload:  # stored with the move, in one transaction
+        parsed = parse_events(participant, payload["events"], trial=0)
+        record_events(get_session(), context.package(), participant, parsed, context.view_rules(), commit=False)
     if Status(participant.status) < Status.STARTED:
         _move(participant, Status.STARTED)
         participant.trials_started_at = utcnow()  # the trials' clock (study.server.timing)
-        get_session().commit()
-    return jsonify({"ok": True, "next": _page(token, participant)})
+    get_session().commit()
+    return jsonify({"ok": True, "next": next_page(token, participant)})
 
 
 @bp.post("/events")
 def events(token: str):  # noqa: ANN201
+    """One event, or several (``{"events": [...]}``, one transaction)."""
     participant, payload = _post(token)
+    if "events" in payload:
+        parsed = parse_events(participant, payload["events"])
+        result = record_events(get_session(), context.package(), participant, parsed, context.view_rules())
+        return jsonify({"ok": True, "duplicate": not any(c for _e, c in result),
+                        "events": [_event_ack(e, c) for e, c in result], **_ended(participant)})
     event, created = record_event(get_session(), context.package(), participant, payload, context.view_rules())
     return jsonify({"ok": True, "duplicate": not created, "full_view": event.full_view, **_ended(participant)})
+
+
+def _event_ack(event: Event, created: bool) -> dict[str, Any]:
+    return {"duplicate": not created, "trial": event.trial, "type": event.type, "full_view": bool(event.full_view)}
 
 
 def _ended(participant: Participant) -> dict[str, bool]:
@@ -159,15 +141,28 @@ def _ack(answer: Answer, created: bool) -> dict[str, Any]:
 
 @bp.post("/answers")
 def answers(token: str):  # noqa: ANN201
-    """One answer, or a trial's answers together (``{"answers": [...]}``, one transaction)."""
+    """One answer, or a trial's answers together (``{"answers": [...]}``, one transaction), which may
+    carry the trial's viewing events (``"events": [...]``, stored in the same transaction; kept when
+    the answers are refused)."""
     participant, payload = _post(token)
     pkg = context.package()
     batch = "answers" in payload
     items = parse_batch(pkg, participant, payload) if batch else [parse_answer(pkg, participant, payload)]
-    result = record_answers(get_session(), pkg, participant, items)
+    session, viewing = get_session(), []
+    if batch and "events" in payload:  # the trial's viewing, in the answers' transaction
+        parsed = parse_events(participant, payload["events"], trial=items[0].trial)
+        viewing = record_events(session, pkg, participant, parsed, context.view_rules(), commit=False)
+    try:
+        result = record_answers(session, pkg, participant, items)
+    except StudyError:
+        session.commit()  # refused answers (e.g. not_viewed): the viewing that explains it is kept
+        raise
+    session.commit()  # the viewing, when the answers were all retries (nothing of theirs to commit)
     created = any(c for _a, c in result)
     body = ({"ok": True, "duplicate": not created, "answers": [_ack(a, c) for a, c in result]} if batch
             else {"ok": True, **_ack(*result[0])})
+    if viewing:
+        body["events"] = [_event_ack(e, c) for e, c in viewing]
     return jsonify({**body, **_ended(participant)}), (201 if created else 200)
 
 
@@ -175,4 +170,4 @@ def answers(token: str):  # noqa: ANN201
 def finish(token: str):  # noqa: ANN201
     participant, _payload = _post(token)
     complete(get_session(), context.package(), participant)
-    return jsonify({"ok": True, "next": _page(token, participant)})
+    return jsonify({"ok": True, "next": next_page(token, participant)})

@@ -12,10 +12,10 @@ from .endings import expire_if_stale
 from .enrol import device_message
 from .errors import StudyError
 from .models import Participant, Refusal
-from .responses import ViewRules
 from .served_study import Package, min_viewport
 from .texts import Texts, texts_for
 from .tokens import read_participant_token
+from .viewing import ViewRules
 
 
 def package() -> Package:

@@ -181,7 +181,7 @@
       "post": {
         "operationId": "start",
         "summary": "Start the trials after the practice",
-        "description": "consented -> started; the server records its receipt time (the trials' clock of the timing rule).",
+        "description": "consented -> started; the server records its receipt time (the trials' clock of the timing rule). The body may carry the practice's events (\"events\": [...], trial 0, as in the batch form of POST /events).",
         "parameters": [
           {
             "$ref": "#/components/parameters/csrf"
@@ -192,7 +192,7 @@
           "content": {
             "application/json": {
               "schema": {
-                "$ref": "#/components/schemas/Empty"
+                "$ref": "#/components/schemas/StartRequest"
               }
             }
           }
@@ -219,6 +219,9 @@
           },
           "409": {
             "$ref": "#/components/responses/Conflict"
+          },
+          "422": {
+            "$ref": "#/components/responses/Unprocessable"
           }
         }
       }
@@ -231,8 +234,8 @@
       ],
       "post": {
         "operationId": "events",
-        "summary": "One viewing event (idempotent by key)",
-        "description": "An ended event needs data.covered and data.wall_ms; it is a full viewing when covered >= 0.9 and wall_ms >= 0.95 x duration.",
+        "summary": "One viewing event, or several together (idempotent by key)",
+        "description": "An ended event needs data.covered and data.wall_ms; it is a full viewing when covered >= 0.9 and wall_ms >= 0.95 x duration. The batch form {\"events\": [...]} stores 1 to 20 events (no problem event) in order in one transaction; each item is idempotent as in the single form.",
         "parameters": [
           {
             "$ref": "#/components/parameters/csrf"
@@ -243,7 +246,7 @@
           "content": {
             "application/json": {
               "schema": {
-                "$ref": "#/components/schemas/EventRequest"
+                "$ref": "#/components/schemas/EventsRequest"
               }
             }
           }
@@ -254,7 +257,7 @@
             "content": {
               "application/json": {
                 "schema": {
-                  "$ref": "#/components/schemas/EventReply"
+                  "$ref": "#/components/schemas/EventsReply"
                 }
               }
             }
@@ -286,7 +289,7 @@
       "post": {
         "operationId": "answers",
         "summary": "One answer, or one trial's answers together (idempotent by key, and by trial+question+response)",
-        "description": "The server counts plays itself. A retry answers 200 with duplicate true and stores nothing. The batch form {\"answers\": [...]} carries one trial's answers (1 to one per question, distinct questions and keys) and is all or nothing: stored in one transaction, or refused as a whole; each item is idempotent as in the single form, so a resent batch answers 200 and one that repeats some items stores only the new ones (201).",
+        "description": "The server counts plays itself. A retry answers 200 with duplicate true and stores nothing. The batch form {\"answers\": [...]} carries one trial's answers (1 to one per question, distinct questions and keys) and is all or nothing: stored in one transaction, or refused as a whole; each item is idempotent as in the single form, so a resent batch answers 200 and one that repeats some items stores only the new ones (201). A batch may carry the trial's viewing events (\"events\": [...], as in POST /events), stored first in their own transaction: the page sends a trial's plays, its ended and its answers in this one request.",
         "parameters": [
           {
             "$ref": "#/components/parameters/csrf"
@@ -928,6 +931,15 @@
               "$ref": "#/components/schemas/AnswerRequest"
             },
             "description": "one trial's answers: the same trial, distinct questions and keys"
+          },
+          "events": {
+            "type": "array",
+            "minItems": 1,
+            "maxItems": 20,
+            "items": {
+              "$ref": "#/components/schemas/EventRequest"
+            },
+            "description": "the trial's viewing events (all of the answers' trial, no problem event), stored first in their own transaction, so they are kept when the answers are refused"
           }
         }
       },
@@ -980,6 +992,14 @@
           "ended": {
             "const": true,
             "description": "the server ended the session early (failed checks or problem reports): GET state for the page"
+          },
+          "events": {
+            "type": "array",
+            "minItems": 1,
+            "items": {
+              "$ref": "#/components/schemas/EventAck"
+            },
+            "description": "present when the request carried events"
           }
         }
       },
@@ -1004,6 +1024,114 @@
             "$ref": "#/components/schemas/AnswerBatchReply"
           }
         ]
+      },
+      "EventAck": {
+        "type": "object",
+        "additionalProperties": false,
+        "required": [
+          "duplicate",
+          "trial",
+          "type",
+          "full_view"
+        ],
+        "properties": {
+          "duplicate": {
+            "type": "boolean"
+          },
+          "trial": {
+            "type": "integer",
+            "minimum": 0
+          },
+          "type": {
+            "type": "string"
+          },
+          "full_view": {
+            "type": "boolean"
+          }
+        }
+      },
+      "EventBatchRequest": {
+        "type": "object",
+        "required": [
+          "events"
+        ],
+        "properties": {
+          "events": {
+            "type": "array",
+            "minItems": 1,
+            "maxItems": 20,
+            "items": {
+              "$ref": "#/components/schemas/EventRequest"
+            },
+            "description": "events stored in order in one transaction, distinct keys, no problem event (a report is sent on its own); an ended event after a play of the same trial in the same list is timed on the server from when the trial became playable"
+          }
+        }
+      },
+      "EventBatchReply": {
+        "type": "object",
+        "additionalProperties": false,
+        "required": [
+          "ok",
+          "duplicate",
+          "events"
+        ],
+        "properties": {
+          "ok": {
+            "const": true
+          },
+          "duplicate": {
+            "type": "boolean",
+            "description": "true when every item was a retry"
+          },
+          "events": {
+            "type": "array",
+            "minItems": 1,
+            "items": {
+              "$ref": "#/components/schemas/EventAck"
+            }
+          },
+          "ended": {
+            "const": true,
+            "description": "the server ended the session early (failed checks or problem reports): GET state for the page"
+          }
+        }
+      },
+      "EventsRequest": {
+        "description": "one event, or several together (the batch form)",
+        "anyOf": [
+          {
+            "$ref": "#/components/schemas/EventRequest"
+          },
+          {
+            "$ref": "#/components/schemas/EventBatchRequest"
+          }
+        ]
+      },
+      "EventsReply": {
+        "description": "the reply of the single form, or of the batch form",
+        "oneOf": [
+          {
+            "$ref": "#/components/schemas/EventReply"
+          },
+          {
+            "$ref": "#/components/schemas/EventBatchReply"
+          }
+        ]
+      },
+      "StartRequest": {
+        "type": "object",
+        "description": "{} or the practice's events (the page sends its play, ended and practice events here)",
+        "properties": {
+          "events": {
+            "type": "array",
+            "minItems": 1,
+            "maxItems": 20,
+            "items": {
+              "$ref": "#/components/schemas/EventRequest"
+            },
+            "description": "the practice's events, all of trial 0, stored (idempotently, as in POST /events) before the move to started"
+          }
+        }
       }
     }
   }

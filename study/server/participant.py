@@ -24,6 +24,7 @@ from .errors import StudyError
 from .lifecycle import NEXT_PAGE, Status
 from .models import Event, Participant
 from .pilot import pilot_entry
+from .state import participant_state
 from .tokens import csrf_token, participant_token, read_participant_token
 
 bp = Blueprint("participant", __name__)
@@ -78,7 +79,8 @@ def entry():  # noqa: ANN201 - Flask response
     participant, _created = enrol(get_session(), pkg, ids, timeout=context.start_timeout(),
                                   check_timeout=context.check_timeout(), pilot=pilot)
     token = participant_token(participant.id)
-    resp = redirect(url_for("participant.step", token=token))
+    # straight to the participant's page (not through the step dispatcher: one request less)
+    resp = redirect(url_for("participant.page", token=token, name=NEXT_PAGE[Status(participant.status)]))
     # MTurk frames the study cross-site: over HTTPS the cookie must be SameSite=None to be sent.
     # Behind a TLS-terminating proxy request.is_secure needs PROXY_FIX (docs/deploy.md).
     resp.set_cookie(COOKIE, token, httponly=True, secure=request.is_secure,
@@ -148,7 +150,9 @@ def page(token: str, name: str):  # noqa: ANN201
             return render_template("complete_mturk.html", package=pkg, participant=participant,
                                    texts=context.texts(), auto_submit=_first_submit(participant),
                                    action=f"{participant.turk_submit_to}/mturk/externalSubmit")
-    return render_template(f"{name}.html", package=pkg, participant=participant, token=token,
+    # the pages that run trials carry the state (GET /state's object): no request of their own
+    state = participant_state(token, participant) if name in ("instructions", "trials") else None
+    return render_template(f"{name}.html", package=pkg, participant=participant, token=token, state=state,
                            csrf=csrf_token(participant.id), texts=context.texts(),
                            min_viewport=context.viewport(), device_message=device_message,
                            resume_hours=pkg.presentation.resume_hours,

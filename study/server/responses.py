@@ -1,4 +1,4 @@
-"""Recording what a participant does: viewing events, answers and completion.
+"""Recording a participant's answers and completion (viewing events: :mod:`study.server.viewing`).
 
 Every value is validated here, on the server. Answers are idempotent: a retried request with the
 same idempotency key (or the same content for the same trial and question) is acknowledged again
@@ -7,9 +7,8 @@ without a second row; the database's unique constraints settle races between pro
 
 from __future__ import annotations
 
-import re
 from dataclasses import dataclass
-from datetime import datetime, timezone
+from datetime import datetime
 from typing import Any
 
 from sqlalchemy import and_, bindparam, case, func, insert, null, or_, select, union_all
@@ -17,51 +16,14 @@ from sqlalchemy.exc import IntegrityError
 from sqlalchemy.orm import Session
 
 from .assignment import close_slot
-from .endings import CHECK_KINDS, end_on_failures, end_on_problems
+from .endings import CHECK_KINDS, end_on_failures
 from .errors import StudyError
+from .fields import idempotency_key, int_field, judge_timing, require_started, row_params
 from .lifecycle import Status, advance
 from .models import Answer, Event, Participant, utcnow
 from .served_study import Package
-from .timing import MIN_WALL_FRACTION, flag_text, too_fast, watch_floor_s
 
-_KEY = re.compile(r"^[A-Za-z0-9_-]{8,64}$")
-EVENT_TYPES = ("play", "ended", "stall", "blur", "focus", "error", "practice", "video_failed", "viewport",
-               "problem")
-#: the longest ``data.reason`` of a ``problem`` event
-MAX_PROBLEM_REASON = 300
 MAX_RT_MS = 3_600_000
-#: a full viewing: this much of the timeline covered and wall time of at least
-#: MIN_WALL_FRACTION (study.server.timing) of the duration (timer granularity)
-MIN_COVERED = 0.9
-
-
-@dataclass(frozen=True)
-class ViewRules:
-    strict_timing: bool = True  # also check the server's own clock between play and ended
-
-
-def _int(payload: dict, name: str, lo: int, hi: int) -> int:
-    value = payload.get(name)
-    if isinstance(value, bool) or not isinstance(value, int):
-        raise StudyError("invalid_field", f"{name} must be an integer.", 422)
-    if not lo <= value <= hi:
-        raise StudyError("out_of_range", f"{name} must be between {lo} and {hi}.", 422)
-    return value
-
-
-def _number(value: Any, lo: float, hi: float) -> bool:
-    return isinstance(value, (int, float)) and not isinstance(value, bool) and lo <= value <= hi
-
-
-def _key(payload: dict) -> str:
-    key = payload.get("key")
-    if not isinstance(key, str) or not _KEY.match(key):
-        raise StudyError("invalid_field", "key must be 8-64 characters of A-Z a-z 0-9 _ -.", 422)
-    return key
-
-
-def _aware(t: datetime) -> datetime:
-    return t if t.tzinfo else t.replace(tzinfo=timezone.utc)
 
 
 def answered(session: Session, participant: Participant) -> dict[int, dict[str, str]]:
@@ -83,118 +45,9 @@ def next_trial(package: Package, participant: Participant, held: dict[int, dict[
     return None
 
 
-def _judge_timing(package: Package, participant: Participant, what: str, trial: int, now: datetime) -> None:
-    """Flag the participant (first evidence only) if this receipt came too early (``timing``)."""
-    if participant.timing_flag is not None or participant.trials_started_at is None:
-        return
-    floor = watch_floor_s(package, participant.plan, trial)
-    if too_fast(participant.trials_started_at, now, floor):
-        participant.timing_flag = flag_text(what, trial, participant.trials_started_at, now, floor)
-
-
-_EVENT_COLUMNS = ("participant_id", "trial", "type", "data", "full_view", "idempotency_key", "at")
 _ANSWER_COLUMNS = ("participant_id", "trial", "question", "response", "rt_ms", "plays", "idempotency_key",
                    "answered_at")
-_INSERT_EVENT, _INSERT_ANSWER = insert(Event), insert(Answer)
-
-
-def _row(obj: Event | Answer, columns: tuple[str, ...]) -> dict[str, Any]:
-    """The INSERT parameters of a transient row object (it stays out of the session)."""
-    return {c: getattr(obj, c) for c in columns}
-
-
-def _require_started(participant: Participant) -> None:
-    status = Status(participant.status)
-    if status == Status.ENDED:
-        raise StudyError("session_ended", "This session has ended; answers are closed.", 409)
-    if status >= Status.COMPLETED:
-        raise StudyError("already_completed", "This study is already completed; answers are closed.", 409)
-    if status != Status.STARTED:
-        raise StudyError("not_started", "The trials have not started yet.", 409)
-
-
-def _event_by_key(session: Session, participant: Participant, key: str) -> Event | None:
-    """The stored event of ``key`` (``None`` if there is none); 409 if another participant's."""
-    old = session.scalar(select(Event).where(Event.idempotency_key == key))
-    if old is not None and old.participant_id != participant.id:
-        raise StudyError("conflict", "This key was used by another request.", 409)
-    return old
-
-
-def _full_view(session: Session, package: Package, participant: Participant, trial: int, data: dict,
-               rules: ViewRules, now: datetime) -> bool:
-    """Whether an ``ended`` event of ``trial`` is a full viewing (docs/participant_api.md)."""
-    _require_started(participant)
-    stim = package.stimuli[participant.plan[trial - 1]["stimulus"]]
-    covered, wall_ms = data.get("covered"), data.get("wall_ms")
-    if not _number(covered, 0, 1) or not _number(wall_ms, 0, float("inf")):
-        raise StudyError("invalid_field", "an ended event needs data.covered (0-1) and data.wall_ms (>= 0).", 422)
-    full = covered >= MIN_COVERED and wall_ms >= MIN_WALL_FRACTION * stim.duration_s * 1000
-    if full and rules.strict_timing:
-        first_play = session.scalar(select(func.min(Event.at)).where(
-            Event.participant_id == participant.id, Event.trial == trial, Event.type == "play"))
-        full = first_play is not None and (
-            (now - _aware(first_play)).total_seconds() >= MIN_WALL_FRACTION * stim.duration_s - 0.25)
-    if full:
-        _judge_timing(package, participant, "full viewing", trial, now)
-    return full
-
-
-def record_event(session: Session, package: Package, participant: Participant, payload: Any,
-                 rules: ViewRules, now: datetime | None = None) -> tuple[Event, bool]:
-    """Store one viewing event; an ``ended`` event says whether it was a full viewing.
-
-    A new key is inserted at once (the unique key settles retries and races); a retry is
-    acknowledged with the stored event, even if the participant has moved on since.
-    """
-    if not isinstance(payload, dict):
-        raise StudyError("invalid_json", "The body must be a JSON object.", 400)
-    now = now or utcnow()
-    key = _key(payload)
-    etype = payload.get("type")
-    if etype not in EVENT_TYPES:
-        raise StudyError("invalid_field", f"type must be one of {', '.join(EVENT_TYPES)}.", 422)
-    if Status(participant.status) < Status.ALLOCATED:
-        old = _event_by_key(session, participant, key)  # a retry of what ended the session
-        if old is not None:
-            return old, False
-        if Status(participant.status) == Status.ENDED:
-            raise StudyError("session_ended", "This session has ended.", 409)
-        raise StudyError("not_started", "This participation has ended.", 409)
-    trial = _int(payload, "trial", 0, len(participant.plan))
-    data = payload.get("data") or {}
-    if not isinstance(data, dict) or len(str(data)) > 2000:
-        raise StudyError("invalid_field", "data must be a small JSON object.", 422)
-    if etype == "problem":
-        reason = data.get("reason")
-        if not isinstance(reason, str) or not reason.strip() or len(reason) > MAX_PROBLEM_REASON:
-            raise StudyError("invalid_field", f"a problem event needs data.reason (1-{MAX_PROBLEM_REASON} "
-                             "characters).", 422)
-        if not Status.CHECKED <= Status(participant.status) <= Status.STARTED:
-            raise StudyError("not_started", "Problems are reported during the practice or the trials.", 409)
-    full = False
-    if etype == "ended" and trial > 0:
-        try:
-            full = _full_view(session, package, participant, trial, data, rules, now)
-        except StudyError:
-            old = _event_by_key(session, participant, key)  # a retry after the participant moved on
-            if old is not None:
-                return old, False
-            raise
-    event = Event(participant_id=participant.id, trial=trial, type=etype, data=data,
-                  full_view=full, idempotency_key=key, at=now)
-    try:  # a Core INSERT: the unit of work's flush costs more than the statement
-        session.execute(_INSERT_EVENT, _row(event, _EVENT_COLUMNS))
-        session.commit()
-    except IntegrityError:  # the key is stored already: a retry (or another participant's key)
-        session.rollback()
-        old = _event_by_key(session, participant, key)
-        if old is None:
-            raise
-        return old, False
-    if etype == "problem" and end_on_problems(session, package, participant):
-        session.commit()
-    return event, True
+_INSERT_ANSWER = insert(Answer.__table__)  # plain Core: no ORM bulk-insert machinery
 
 
 def _held_upto_statement():  # noqa: ANN202 - a SQLAlchemy statement
@@ -240,15 +93,15 @@ def parse_answer(package: Package, participant: Participant, payload: Any) -> An
     """Validate one answer object (docs/participant_api.md); raises ``StudyError`` naming the field."""
     if not isinstance(payload, dict):
         raise StudyError("invalid_json", "An answer must be a JSON object.", 400)
-    key = _key(payload)
-    trial = _int(payload, "trial", 1, len(participant.plan))
+    key = idempotency_key(payload)
+    trial = int_field(payload, "trial", 1, len(participant.plan))
     question = payload.get("question")
     if question not in package.question_ids:
         raise StudyError("unknown_question", f"question must be one of {', '.join(package.question_ids)}.", 422)
     response = payload.get("response")
     if response not in package.scale_values:
         raise StudyError("out_of_range", f"response must be one of {', '.join(package.scale_values)}.", 422)
-    return AnswerItem(trial, question, response, _int(payload, "rt_ms", 0, MAX_RT_MS), key)
+    return AnswerItem(trial, question, response, int_field(payload, "rt_ms", 0, MAX_RT_MS), key)
 
 
 def parse_batch(package: Package, participant: Participant, payload: Any) -> list[AnswerItem]:
@@ -306,7 +159,7 @@ def _store(session: Session, package: Package, participant: Participant, items: 
     new = [a for a, row in zip(items, repeats, strict=True) if row is None]
     stored = {}
     if new:
-        _require_started(participant)
+        require_started(participant)
         _trial_order(package, participant, trial, rows)
         if not viewed:
             raise StudyError("not_viewed", "Please watch the whole video before answering.", 409)
@@ -314,9 +167,9 @@ def _store(session: Session, package: Package, participant: Participant, items: 
             stored[a.key] = Answer(participant_id=participant.id, trial=a.trial, question=a.question,
                                    response=a.response, rt_ms=a.rt_ms, plays=max(1, plays),
                                    idempotency_key=a.key, answered_at=now)
-        _judge_timing(package, participant, "answer", trial, now)
+        judge_timing(package, participant, "answer", trial, now)
         try:  # Core INSERTs (the unit of work's flush costs more than the statement)
-            session.execute(_INSERT_ANSWER, [_row(a, _ANSWER_COLUMNS) for a in stored.values()])
+            session.execute(_INSERT_ANSWER, [row_params(a, _ANSWER_COLUMNS) for a in stored.values()])
             session.commit()
         except IntegrityError:  # a concurrent duplicate in another process
             session.rollback()
@@ -384,7 +237,7 @@ def complete(session: Session, package: Package, participant: Participant,
     """Mark the participant completed once the server holds every answer (idempotent)."""
     if Status(participant.status) >= Status.COMPLETED:
         return participant
-    _require_started(participant)
+    require_started(participant)
     held = answered(session, participant)
     missing = next_trial(package, participant, held)
     if missing is not None:

@@ -131,6 +131,11 @@
       await sleep(delay);
     }
   }
+  // the instructions and trials pages carry the state they start from (no request of their own)
+  function embeddedState() {
+    const box = $("b2f-state");
+    try { return box ? JSON.parse(box.textContent) : null; } catch (e) { return null; }
+  }
   async function getState() {
     for (let delay = 400; ; delay = Math.min(delay * 2, 5000)) {
       try {
@@ -212,6 +217,9 @@
   }
 
   // ---- one trial: preload, play without seeking, unlock after a full viewing -----------------
+  // The trial's plays and endings are not sent one by one: they go with its answers (`onDone`'s
+  // third argument), one request per trial; a long run of replays is sent ahead in a batch.
+  const MAX_VIEWING = 16;
   function runTrial(spec, trial, onDone) {
     currentTrial = trial;
     const video = $("video"), play = $("play"), replay = $("replay"), form = $("questions");
@@ -225,6 +233,11 @@
     let tries = 0, tryOver = false, isReady = false, gaveUp = false, watchdog = null, lastProgress = 0, loadStart = 0;
     let playing = false;  // this play has shown its first frame (a `waiting` before it is no stall)
     const rt = {};
+    let viewing = [];
+    const view = (type, data) => {
+      viewing.push({ trial, type, key: uid(), data });
+      if (viewing.length >= MAX_VIEWING) { enqueue("events", { events: viewing }); viewing = []; }
+    };
     form.reset();
     sets.forEach((f) => { f.disabled = true; f.classList.remove("current"); });
     $("next").disabled = true;
@@ -360,7 +373,7 @@
       video.playbackRate = 1;
       video.currentTime = 0;
       playStart = performance.now();
-      event(trial, "play", { n: plays, shown });
+      view("play", { n: plays, shown });
       clearTimeout(problemTimer);
       problemTimer = setTimeout(offerReport, PROBLEM_MS);
       video.play().catch((e) => event(trial, "error", { play: String(e) }));
@@ -382,7 +395,7 @@
       for (let i = Math.floor(lastT / bin); i < nbins; i++) if (i * bin >= lastT - 0.3) covered[i] = true;
       const frac = covered.filter(Boolean).length / nbins;
       const wall = Math.round(performance.now() - playStart);
-      event(trial, "ended", { covered: frac, wall_ms: wall, n: plays });
+      view("ended", { covered: frac, wall_ms: wall, n: plays });
       const full = frac >= 0.9 && wall >= 950 * spec.duration_s;
       replay.hidden = false;
       if (full && unlockedAt === null) {
@@ -421,7 +434,7 @@
       document.onkeydown = null;
       clearInterval(watchdog);
       clearTimeout(problemTimer);
-      onDone(answers, rt);
+      onDone(answers, rt, viewing);
     };
   }
 
@@ -456,7 +469,7 @@
       $("consent-decline").onclick = () => answer(false);
     },
     async instructions() {
-      const pending = getState();  // the handlers are set at once: an early click is not lost
+      const pending = Promise.resolve(embeddedState() || getState());  // an early click is not lost
       $("show-instructions").onclick = () => { $("instructions-box").hidden = !$("instructions-box").hidden; };
       $("begin-practice").onclick = async () => {
         const state = await pending;
@@ -465,17 +478,19 @@
         $("practice-box").hidden = false;
         watchViewport(state.min_viewport);
         window.scrollTo(0, 0);
-        runTrial(state.practice, 0, async (answers) => {
-          event(0, "practice", { answers });
+        runTrial(state.practice, 0, async (answers, rt, viewing) => {
+          // the practice's events go with the start of the trials (one request)
           await flush();
-          const res = await postRetry("start", {});
+          const events = [...viewing, { trial: 0, type: "practice", key: uid(), data: { answers } }];
+          const res = await postRetry("start", { events });
           if (res.body && res.body.next) location.href = res.body.next;
         });
       };
     },
     async trials() {
-      await flush();
-      const state = await getState();
+      // the page's own state; answers still queued in this browser count as given (`done`)
+      const state = embeddedState() || (await flush(), await getState());
+      flush();
       watchViewport(state.min_viewport);
       // a trial is done when the server holds its answers or they wait in this browser's queue
       const done = (t) => {
@@ -495,10 +510,12 @@
         const spec = state.trials[i];
         $("finish").hidden = true; $("trial").hidden = false; $("trial-title").hidden = false;
         $("trial-number").textContent = spec.trial;
-        runTrial(spec, spec.trial, (answers, rt) => {
-          // the trial's answers in one request (one transaction on the server; each item idempotent)
-          enqueue("answers", { answers: state.questions.map((q) => (
-            { trial: spec.trial, question: q.id, response: answers[q.id], rt_ms: Math.min(rt[q.id] || 0, 3600000), key: uid() })) });
+        runTrial(spec, spec.trial, (answers, rt, viewing) => {
+          // the trial's answers and its viewing in one request (each item idempotent on the server)
+          const body = { answers: state.questions.map((q) => (
+            { trial: spec.trial, question: q.id, response: answers[q.id], rt_ms: Math.min(rt[q.id] || 0, 3600000), key: uid() })) };
+          if (viewing.length) body.events = viewing;
+          enqueue("answers", body);
           show(i + 1);
         });
       };
