@@ -12,11 +12,11 @@ from .db import get_session
 from .enrol import device_message, is_phone, is_tablet, refuse_device
 from .errors import StudyError
 from .lifecycle import Status, advance
-from .models import Answer, Event, Participant, utcnow
-from .responses import complete, parse_answer, parse_batch, record_answers
+from .models import Event, Participant, utcnow
+from .responses import StoredAnswer, complete, parse_answer, parse_batch, record_answers
 from .state import next_page, participant_state
 from .tokens import check_csrf
-from .viewing import parse_events, record_event, record_events
+from .viewing import StoredEvent, parse_events, record_event, record_events
 
 bp = Blueprint("api", __name__, url_prefix="/api/s/<token>")
 
@@ -126,7 +126,7 @@ def events(token: str):  # noqa: ANN201
     return jsonify({"ok": True, "duplicate": not created, "full_view": event.full_view, **_ended(participant)})
 
 
-def _event_ack(event: Event, created: bool) -> dict[str, Any]:
+def _event_ack(event: Event | StoredEvent, created: bool) -> dict[str, Any]:
     return {"duplicate": not created, "trial": event.trial, "type": event.type, "full_view": bool(event.full_view)}
 
 
@@ -135,7 +135,7 @@ def _ended(participant: Participant) -> dict[str, bool]:
     return {"ended": True} if Status(participant.status) == Status.ENDED else {}
 
 
-def _ack(answer: Answer, created: bool) -> dict[str, Any]:
+def _ack(answer: StoredAnswer, created: bool) -> dict[str, Any]:
     return {"duplicate": not created, "trial": answer.trial, "question": answer.question, "plays": answer.plays}
 
 

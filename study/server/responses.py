@@ -9,7 +9,7 @@ from __future__ import annotations
 
 from dataclasses import dataclass
 from datetime import datetime
-from typing import Any
+from typing import Any, NamedTuple
 
 from sqlalchemy import and_, bindparam, case, func, insert, null, or_, select, union_all
 from sqlalchemy.exc import IntegrityError
@@ -18,7 +18,7 @@ from sqlalchemy.orm import Session
 from .assignment import close_slot
 from .endings import CHECK_KINDS, end_on_failures
 from .errors import StudyError
-from .fields import idempotency_key, int_field, judge_timing, require_started, row_params
+from .fields import idempotency_key, int_field, judge_timing, require_started
 from .lifecycle import Status, advance
 from .models import Answer, Event, Participant, utcnow
 from .served_study import Package
@@ -45,8 +45,6 @@ def next_trial(package: Package, participant: Participant, held: dict[int, dict[
     return None
 
 
-_ANSWER_COLUMNS = ("participant_id", "trial", "question", "response", "rt_ms", "plays", "idempotency_key",
-                   "answered_at")
 _INSERT_ANSWER = insert(Answer.__table__)  # plain Core: no ORM bulk-insert machinery
 
 
@@ -54,7 +52,7 @@ def _held_upto_statement():  # noqa: ANN202 - a SQLAlchemy statement
     """The statement of :func:`_held_upto`, built once (building it costs more than running it)."""
     pid, trial, keys = bindparam("pid"), bindparam("trial"), bindparam("keys", expanding=True)
     held = (select(Answer.id, Answer.participant_id, Answer.trial, Answer.question, Answer.response,
-                   Answer.idempotency_key, null().label("viewed"), null().label("plays"))
+                   Answer.idempotency_key, null().label("viewed"), Answer.plays)
             .where(or_(Answer.idempotency_key.in_(keys),
                        and_(Answer.participant_id == pid, Answer.trial <= trial))))
     views = (select(null(), null(), null(), null(), null(), null(),
@@ -69,7 +67,8 @@ _HELD_UPTO = _held_upto_statement()
 def _held_upto(session: Session, participant: Participant, trial: int,
                keys: list[str]) -> tuple[list[Any], int, int]:
     """One statement (one round trip): the participant's answers of trials ``<= trial`` and any
-    answer of ``keys``, plus the trial's full viewings and plays; returns ``(answers, viewed, plays)``."""
+    answer of ``keys`` (with their ``plays``), plus the trial's full viewings and plays; returns
+    ``(answers, viewed, plays)``."""
     rows = session.execute(_HELD_UPTO, {"pid": participant.id, "trial": trial, "keys": keys}).all()
     counts = next(r for r in rows if r.id is None)  # the aggregate row (exactly one)
     return [r for r in rows if r.id is not None], int(counts.viewed or 0), int(counts.plays or 0)
@@ -149,8 +148,17 @@ def _repeats(participant: Participant, items: list[AnswerItem], rows: list[Any])
     return out
 
 
+class StoredAnswer(NamedTuple):
+    """An answer as the database holds it (what a reply acknowledges)."""
+
+    trial: int
+    question: str
+    response: str
+    plays: int
+
+
 def _store(session: Session, package: Package, participant: Participant, items: list[AnswerItem],
-           now: datetime) -> list[tuple[Answer, bool]] | None:
+           now: datetime) -> list[tuple[StoredAnswer, bool]] | None:
     """One try at storing ``items`` (one trial) in one transaction; ``None`` when a concurrent
     request stored one of them first (the caller looks again)."""
     trial = items[0].trial
@@ -163,23 +171,24 @@ def _store(session: Session, package: Package, participant: Participant, items: 
         _trial_order(package, participant, trial, rows)
         if not viewed:
             raise StudyError("not_viewed", "Please watch the whole video before answering.", 409)
-        for a in new:
-            stored[a.key] = Answer(participant_id=participant.id, trial=a.trial, question=a.question,
-                                   response=a.response, rt_ms=a.rt_ms, plays=max(1, plays),
-                                   idempotency_key=a.key, answered_at=now)
+        stored = {a.key: StoredAnswer(a.trial, a.question, a.response, max(1, plays)) for a in new}
         judge_timing(package, participant, "answer", trial, now)
-        try:  # Core INSERTs (the unit of work's flush costs more than the statement)
-            session.execute(_INSERT_ANSWER, [row_params(a, _ANSWER_COLUMNS) for a in stored.values()])
+        try:  # Core INSERTs of plain rows (ORM objects and the unit of work cost more than the statement)
+            session.execute(_INSERT_ANSWER, [
+                {"participant_id": participant.id, "trial": a.trial, "question": a.question, "response": a.response,
+                 "rt_ms": a.rt_ms, "plays": stored[a.key].plays, "idempotency_key": a.key, "answered_at": now}
+                for a in new])
             session.commit()
         except IntegrityError:  # a concurrent duplicate in another process
             session.rollback()
             return None
-    return [(stored[a.key], True) if row is None else (session.get(Answer, row.id), False)
+    return [(stored[a.key], True) if row is None
+            else (StoredAnswer(row.trial, row.question, row.response, row.plays), False)
             for a, row in zip(items, repeats, strict=True)]
 
 
 def record_answers(session: Session, package: Package, participant: Participant, items: list[AnswerItem],
-                   now: datetime | None = None) -> list[tuple[Answer, bool]]:
+                   now: datetime | None = None) -> list[tuple[StoredAnswer, bool]]:
     """Store the validated answers of one trial in one transaction; ``(answer, created)`` per item
     (``created`` False for a retry). All or nothing: an item that is refused refuses the request.
 
@@ -206,7 +215,7 @@ def record_answers(session: Session, package: Package, participant: Participant,
 
 
 def record_answer(session: Session, package: Package, participant: Participant, payload: Any,
-                  now: datetime | None = None) -> tuple[Answer, bool]:
+                  now: datetime | None = None) -> tuple[StoredAnswer, bool]:
     """Validate and store one answer; returns ``(answer, created)`` (``created`` False for a retry).
 
     Raises

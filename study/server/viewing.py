@@ -9,7 +9,7 @@ from __future__ import annotations
 
 from dataclasses import dataclass
 from datetime import datetime
-from typing import Any
+from typing import Any, NamedTuple
 
 from sqlalchemy import func, insert, select
 from sqlalchemy.exc import IntegrityError
@@ -43,6 +43,15 @@ MIN_COVERED = 0.9
 MAX_BATCH_EVENTS = 20
 _EVENT_COLUMNS = ("participant_id", "trial", "type", "data", "full_view", "idempotency_key", "at")
 _INSERT_EVENT = insert(Event.__table__)  # plain Core: no ORM bulk-insert machinery
+
+
+class StoredEvent(NamedTuple):
+    """An event stored by :func:`record_events` (what a reply acknowledges)."""
+
+    trial: int
+    type: str
+    full_view: bool
+    idempotency_key: str
 
 
 @dataclass(frozen=True)
@@ -184,7 +193,7 @@ def parse_events(participant: Participant, items: Any, trial: int | None = None)
 
 def record_events(session: Session, package: Package, participant: Participant,
                   parsed: list[tuple[str, str, int, dict]], rules: ViewRules,
-                  now: datetime | None = None, commit: bool = True) -> list[tuple[Event, bool]]:
+                  now: datetime | None = None, commit: bool = True) -> list[tuple[Event | StoredEvent, bool]]:
     """Store the events of one request (:func:`parse_events`) in order, in one transaction;
     ``(event, created)`` per item. An ``ended`` after a ``play`` of the same trial in the same
     list is dated from the time the trial became playable (:func:`_viewing_clock`).
@@ -206,17 +215,18 @@ def record_events(session: Session, package: Package, participant: Participant,
                 continue
             full = etype == "ended" and trial > 0 and _full_view(
                 session, package, participant, trial, data, rules, now, played_here=trial in played)
-            new.append(Event(participant_id=participant.id, trial=trial, type=etype, data=data,
-                             full_view=full, idempotency_key=key, at=now))
+            new.append({"participant_id": participant.id, "trial": trial, "type": etype, "data": data,
+                        "full_view": bool(full), "idempotency_key": key, "at": now})
         try:
-            if new:
-                session.execute(_INSERT_EVENT, [row_params(e, _EVENT_COLUMNS) for e in new])
+            if new:  # plain rows (ORM objects cost more than the statement)
+                session.execute(_INSERT_EVENT, new)
             if commit:
                 session.commit()
         except IntegrityError:  # some are stored already (a retry, or a concurrent copy): look them up
             session.rollback()
             held = _events_by_keys(session, participant, keys)
             continue
-        made = {e.idempotency_key: e for e in new}
+        made = {e["idempotency_key"]: StoredEvent(e["trial"], e["type"], e["full_view"], e["idempotency_key"])
+                for e in new}
         return [(made[k], True) if k in made else (held[k], False) for k in keys]
     raise StudyError("busy", "The server is busy; please send the events again.", 503)
