@@ -121,7 +121,9 @@ def main(argv: list[str] | None = None) -> int:
             pg = f" + PostgreSQL {r['postgres_cpu_ms_per_answer']:.2f}" if r.get("postgres_cpu_ms_per_answer") else ""
             ngx = f" + nginx {r['nginx_cpu_ms_per_answer']:.2f}" if r.get("nginx_cpu_ms_per_answer") is not None else ""
             ratio = f", {r['floor_ratio']:.2f} x the floor" if r.get("floor_ratio") else ""
-            rows.append((f"  x{r['pace']:g}, {r['backend']} ({r.get('anchor') or 'batch answers, media by nginx'}): "
+            if r.get("floor_ratio_at_rate"):
+                ratio += f" ({r['floor_ratio_at_rate']:.2f} x at the run's {r['app_requests_per_s']:.0f} requests/s)"
+            rows.append((f"  x{r['pace']:g}, {r['backend']} ({r.get('anchor') or 'a trial per request, media by nginx'}): "
                          "worker CPU per answer, lost / duplicated",
                          f"{r['server_cpu_ms_per_answer']:.2f} ms{pg}{ngx}{ratio}, {r['answers_per_s']:.0f} answers/s, "
                          f"lost {r['lost']}, duplicated {r['duplicated']}", "<= 3 ms in the worker, <= 2 x the floor"))
