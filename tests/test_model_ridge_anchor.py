@@ -85,6 +85,15 @@ def test_evaluate_adds_the_anchor_row(small_world):
     # the noise floor lies below the anchor, and the oracle moves less than the truth (no blinks)
     assert 0 < rows[2].l2_aligned < rows[1].l2_aligned
     assert 0.5 < rows[2].amplitude < 1.0
+    # the oracle row also has its deranged l2 (another clip's body reactions, the clip's own
+    # persona) and its face std; the columns not defined for it stay NaN
+    from b2f.training.dataset import load_clip_set
+
+    floor = rows[2]
+    assert 0 < floor.l2_aligned < 0.5 * floor.l2_deranged
+    truth_std = np.mean([f[:, :50].std(0).mean() for f in load_clip_set(small_world / "test").faces])
+    assert 0.5 * truth_std < floor.face_std < truth_std  # the oracle moves less than the truth (no blinks)
+    assert np.isnan(floor.l2_static) and np.isnan(floor.std_aligned) and np.isnan(floor.ood_share)
     assert rows[1].checkpoint.startswith("ridge")
     assert rows[0].l2_static == pytest.approx(rows[1].l2_static, rel=0.2)
 

@@ -53,7 +53,7 @@ class EvalRow:
     style_closer: float = float("nan")
     amplitude: float = float("nan")
     #: mean over clips of the generated expression's temporal std (mean over coefficients): how
-    #: much the faces move, comparable across datasets (the truth's is in the oracle/truth rows)
+    #: much the faces move, comparable across datasets (the oracle row has the rules' own face's)
     face_std: float = float("nan")
     #: mean share of the clips' body feature values beyond 4 sigma of the generator's training
     #: bodies (b2f.inference.ood; NaN when the generator carries no statistics)
@@ -243,17 +243,20 @@ def evaluate(ckpts: list[str | Path | None], data_dir: str | Path, split: str = 
             rows.append(evaluate_checkpoint(ridge, fsub, labels, seed, desc))
             if is_synthetic_world(data_dir) and ("floor", key[1]) not in anchors_done:
                 anchors_done.add(("floor", key[1]))  # the floor depends on the clips only
-                rows.append(floor_row(data_dir, fsub))
+                rows.append(floor_row(data_dir, fsub, seed))
     return rows
 
 
-def floor_row(world_dir: str | Path, clips: ClipSet) -> EvalRow:
+def floor_row(world_dir: str | Path, clips: ClipSet, seed: int = 0) -> EvalRow:
     """The synthetic world's noise floor on these clips as a table row (:mod:`b2f.evaluation.noise_floor`):
-    ℓ2 aligned and amplitude of the oracle; the other columns are not defined for it (NaN)."""
-    nf = noise_floor(world_dir, clips.names, clips.faces)
+    ℓ2 aligned, ℓ2 deranged (the deranged clip's body reactions with the clip's own persona, under
+    the same derangement as the checkpoints' rows), amplitude and face std of the oracle; the other
+    columns are not defined for it (NaN)."""
+    perm = derangement(len(clips), seed) if len(clips) >= 2 else None
+    nf = noise_floor(world_dir, clips.names, clips.faces, perm)
     nan = float("nan")
     return EvalRow("noise floor (oracle: body causes + persona, no blinks/noise)", "oracle", nf.clips,
-                   nf.l2, nan, nan, nan, nan, nan, nan, nan, nf.amplitude)
+                   nf.l2, nf.l2_deranged, nan, nan, nan, nan, nan, nan, nf.amplitude, nf.face_std)
 
 
 def format_table(rows: list[EvalRow]) -> str:

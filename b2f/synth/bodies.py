@@ -25,8 +25,16 @@ from b2f import __version__
 from b2f.arkit.flame_map import FLAME_DIM, FLAME_EXPR_DIM, arkit_to_flame, load_arkit_to_flame
 from b2f.mocap.cache import find_motion_files, load_any_clip
 from b2f.motion.motionx import MotionXClip, load_clip
+from b2f.synth.augment import COPY_LABELS, augmented_clips
 from b2f.synth.causes import clip_causes
-from b2f.synth.face_rules import PERSONAS, Persona, author_face, draw_persona
+from b2f.synth.face_rules import (
+    PERSONAS,
+    Persona,
+    author_face,
+    draw_persona,
+    reaction_weights,
+    style_weights,
+)
 from b2f.synth.world import (
     GENERATOR_VERSION,
     clip_streams,
@@ -117,9 +125,12 @@ def generate_body_world(
     arkit_map_path: str | Path | None = None,
     overwrite: bool = False,
     progress: bool = True,
+    augment: tuple[str, ...] = (),
 ) -> BodyWorldSummary:
     """Write the real-body worlds ``out_dir/train`` and ``out_dir/heldout`` from the bodies below
     ``bodies`` (a clip is held out when its content or its style label is in the held-out lists).
+    ``augment`` (names of :data:`b2f.synth.augment.AUGMENTATIONS`) adds mirrored / time-rescaled
+    copies of every *training* clip, each its own clip with its face from its own body.
 
     Raises
     ------
@@ -128,15 +139,9 @@ def generate_body_world(
     ValueError : no readable body below ``bodies``.
     """
     src, out = Path(bodies), Path(out_dir)
-    if not src.is_dir():
-        raise NotADirectoryError(f"{src}: bodies folder not found")
-    if any((out / part / "world.json").exists() for part in ("train", "heldout")) and not overwrite:
-        raise FileExistsError(f"{out}: already holds a body world (train/ or heldout/world.json); pass --overwrite")
+    files = _body_files(src, out, overwrite)
     personas = read_persona_map(persona_map)
     m = load_arkit_to_flame(arkit_map_path)
-    files = find_motion_files(src)
-    if not files:
-        raise ValueError(f"{src}: no body files (.bvh, .npz, .npy)")
     t0 = time.perf_counter()
     summary = BodyWorldSummary(out_dir=out)
     entries: dict[str, list[dict]] = {"train": [], "heldout": []}
@@ -149,15 +154,18 @@ def generate_body_world(
             continue
         content, style = clip_labels(path.stem, label_pattern)
         part = "heldout" if (content in holdout_contents or style in holdout_styles) else "train"
-        _write_body_clip(out / part, clip, path, i, (content, style, part), personas, m, seed)
-        entries[part].append({"name": path.stem, "index": i})
-        getattr(summary, part).append(path.stem)
+        for label, index, body in _copies(clip, i, len(files), augment if part == "train" else ()):
+            name = f"{path.stem}_{label}" if label else path.stem
+            _write_body_clip(out / part, body, path, (name, index, label), (content, style, part), personas, m, seed)
+            entries[part].append({"name": name, "index": index})
+            getattr(summary, part).append(name)
     if not (summary.train or summary.heldout):
         raise ValueError(f"{src}: no readable body ({len(summary.skipped)} bad files)")
     settings = {
         "kind": "bodies", "seed": seed, "bodies": str(src),
         "persona_map": str(persona_map) if persona_map else "builtin-bandai",
         "holdout_contents": list(holdout_contents), "holdout_styles": list(holdout_styles),
+        "augment": list(augment),
     }  # fmt: skip
     for part, rows in entries.items():
         if rows:
@@ -168,11 +176,32 @@ def generate_body_world(
     return summary
 
 
-def _write_body_clip(part_dir: Path, clip, path: Path, index: int, labels: tuple[str, str, str],
+def _body_files(src: Path, out: Path, overwrite: bool) -> list[Path]:
+    """The body files below ``src`` (errors of :func:`generate_body_world`)."""
+    if not src.is_dir():
+        raise NotADirectoryError(f"{src}: bodies folder not found")
+    if any((out / part / "world.json").exists() for part in ("train", "heldout")) and not overwrite:
+        raise FileExistsError(f"{out}: already holds a body world (train/ or heldout/world.json); pass --overwrite")
+    files = find_motion_files(src)
+    if not files:
+        raise ValueError(f"{src}: no body files (.bvh, .npz, .npy)")
+    return files
+
+
+def _copies(clip: MotionXClip, index: int, n_files: int, augment: tuple[str, ...]) -> list[tuple[str, int, MotionXClip]]:
+    """``(augmentation, world index, body)``: the captured body (augmentation ``""``, index ``index``)
+    and its augmented copies, copy ``k`` of :data:`COPY_LABELS` at index ``(k + 1) * n_files + index``
+    (the face streams of a clip never depend on which augmentations are on)."""
+    return [("", index, clip)] + [(label, (COPY_LABELS.index(label) + 1) * n_files + index, c)
+                                  for label, c in augmented_clips(clip, augment, MIN_FRAMES)]
+
+
+def _write_body_clip(part_dir: Path, clip, path: Path, ident: tuple[str, int, str], labels: tuple[str, str, str],
                      personas: dict, arkit_map: np.ndarray, seed: int) -> None:
-    """Author clip ``index``'s face from its body and write its files below ``part_dir``."""
+    """Author the face of clip ``ident = (name, index, augmentation)`` from its body and write its
+    files below ``part_dir`` (augmentation ``""`` for the captured body itself)."""
     content, style, part = labels
-    name = path.stem
+    name, index, aug = ident
     style_rng, noise_rng = body_streams(seed, index)
     pers = draw_persona(style_rng, personas.get(style))
     arkit, causes = body_face(clip, pers, style_rng, noise_rng)
@@ -182,7 +211,7 @@ def _write_body_clip(part_dir: Path, clip, path: Path, index: int, labels: tuple
     clip.name = name
     meta = {
         "clip": name, "frames": clip.n_frames, "fps": FPS, "source": str(path), "index": index,
-        "content": content, "style": style, "split": part,
+        "content": content, "style": style, "split": part, "augment": aug or None,
         "persona": {"name": pers.name, "label": pers.label, "intensity": round(pers.intensity, 4),
                     "asymmetry": round(pers.asymmetry, 4), "from_label": style in personas},
         "events": face_rule_events(causes), "generator_version": GENERATOR_VERSION, "world_seed": seed,
@@ -199,22 +228,36 @@ def _write_world_files(part_dir: Path, part: str, rows: list[dict], arkit_map: n
         "kind": settings["kind"], "seed": settings["seed"], "clips": len(rows), "fps": FPS, "subset": "captured",
         "split": part, "bodies": settings["bodies"], "persona_map": settings["persona_map"],
         "holdout_contents": settings["holdout_contents"], "holdout_styles": settings["holdout_styles"],
+        "augment": settings["augment"] if part == "train" else [],
         "arkit_to_flame": {"file": "arkit_to_flame.npy", "shape": list(arkit_map.shape)},
         "clip_names": [r["name"] for r in rows], "clip_index": [r["index"] for r in rows],
     }  # fmt: skip
     write_json(part_dir / "world.json", world)
 
 
-def body_oracle_face(world_dir: Path, world: dict, name: str, arkit_map: np.ndarray) -> np.ndarray:
-    """The noise-floor oracle's face ``(T, 53)`` of clip ``name`` of a body world: the clip's own
-    body and persona, the rules' reactions and style drift, no blinks or noise."""
+def body_oracle_parts(world_dir: Path, world: dict, name: str) -> tuple[np.ndarray, np.ndarray]:
+    """The noise-floor oracle's ARKit parts of clip ``name`` of a body world, each ``(T, 51)``
+    before clipping: the persona's style (offsets and drift) and the rules' reactions to the clip's
+    own captured body (no blinks or noise)."""
     if name not in world["clip_names"]:
         raise ValueError(f"{world_dir / 'world.json'}: no clip named {name!r}")
     index = world["clip_index"][world["clip_names"].index(name)]
     meta = json.loads((world_dir / "meta" / world["subset"] / f"{name}.json").read_text())
     clip = load_clip(world_dir / "motion_data" / "smplx_322" / world["subset"] / f"{name}.npy")
-    style_rng, noise_rng = body_streams(world["seed"], index)
+    style_rng, _ = body_streams(world["seed"], index)
     pers = draw_persona(style_rng, meta["persona"]["name"] if meta["persona"]["from_label"] else None)
-    arkit, _ = body_face(clip, pers, style_rng, noise_rng, unpredictable=False)
-    flame = arkit_to_flame(arkit, arkit_map)
+    causes = clip_causes(clip.root_orient, clip.pose_body, clip.trans)
+    return style_weights(pers, clip.n_frames, style_rng), reaction_weights(causes)
+
+
+def body_oracle_face(world_dir: Path, world: dict, name: str, arkit_map: np.ndarray) -> np.ndarray:
+    """The noise-floor oracle's face ``(T, 53)`` of clip ``name`` of a body world: the clip's own
+    body and persona, the rules' reactions and style drift, no blinks or noise."""
+    return oracle_flame(*body_oracle_parts(world_dir, world, name), arkit_map)
+
+
+def oracle_flame(style: np.ndarray, reactions: np.ndarray, arkit_map: np.ndarray) -> np.ndarray:
+    """``(T, 53)`` FLAME face (expression 50 + jaw 3) of ARKit style + reactions ``(T, 51)`` each,
+    clipped to [0, 1] as the world's faces are (:func:`b2f.synth.face_rules.author_face`)."""
+    flame = arkit_to_flame(np.clip(style + reactions, 0.0, 1.0).astype(np.float32), arkit_map)
     return np.concatenate([flame[:, :EXPR_DIM], flame[:, FLAME_EXPR_DIM:FLAME_DIM]], axis=1)

@@ -6,12 +6,20 @@ from __future__ import annotations
 import argparse
 from pathlib import Path
 
+from b2f.synth.augment import parse_augment
 from b2f.synth.bodies import DEFAULT_LABEL_PATTERN, generate_body_world
 from b2f.synth.world import generate_world
 
 
 def _names(text: str) -> tuple[str, ...]:
     return tuple(x.strip() for x in text.split(",") if x.strip())
+
+
+def _augment(text: str) -> tuple[str, ...]:
+    try:
+        return parse_augment(text)
+    except ValueError as exc:
+        raise argparse.ArgumentTypeError(str(exc).removeprefix("--augment: ")) from None
 
 
 def build_parser() -> argparse.ArgumentParser:
@@ -36,6 +44,10 @@ def build_parser() -> argparse.ArgumentParser:
                    help="content labels held out (written to OUT/heldout)")
     b.add_argument("--holdout-style", type=_names, default=(), metavar="A,B",
                    help="style labels held out (written to OUT/heldout)")
+    b.add_argument("--augment", type=_augment, default=(), metavar="mirror,speed",
+                   help="also write, for every training clip (never a held-out one), a left/right "
+                   "mirrored copy (mirror) and copies played at 0.8x and 1.25x speed (speed), "
+                   "each with its face from its own body")
     p.add_argument("--overwrite", action="store_true", help="replace an existing world in --out")
     p.add_argument("--no-progress", action="store_true", help="no progress bar")
     return p
@@ -46,7 +58,7 @@ def main(argv: list[str] | None = None) -> int:
     if args.bodies is not None:
         s = generate_body_world(args.bodies, args.out, args.seed, args.personas, args.label_pattern,
                                 args.holdout_content, args.holdout_style, args.arkit_map, args.overwrite,
-                                progress=not args.no_progress)  # fmt: skip
+                                progress=not args.no_progress, augment=args.augment)  # fmt: skip
         print(f"wrote {len(s.train)} training clips to {args.out / 'train'} and {len(s.heldout)} held-out clips "
               f"to {args.out / 'heldout'} ({s.seconds:.1f} s; {len(s.skipped)} files skipped)")
         return 0
