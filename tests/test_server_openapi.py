@@ -176,6 +176,10 @@ def test_fuzz_participant_api(app, label, mode):
                 dropped = 1 if stage == "allocated" else 0
                 assert after["participants"] == before["participants"] - dropped
                 assert after["refusals"] == before["refusals"] + 1
+            elif body and body.get("error") == "not_viewed" and label.endswith("/answers"):  # documented: the
+                # partial viewing a trial's answers carried is kept, nothing else
+                assert {k: v for k, v in after.items() if k != "events"} == {
+                    k: v for k, v in before.items() if k != "events"}
             else:
                 assert after == before, f"a refused request ({response.status_code} {body}) stored rows"
 

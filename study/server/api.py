@@ -143,7 +143,7 @@ def _ack(answer: StoredAnswer, created: bool) -> dict[str, Any]:
 def answers(token: str):  # noqa: ANN201
     """One answer, or a trial's answers together (``{"answers": [...]}``, one transaction), which may
     carry the trial's viewing events (``"events": [...]``, stored in the same transaction; kept when
-    the answers are refused)."""
+    the answers are refused as ``not_viewed``, which they explain)."""
     participant, payload = _post(token)
     pkg = context.package()
     batch = "answers" in payload
@@ -154,8 +154,11 @@ def answers(token: str):  # noqa: ANN201
         viewing = record_events(session, pkg, participant, parsed, context.view_rules(), commit=False)
     try:
         result = record_answers(session, pkg, participant, items)
-    except StudyError:
-        session.commit()  # refused answers (e.g. not_viewed): the viewing that explains it is kept
+    except StudyError as exc:
+        if exc.code == "not_viewed" and viewing:
+            session.commit()  # the partial viewing that explains the refusal is kept
+        else:
+            session.rollback()  # any other refusal stores nothing
         raise
     session.commit()  # the viewing, when the answers were all retries (nothing of theirs to commit)
     created = any(c for _a, c in result)

@@ -118,7 +118,20 @@ def _parse(participant: Participant, payload: Any) -> tuple[str, str, int, dict]
     data = payload.get("data") or {}
     if not isinstance(data, dict) or len(str(data)) > 2000:
         raise StudyError("invalid_field", "data must be a small JSON object.", 422)
+    _check_data(data)
     return key, etype, trial, data
+
+
+def _check_data(data: dict) -> None:
+    """The typed members of ``data``, whatever the event (docs/openapi.yaml): ``covered`` a number
+    0-1, ``wall_ms`` a number >= 0, ``reason`` a string of 1 to MAX_PROBLEM_REASON characters."""
+    if "covered" in data and not is_number(data["covered"], 0, 1):
+        raise StudyError("invalid_field", "data.covered must be a number from 0 to 1.", 422)
+    if "wall_ms" in data and not is_number(data["wall_ms"], 0, float("inf")):
+        raise StudyError("invalid_field", "data.wall_ms must be a number >= 0.", 422)
+    reason = data.get("reason")
+    if "reason" in data and not (isinstance(reason, str) and 1 <= len(reason) <= MAX_PROBLEM_REASON):
+        raise StudyError("invalid_field", f"data.reason must be 1-{MAX_PROBLEM_REASON} characters.", 422)
 
 
 def _closed(session: Session, participant: Participant, key: str) -> Event:
