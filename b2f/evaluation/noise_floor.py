@@ -25,10 +25,8 @@ import numpy as np
 from b2f.evaluation.metrics import amplitude_ratio, l2_error
 from b2f.motion.motionx import FPS
 from b2f.synth.bodies import body_oracle_parts, oracle_flame
-from b2f.synth.body import synth_body
-from b2f.synth.causes import clip_causes
-from b2f.synth.face_rules import draw_persona, reaction_weights, style_weights
-from b2f.synth.world import clip_streams
+from b2f.synth.face_rules import face_parts
+from b2f.synth.world import clip_parts
 from contracts.face import EXPR_DIM
 
 
@@ -75,11 +73,9 @@ def _oracle_parts(w: _WorldSeeds, name: str) -> tuple[np.ndarray, np.ndarray]:
         return body_oracle_parts(w.root, w.world, name)
     if name not in w.names:
         raise ValueError(f"{w.root / 'world.json'}: no clip named {name!r}")
-    body_rng, style_rng, _ = clip_streams(np.random.default_rng(w.seeds[w.names.index(name)]))
-    n = int(round(w.duration_s * FPS))
-    body = synth_body(body_rng, n, None)
-    causes = clip_causes(body.root_orient, body.pose_body, body.trans)
-    return style_weights(draw_persona(style_rng, None), n, style_rng), reaction_weights(causes)
+    _, causes, persona, style_rng, _ = clip_parts(np.random.default_rng(w.seeds[w.names.index(name)]),
+                                                  int(round(w.duration_s * FPS)))
+    return face_parts(causes, persona, style_rng)
 
 
 def _face(w: _WorldSeeds, style: np.ndarray, reactions: np.ndarray) -> np.ndarray:

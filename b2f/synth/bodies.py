@@ -32,8 +32,7 @@ from b2f.synth.face_rules import (
     Persona,
     author_face,
     draw_persona,
-    reaction_weights,
-    style_weights,
+    face_parts,
 )
 from b2f.synth.world import (
     GENERATOR_VERSION,
@@ -246,8 +245,7 @@ def body_oracle_parts(world_dir: Path, world: dict, name: str) -> tuple[np.ndarr
     clip = load_clip(world_dir / "motion_data" / "smplx_322" / world["subset"] / f"{name}.npy")
     style_rng, _ = body_streams(world["seed"], index)
     pers = draw_persona(style_rng, meta["persona"]["name"] if meta["persona"]["from_label"] else None)
-    causes = clip_causes(clip.root_orient, clip.pose_body, clip.trans)
-    return style_weights(pers, clip.n_frames, style_rng), reaction_weights(causes)
+    return face_parts(clip_causes(clip.root_orient, clip.pose_body, clip.trans), pers, style_rng)
 
 
 def body_oracle_face(world_dir: Path, world: dict, name: str, arkit_map: np.ndarray) -> np.ndarray:

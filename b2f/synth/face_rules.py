@@ -193,6 +193,14 @@ def blink_weights(n: int, rng: np.random.Generator) -> np.ndarray:
     return out
 
 
+def face_parts(causes: dict[str, np.ndarray], persona: Persona,
+               style_rng: np.random.Generator) -> tuple[np.ndarray, np.ndarray]:
+    """The predictable parts of a face, ``(T, 51)`` each before clipping: the persona's style
+    (offsets and drift, drawn from ``style_rng``) and the body's reactions to ``causes``."""
+    n = next(iter(causes.values())).shape[0]
+    return style_weights(persona, n, style_rng), reaction_weights(causes)
+
+
 def author_face(
     causes: dict[str, np.ndarray],
     persona: Persona,
@@ -205,8 +213,9 @@ def author_face(
     ``unpredictable=False`` leaves out the spontaneous blinks and the noise — the parts no model
     can infer from the body or the style — which gives the world's noise-floor oracle.
     """
-    n = next(iter(causes.values())).shape[0]
-    w = style_weights(persona, n, style_rng) + reaction_weights(causes)
+    style, reactions = face_parts(causes, persona, style_rng)
+    w = style + reactions
+    n = len(w)
     if unpredictable:
         w = w + blink_weights(n, noise_rng)
         w += noise_rng.normal(0.0, NOISE_STD, size=w.shape)

@@ -86,6 +86,17 @@ def face_rule_events(causes: dict[str, np.ndarray]) -> list[dict]:
     return events
 
 
+def clip_parts(rng_or_seed: int | np.random.Generator, n: int, persona: str | Persona | None = None,
+               actions: list[str] | None = None) -> tuple:
+    """What a synthetic clip's face is made from, drawn in :func:`synth_clip`'s order: ``(body,
+    causes, persona, style_rng, noise_rng)`` (the style and noise streams not yet drawn from)."""
+    body_rng, style_rng, noise_rng = clip_streams(rng_or_seed)
+    body = synth_body(body_rng, n, actions)
+    causes = clip_causes(body.root_orient, body.pose_body, body.trans)
+    pers = persona if isinstance(persona, Persona) else draw_persona(style_rng, persona)
+    return body, causes, pers, style_rng, noise_rng
+
+
 def synth_clip(
     rng_or_seed: int | np.random.Generator,
     duration_s: float = 10.0,
@@ -112,10 +123,7 @@ def synth_clip(
     n = int(round(duration_s * FPS))
     if n < 4:
         raise ValueError(f"duration {duration_s} s is too short (at least 4 frames)")
-    body_rng, style_rng, noise_rng = clip_streams(rng_or_seed)
-    body = synth_body(body_rng, n, actions)
-    causes = clip_causes(body.root_orient, body.pose_body, body.trans)
-    pers = persona if isinstance(persona, Persona) else draw_persona(style_rng, persona)
+    body, causes, pers, style_rng, noise_rng = clip_parts(rng_or_seed, n, persona, actions)
     arkit = author_face(causes, pers, style_rng, noise_rng, unpredictable)  # (T, 51)
     m = load_arkit_to_flame() if arkit_map is None else arkit_map
     flame = arkit_to_flame(arkit, m)  # (T, 103) = [expr 100, jaw 3]
