@@ -17,7 +17,7 @@ An ended session holds no slot (``study.server.assignment``) and its answers sta
 
 from __future__ import annotations
 
-from datetime import datetime, timedelta, timezone
+from datetime import datetime, timedelta
 from typing import Any
 
 from sqlalchemy import func, select
@@ -26,6 +26,7 @@ from sqlalchemy.orm import Session
 from .lifecycle import Status
 from .models import Event, Participant, utcnow
 from .served_study import Package
+from .timing import aware
 
 FAILED_CHECKS, PROBLEMS, EXPIRED = "failed_checks", "problems", "expired"
 CHECK_KINDS = ("catch", "instructed")
@@ -87,17 +88,13 @@ def end_on_problems(session: Session, package: Package, participant: Participant
     return True
 
 
-def _aware(t: datetime) -> datetime:
-    return t if t.tzinfo else t.replace(tzinfo=timezone.utc)
-
-
 def expire_if_stale(session: Session, package: Package, participant: Participant,
                     now: datetime | None = None) -> bool:
     """End (and commit) an unfinished session started more than ``resume_hours`` ago."""
     if not Status.ALLOCATED <= Status(participant.status) < Status.COMPLETED:
         return False
     now = now or utcnow()
-    if now - _aware(participant.started_at) <= timedelta(hours=package.presentation.resume_hours):
+    if now - aware(participant.started_at) <= timedelta(hours=package.presentation.resume_hours):
         return False
     end(participant, EXPIRED, now)
     session.commit()

@@ -4,7 +4,7 @@ the server-side timing flag. Each refusal is a ``StudyError`` naming the field."
 from __future__ import annotations
 
 import re
-from datetime import datetime, timezone
+from datetime import datetime
 from typing import Any
 
 from .errors import StudyError
@@ -42,10 +42,6 @@ def distinct_keys(keys: list[str]) -> None:
         raise StudyError("invalid_field", "the items of one request need distinct keys.", 422)
 
 
-def aware(t: datetime) -> datetime:
-    return t if t.tzinfo else t.replace(tzinfo=timezone.utc)
-
-
 def require_started(participant: Participant) -> None:
     """409 unless the participant is in the trials (not ended, not completed, started)."""
     status = Status(participant.status)
@@ -65,7 +61,3 @@ def judge_timing(package: Package, participant: Participant, what: str, trial: i
     if too_fast(participant.trials_started_at, now, floor):
         participant.timing_flag = flag_text(what, trial, participant.trials_started_at, now, floor)
 
-
-def row_params(obj: Any, columns: tuple[str, ...]) -> dict[str, Any]:
-    """The INSERT parameters of a transient row object (it stays out of the session)."""
-    return {c: getattr(obj, c) for c in columns}

@@ -39,14 +39,15 @@ def too_fast(started_at: datetime | None, received_at: datetime, floor_s: float)
     """True when a request received at ``received_at`` came before ``started_at + floor_s``."""
     if started_at is None:  # started before the server kept the time: not judged
         return False
-    return (_aware(received_at) - _aware(started_at)).total_seconds() < floor_s
+    return (aware(received_at) - aware(started_at)).total_seconds() < floor_s
 
 
 def flag_text(what: str, trial: int, started_at: datetime, received_at: datetime, floor_s: float) -> str:
     """The admin page's one-line reason, e.g. ``answer of trial 3 received 1.2 s after start (< 10.4 s)``."""
-    elapsed = (_aware(received_at) - _aware(started_at)).total_seconds()
+    elapsed = (aware(received_at) - aware(started_at)).total_seconds()
     return f"{what} of trial {trial} received {elapsed:.1f} s after start (< {floor_s:.1f} s)"
 
 
-def _aware(t: datetime) -> datetime:
+def aware(t: datetime) -> datetime:
+    """``t`` as an aware datetime (naive values are UTC, as SQLite returns them)."""
     return t if t.tzinfo else t.replace(tzinfo=timezone.utc)

@@ -18,19 +18,17 @@ from sqlalchemy.orm import Session
 from .endings import end_on_problems
 from .errors import StudyError
 from .fields import (
-    aware,
     distinct_keys,
     idempotency_key,
     int_field,
     is_number,
     judge_timing,
     require_started,
-    row_params,
 )
 from .lifecycle import Status
 from .models import Answer, Event, Participant, utcnow
 from .served_study import Package
-from .timing import MIN_WALL_FRACTION
+from .timing import MIN_WALL_FRACTION, aware
 
 EVENT_TYPES = ("play", "ended", "stall", "blur", "focus", "error", "practice", "video_failed", "viewport",
                "problem")
@@ -41,7 +39,6 @@ MAX_PROBLEM_REASON = 300
 MIN_COVERED = 0.9
 #: the most events one request carries (a trial's plays, replays, stalls and its ended)
 MAX_BATCH_EVENTS = 20
-_EVENT_COLUMNS = ("participant_id", "trial", "type", "data", "full_view", "idempotency_key", "at")
 _INSERT_EVENT = insert(Event.__table__)  # plain Core: no ORM bulk-insert machinery
 
 
@@ -59,20 +56,28 @@ class ViewRules:
     strict_timing: bool = True  # also check the server's own clock between play and ended
 
 
-def _event_by_key(session: Session, participant: Participant, key: str) -> Event | None:
-    """The stored event of ``key`` (``None`` if there is none); 409 if another participant's."""
-    old = session.scalar(select(Event).where(Event.idempotency_key == key))
-    if old is not None and old.participant_id != participant.id:
-        raise StudyError("conflict", "This key was used by another request.", 409)
-    return old
-
-
 def _events_by_keys(session: Session, participant: Participant, keys: list[str]) -> dict[str, Event]:
     """The stored events of ``keys``; 409 if one is another participant's."""
     old = {e.idempotency_key: e for e in session.scalars(select(Event).where(Event.idempotency_key.in_(keys)))}
     if any(e.participant_id != participant.id for e in old.values()):
         raise StudyError("conflict", "This key was used by another request.", 409)
     return old
+
+
+def _event_by_key(session: Session, participant: Participant, key: str) -> Event | None:
+    """The stored event of ``key`` (``None`` if there is none); 409 if another participant's."""
+    return _events_by_keys(session, participant, [key]).get(key)
+
+
+def _event_row(participant: Participant, key: str, etype: str, trial: int, data: dict, full: bool,
+               now: datetime) -> dict[str, Any]:
+    """The INSERT parameters of a new event (a plain row: ORM objects cost more than the statement)."""
+    return {"participant_id": participant.id, "trial": trial, "type": etype, "data": data,
+            "full_view": bool(full), "idempotency_key": key, "at": now}
+
+
+def _stored(row: dict[str, Any]) -> StoredEvent:
+    return StoredEvent(row["trial"], row["type"], row["full_view"], row["idempotency_key"])
 
 
 def _viewing_clock(session: Session, participant: Participant, trial: int, played_here: bool) -> datetime | None:
@@ -145,7 +150,7 @@ def _closed(session: Session, participant: Participant, key: str) -> Event:
 
 
 def record_event(session: Session, package: Package, participant: Participant, payload: Any,
-                 rules: ViewRules, now: datetime | None = None) -> tuple[Event, bool]:
+                 rules: ViewRules, now: datetime | None = None) -> tuple[Event | StoredEvent, bool]:
     """Store one viewing event; an ``ended`` event says whether it was a full viewing.
 
     A new key is inserted at once (the unique key settles retries and races); a retry is
@@ -159,8 +164,8 @@ def record_event(session: Session, package: Package, participant: Participant, p
         return _closed(session, participant, key), False
     key, etype, trial, data = _parse(participant, payload)
     if etype == "problem":
-        reason = data.get("reason")
-        if not isinstance(reason, str) or not reason.strip() or len(reason) > MAX_PROBLEM_REASON:
+        reason = data.get("reason")  # its type and length: _check_data
+        if not isinstance(reason, str) or not reason.strip():
             raise StudyError("invalid_field", f"a problem event needs data.reason (1-{MAX_PROBLEM_REASON} "
                              "characters).", 422)
         if not Status.CHECKED <= Status(participant.status) <= Status.STARTED:
@@ -174,10 +179,9 @@ def record_event(session: Session, package: Package, participant: Participant, p
             if old is not None:
                 return old, False
             raise
-    event = Event(participant_id=participant.id, trial=trial, type=etype, data=data,
-                  full_view=full, idempotency_key=key, at=now)
+    row = _event_row(participant, key, etype, trial, data, full, now)
     try:  # a Core INSERT: the unit of work's flush costs more than the statement
-        session.execute(_INSERT_EVENT, row_params(event, _EVENT_COLUMNS))
+        session.execute(_INSERT_EVENT, row)
         session.commit()
     except IntegrityError:  # the key is stored already: a retry (or another participant's key)
         session.rollback()
@@ -187,7 +191,7 @@ def record_event(session: Session, package: Package, participant: Participant, p
         return old, False
     if etype == "problem" and end_on_problems(session, package, participant):
         session.commit()
-    return event, True
+    return _stored(row), True
 
 
 def parse_events(participant: Participant, items: Any, trial: int | None = None) -> list[tuple[str, str, int, dict]]:
@@ -228,10 +232,9 @@ def record_events(session: Session, package: Package, participant: Participant,
                 continue
             full = etype == "ended" and trial > 0 and _full_view(
                 session, package, participant, trial, data, rules, now, played_here=trial in played)
-            new.append({"participant_id": participant.id, "trial": trial, "type": etype, "data": data,
-                        "full_view": bool(full), "idempotency_key": key, "at": now})
+            new.append(_event_row(participant, key, etype, trial, data, full, now))
         try:
-            if new:  # plain rows (ORM objects cost more than the statement)
+            if new:
                 session.execute(_INSERT_EVENT, new)
             if commit:
                 session.commit()
@@ -239,7 +242,6 @@ def record_events(session: Session, package: Package, participant: Participant,
             session.rollback()
             held = _events_by_keys(session, participant, keys)
             continue
-        made = {e["idempotency_key"]: StoredEvent(e["trial"], e["type"], e["full_view"], e["idempotency_key"])
-                for e in new}
+        made = {e["idempotency_key"]: _stored(e) for e in new}
         return [(made[k], True) if k in made else (held[k], False) for k in keys]
     raise StudyError("busy", "The server is busy; please send the events again.", 503)
