@@ -6,7 +6,7 @@ import numpy as np
 import pytest
 
 from b2f.evaluation.evaluate import anchor_fit_clips, evaluate, ridge_generator
-from b2f.evaluation.metrics import amplitude_ratio
+from b2f.evaluation.metrics import amplitude_ratio, l2_error, motion_error, offset_error
 from b2f.evaluation.ridge import fit_ridge, window_features
 
 
@@ -66,6 +66,18 @@ def small_world(tmp_path_factory):
     return root
 
 
+def test_offset_and_motion_split_the_error():
+    t = np.linspace(0, 6, 60)[:, None]
+    gt = np.concatenate([np.sin(t), np.cos(2 * t)], axis=1) + np.array([0.5, -0.2])
+    shifted = gt + np.array([0.3, -0.4])  # right motion, wrong resting face
+    assert offset_error(shifted, gt) == pytest.approx(np.sqrt((0.3**2 + 0.4**2) / 2))
+    assert motion_error(shifted, gt) == pytest.approx(0.0, abs=1e-12)
+    still = np.repeat(gt.mean(0, keepdims=True), len(gt), 0)  # right resting face, no motion
+    assert offset_error(still, gt) == pytest.approx(0.0, abs=1e-12)
+    assert motion_error(still, gt) == pytest.approx(l2_error(gt - gt.mean(0), np.zeros_like(gt)))
+    assert motion_error(0.5 * gt, gt) == pytest.approx(0.5 * motion_error(still, gt))
+
+
 def test_anchor_beats_static_and_deranged(small_world):
     from b2f.evaluation.evaluate import evaluate_checkpoint
     from b2f.training.dataset import load_clip_set
@@ -96,6 +108,11 @@ def test_evaluate_adds_the_anchor_row(small_world):
     assert np.isnan(floor.l2_static) and np.isnan(floor.std_aligned) and np.isnan(floor.ood_share)
     assert rows[1].checkpoint.startswith("ridge")
     assert rows[0].l2_static == pytest.approx(rows[1].l2_static, rel=0.2)
+    # the offset/motion split: every row is scored against the same still face's motion, the
+    # oracle's motion error lies below the anchor's, and the anchor moves better than a still face
+    assert rows[0].l2_motion_still == rows[1].l2_motion_still == pytest.approx(floor.l2_motion_still)
+    assert 0 < floor.l2_motion < rows[1].l2_motion < rows[1].l2_motion_still
+    assert all(0 <= r.l2_offset < r.l2_aligned for r in rows)
 
 
 def test_oracle_face_is_the_clip_without_blinks_and_noise(small_world):

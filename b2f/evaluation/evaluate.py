@@ -25,7 +25,13 @@ from pathlib import Path
 import numpy as np
 import torch
 
-from b2f.evaluation.metrics import amplitude_ratio, l2_error, std_difference
+from b2f.evaluation.metrics import (
+    amplitude_ratio,
+    l2_error,
+    motion_error,
+    offset_error,
+    std_difference,
+)
 from b2f.evaluation.noise_floor import is_synthetic_world, noise_floor
 from b2f.evaluation.ridge import RidgeAnchor, fit_ridge
 from b2f.inference.face_generator import FaceGenerator
@@ -58,6 +64,13 @@ class EvalRow:
     #: mean share of the clips' body feature values beyond 4 sigma of the generator's training
     #: bodies (b2f.inference.ood; NaN when the generator carries no statistics)
     ood_share: float = float("nan")
+    #: the aligned error split in two (b2f.evaluation.metrics): the clip's resting face (error of
+    #: the clip means) and its motion (ℓ2 with each clip's own mean removed) ...
+    l2_offset: float = float("nan")
+    l2_motion: float = float("nan")
+    #: ... beside the motion error of a face that does not move (the truth's own motion): a
+    #: generator whose l2_motion is not below it moves no better than a still face
+    l2_motion_still: float = float("nan")
 
 
 def derangement(n: int, seed: int) -> np.ndarray:
@@ -162,7 +175,7 @@ def evaluate_checkpoint(gen: FaceGenerator, clips: ClipSet, labels: list[str | N
     perm = derangement(len(clips), seed)
     face_mean = gen.payload.get("extra", {}).get("face_mean")
     mean = np.asarray(face_mean, np.float32) if face_mean else np.concatenate(clips.faces).mean(0)
-    m = {k: [] for k in ("l2a", "l2d", "l2s", "sda", "sdd", "sds", "amp", "fstd", "ood")}
+    m = {k: [] for k in ("l2a", "l2d", "l2s", "sda", "sdd", "sds", "amp", "fstd", "ood", "off", "mot", "still")}
     aligned = []
     for i in range(len(clips)):
         gt = clips.faces[i]
@@ -180,12 +193,15 @@ def evaluate_checkpoint(gen: FaceGenerator, clips: ClipSet, labels: list[str | N
         m["sds"].append(std_difference(_expr(static), _expr(gt)))
         m["amp"].append(amplitude_ratio(_expr(out), _expr(gt)))
         m["fstd"].append(float(_expr(out).std(0).mean()))
+        m["off"].append(offset_error(_expr(out), _expr(gt)))
+        m["mot"].append(motion_error(_expr(out), _expr(gt)))
+        m["still"].append(motion_error(_expr(static), _expr(gt)))
         report = gen.ood(clips.bodies[i]) if hasattr(gen, "ood") else None
         m["ood"].append(report.share if report is not None else float("nan"))
     shift, closer = style_swap(gen, clips, labels, seed, aligned) if labels else (float("nan"),) * 2
     v = {k: float(np.mean(x)) for k, x in m.items()}
     return EvalRow(name, gen.variant, len(clips), v["l2a"], v["l2d"], v["l2s"], v["sda"], v["sdd"], v["sds"],
-                   shift, closer, v["amp"], v["fstd"], v["ood"])
+                   shift, closer, v["amp"], v["fstd"], v["ood"], v["off"], v["mot"], v["still"])
 
 
 def evaluate(ckpts: list[str | Path | None], data_dir: str | Path, split: str = "auto",
@@ -250,13 +266,16 @@ def evaluate(ckpts: list[str | Path | None], data_dir: str | Path, split: str = 
 def floor_row(world_dir: str | Path, clips: ClipSet, seed: int = 0) -> EvalRow:
     """The synthetic world's noise floor on these clips as a table row (:mod:`b2f.evaluation.noise_floor`):
     ℓ2 aligned, ℓ2 deranged (the deranged clip's body reactions with the clip's own persona, under
-    the same derangement as the checkpoints' rows), amplitude and face std of the oracle; the other
-    columns are not defined for it (NaN)."""
+    the same derangement as the checkpoints' rows), amplitude, face std and the offset/motion split
+    of the oracle, the truth's own motion (``l2_motion_still``); the other columns are not defined
+    for it (NaN)."""
     perm = derangement(len(clips), seed) if len(clips) >= 2 else None
     nf = noise_floor(world_dir, clips.names, clips.faces, perm)
+    still = float(np.mean([motion_error(np.zeros_like(_expr(f)), _expr(f)) for f in clips.faces]))
     nan = float("nan")
     return EvalRow("noise floor (oracle: body causes + persona, no blinks/noise)", "oracle", nf.clips,
-                   nf.l2, nf.l2_deranged, nan, nan, nan, nan, nan, nan, nf.amplitude, nf.face_std)
+                   nf.l2, nf.l2_deranged, nan, nan, nan, nan, nan, nan, nf.amplitude, nf.face_std,
+                   nan, nf.l2_offset, nf.l2_motion, still)
 
 
 def format_table(rows: list[EvalRow]) -> str:

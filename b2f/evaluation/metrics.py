@@ -28,6 +28,20 @@ def amplitude_ratio(pred: np.ndarray, gt: np.ndarray) -> float:
     return float(pred.std(axis=0).sum()) / den if den > 0 else float("nan")
 
 
+def offset_error(pred: np.ndarray, gt: np.ndarray) -> float:
+    """Error of the clip's resting face: RMS over dimensions of ``mean_t(pred) - mean_t(gt)``,
+    ``(T, D)`` each."""
+    pred, gt = _pair(pred, gt)
+    return float(np.sqrt(((pred.mean(axis=0) - gt.mean(axis=0)) ** 2).mean()))
+
+
+def motion_error(pred: np.ndarray, gt: np.ndarray) -> float:
+    """Error in how the face moves: :func:`l2_error` of both sequences with their own temporal
+    mean removed (a face that does not move scores the truth's own motion), ``(T, D)`` each."""
+    pred, gt = _pair(pred, gt)
+    return l2_error(pred - pred.mean(axis=0), gt - gt.mean(axis=0))
+
+
 def jaw_angle_error_percent(pred_jaw: np.ndarray, gt_jaw: np.ndarray) -> float:
     """Mean over frames of ``angle(R_pred R_gt^-1) / (angle(R_gt) + 1e-5) * 100``, axis-angles
     ``(T, 3)`` each."""

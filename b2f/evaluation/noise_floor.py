@@ -22,7 +22,7 @@ from pathlib import Path
 
 import numpy as np
 
-from b2f.evaluation.metrics import amplitude_ratio, l2_error
+from b2f.evaluation.metrics import amplitude_ratio, l2_error, motion_error, offset_error
 from b2f.motion.motionx import FPS
 from b2f.synth.bodies import body_oracle_parts, oracle_flame
 from b2f.synth.face_rules import face_parts
@@ -36,13 +36,16 @@ class NoiseFloor:
     oracle's expression temporal std, as the evaluation's ``face_std``) and ``l2_deranged`` (the
     oracle's face made from a deranged clip's body causes with the clip's own persona and style
     drift, against the clip's truth: what the evaluation's deranged column means for the oracle;
-    NaN with fewer than two clips or without a derangement)."""
+    NaN with fewer than two clips or without a derangement); ``l2_offset`` / ``l2_motion`` split
+    the oracle's error as the evaluation's columns of those names do."""
 
     clips: int
     l2: float
     amplitude: float
     face_std: float = float("nan")
     l2_deranged: float = float("nan")
+    l2_offset: float = float("nan")
+    l2_motion: float = float("nan")
 
 
 @dataclass
@@ -105,11 +108,13 @@ def noise_floor(world_dir: str | Path, names: list[str], faces: list[np.ndarray]
     clip ``i``'s style with clip ``perm[i]``'s body reactions, against clip ``i``'s truth."""
     world = _world_seeds(world_dir)
     parts = [_oracle_parts(world, name) for name in names]
-    l2, amp, fstd, l2d = [], [], [], []
+    l2, amp, fstd, l2d, off, mot = [], [], [], [], [], []
     for i, gt in enumerate(faces):
         style, react = parts[i]
         o = _face(world, style, react)[: len(gt)]
         l2.append(l2_error(o[:, :EXPR_DIM], gt[:, :EXPR_DIM]))
+        off.append(offset_error(o[:, :EXPR_DIM], gt[:, :EXPR_DIM]))
+        mot.append(motion_error(o[:, :EXPR_DIM], gt[:, :EXPR_DIM]))
         amp.append(amplitude_ratio(o[:, :EXPR_DIM], gt[:, :EXPR_DIM]))
         fstd.append(float(o[:, :EXPR_DIM].std(0).mean()))
         if perm is not None:
@@ -118,4 +123,4 @@ def noise_floor(world_dir: str | Path, names: list[str], faces: list[np.ndarray]
             od = _face(world, style[:n], other[:n])
             l2d.append(l2_error(od[:, :EXPR_DIM], gt[:n, :EXPR_DIM]))
     return NoiseFloor(len(names), float(np.mean(l2)), float(np.nanmean(amp)), float(np.mean(fstd)),
-                      float(np.mean(l2d)) if l2d else float("nan"))
+                      float(np.mean(l2d)) if l2d else float("nan"), float(np.mean(off)), float(np.mean(mot)))

@@ -100,7 +100,15 @@ def anchor_verdict(ev) -> list[str]:
     return [f"B2F {verdict} the ridge anchor: ℓ2 aligned {m.l2_aligned:.4f} vs {r.l2_aligned:.4f} "
             f"({m.l2_aligned / r.l2_aligned:.2f} ×); aligned / deranged {m.l2_aligned / m.l2_deranged:.2f} "
             f"(ridge {r.l2_aligned / r.l2_deranged:.2f}); motion amplitude {m.amplitude:.2f} "
-            f"(ridge {r.amplitude:.2f}).", ""]
+            f"(ridge {r.amplitude:.2f}){motion_clause(m, r)}.", ""]
+
+
+def motion_clause(m, r) -> str:
+    """The offset/motion split of the two rows, where the table has it (older caches do not)."""
+    if "l2_motion" not in m.index or m.isna()[["l2_offset", "l2_motion", "l2_motion_still"]].any():
+        return ""
+    return (f"; resting-face error {m.l2_offset:.4f} (ridge {r.l2_offset:.4f}), motion error "
+            f"{m.l2_motion:.4f} (ridge {r.l2_motion:.4f}; a face that does not move {m.l2_motion_still:.4f})")
 
 
 def audit_section(res: DemoResult) -> list[str]:
