@@ -4,6 +4,7 @@ b2f_metrics_conformance.pt (§4). Tolerances are the README's: atol 1e-5, rtol 1
 
 from __future__ import annotations
 
+import math
 import pickle
 import subprocess
 import sys
@@ -13,6 +14,7 @@ import torch
 import torch.nn.functional as F
 
 from b2f.evaluation.metrics import jaw_angle_error_percent, l2_error, std_difference
+from b2f.model.layers import same_positions
 from b2f.motion.face import INTERNAL_FROM_OFFICIAL, from_official_order, to_official_order
 from b2f.official.unpickler import read_module_state_dict
 from b2f.official.weights import (
@@ -52,7 +54,28 @@ def test_face_order_permutation_matches_data_layer():
 def test_positional_tables_equal_official_buffers(ref, model):
     for key, ours in (("faceContentEncoder.pos_encoder.pe", model.face_encoder),
                       ("bodyContentEncoder.pos_encoder.pe", model.body_encoder)):
-        torch.testing.assert_close(ours.positions.pe, ref["state_dict"][key][0], atol=1e-6, rtol=0)
+        theirs = ref["state_dict"][key][0]
+        # equal within an ulp of the frequencies (CPUs differ in torch.exp's last bit; see
+        # same_positions); the rows a clip uses are equal to 1e-6 at any rate
+        assert same_positions(ours.positions.pe, theirs), key
+        torch.testing.assert_close(ours.positions.pe[:300], theirs[:300], atol=1e-5, rtol=0)
+
+
+def test_a_table_of_another_formula_is_refused(ref):
+    sd = dict(ref["state_dict"])
+    key = "bodyContentEncoder.pos_encoder.pe"
+    pe = sd[key].clone()
+    width = pe.shape[-1]
+    pos = torch.arange(pe.shape[1], dtype=torch.float32)[:, None]
+    freq = torch.exp(torch.arange(0, width, 2, dtype=torch.float32) * (-math.log(1000.0) / width))  # base 1000
+    pe[0, :, 0::2], pe[0, :, 1::2] = torch.sin(pos * freq), torch.cos(pos * freq)
+    with pytest.raises(ValueError, match="positional table differs"):
+        official_to_model({**sd, key: pe})
+    # a frequency one float32 ulp off (another CPU's exp) is the same table
+    freq = torch.exp(torch.arange(0, width, 2, dtype=torch.float32) * (-math.log(10000.0) / width))
+    freq = torch.nextafter(freq, torch.full_like(freq, 2.0))
+    pe[0, :, 0::2], pe[0, :, 1::2] = torch.sin(pos * freq), torch.cos(pos * freq)
+    assert official_to_model({**sd, key: pe}) is not None
 
 
 @torch.no_grad()

@@ -32,6 +32,17 @@ class SinusoidalPositions(nn.Module):
         return self.pe[:n]
 
 
+def same_positions(a: torch.Tensor, b: torch.Tensor) -> bool:
+    """Whether two ``(n, width)`` float32 position tables are the same sinusoid: equal to 1e-6
+    plus two float32 ulps of row ``p``'s largest argument ``p w`` (``w <= 1``). ``torch.exp`` of
+    the frequencies can differ by an ulp between CPUs (vectorised code paths: AVX2, AVX-512),
+    which moves row ``p`` by up to ``p * 2^-23``; a different formula differs by far more."""
+    if a.shape != b.shape:
+        return False
+    tol = 1e-6 + 2.0 * torch.arange(a.shape[0], dtype=torch.float32)[:, None] * 2.0**-23
+    return bool(((a.float() - b.float()).abs() <= tol).all())
+
+
 def alibi_slopes(n_heads: int) -> torch.Tensor:
     """FaceFormer/ALiBi head slopes ``2^(-8 h / n)`` for ``h = 1..n`` (n a power of two), ``(n,)``."""
     start = 2.0 ** (-8.0 / n_heads)

@@ -30,6 +30,7 @@ import torch
 from b2f.model import B2F
 from b2f.model.checkpoint import save_checkpoint
 from b2f.model.config import make_config
+from b2f.model.layers import same_positions
 from b2f.motion.face import INTERNAL_FROM_OFFICIAL
 from b2f.official.unpickler import read_module_state_dict
 
@@ -108,7 +109,7 @@ def official_to_model(sd: dict[str, torch.Tensor]) -> B2F:
         if key in sd:
             ours = getattr(model, module).positions.pe
             theirs = sd[key].reshape(-1, ours.shape[1])[: ours.shape[0]]
-            if not torch.allclose(ours[: theirs.shape[0]], theirs.float(), atol=1e-5):
+            if not same_positions(ours[: theirs.shape[0]], theirs):
                 raise ValueError(f"{key}: positional table differs from the recomputed one")
     converted = convert_official_state_dict(sd)
     expected = model.state_dict()
