@@ -56,7 +56,7 @@ def test_positional_tables_equal_official_buffers(ref, model):
                       ("bodyContentEncoder.pos_encoder.pe", model.body_encoder)):
         theirs = ref["state_dict"][key][0]
         # equal within an ulp of the frequencies (CPUs differ in torch.exp's last bit; see
-        # same_positions); the rows a clip uses are equal to 1e-6 at any rate
+        # same_positions); the rows a clip uses within the README's 1e-5
         assert same_positions(ours.positions.pe, theirs), key
         torch.testing.assert_close(ours.positions.pe[:300], theirs[:300], atol=1e-5, rtol=0)
 

@@ -31,6 +31,7 @@ from b2f.evaluation.metrics import (
     motion_error,
     offset_error,
     std_difference,
+    still_motion_error,
 )
 from b2f.evaluation.noise_floor import is_synthetic_world, noise_floor
 from b2f.evaluation.ridge import RidgeAnchor, fit_ridge
@@ -195,7 +196,7 @@ def evaluate_checkpoint(gen: FaceGenerator, clips: ClipSet, labels: list[str | N
         m["fstd"].append(float(_expr(out).std(0).mean()))
         m["off"].append(offset_error(_expr(out), _expr(gt)))
         m["mot"].append(motion_error(_expr(out), _expr(gt)))
-        m["still"].append(motion_error(_expr(static), _expr(gt)))
+        m["still"].append(still_motion_error(_expr(gt)))
         report = gen.ood(clips.bodies[i]) if hasattr(gen, "ood") else None
         m["ood"].append(report.share if report is not None else float("nan"))
     shift, closer = style_swap(gen, clips, labels, seed, aligned) if labels else (float("nan"),) * 2
@@ -271,7 +272,7 @@ def floor_row(world_dir: str | Path, clips: ClipSet, seed: int = 0) -> EvalRow:
     for it (NaN)."""
     perm = derangement(len(clips), seed) if len(clips) >= 2 else None
     nf = noise_floor(world_dir, clips.names, clips.faces, perm)
-    still = float(np.mean([motion_error(np.zeros_like(_expr(f)), _expr(f)) for f in clips.faces]))
+    still = float(np.mean([still_motion_error(_expr(f)) for f in clips.faces]))
     nan = float("nan")
     return EvalRow("noise floor (oracle: body causes + persona, no blinks/noise)", "oracle", nf.clips,
                    nf.l2, nf.l2_deranged, nan, nan, nan, nan, nan, nan, nf.amplitude, nf.face_std,

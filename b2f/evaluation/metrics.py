@@ -42,6 +42,11 @@ def motion_error(pred: np.ndarray, gt: np.ndarray) -> float:
     return l2_error(pred - pred.mean(axis=0), gt - gt.mean(axis=0))
 
 
+def still_motion_error(gt: np.ndarray) -> float:
+    """:func:`motion_error` of any face that does not move: the truth's own motion, ``(T, D)``."""
+    return motion_error(np.zeros_like(gt), gt)
+
+
 def jaw_angle_error_percent(pred_jaw: np.ndarray, gt_jaw: np.ndarray) -> float:
     """Mean over frames of ``angle(R_pred R_gt^-1) / (angle(R_gt) + 1e-5) * 100``, axis-angles
     ``(T, 3)`` each."""

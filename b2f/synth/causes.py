@@ -5,8 +5,8 @@ procedural bodies and for captured ones alike (``b2f synth --bodies``). Every de
 **causal** — a frame's value depends on that frame and earlier ones only (backward differences,
 exponential moving averages) — so a face authored from it follows the body and a streaming model
 can in principle predict it; the one clip-level constant is the ground height of ``landing`` and
-``footfall`` (the 5th percentile of the clip's foot heights). Inputs are the SMPL-X skeleton's world joint positions and rotations
-(y up, metres, 30 fps; :func:`b2f.motion.fk.clip_joints`).
+``footfall`` (the 5th percentile of the clip's foot heights). Inputs are the SMPL-X skeleton's
+world joint positions and rotations (y up, metres, 30 fps; :func:`b2f.motion.fk.clip_joints`).
 
 =========  ======================================================================================
 cause      detector (levels in [0, 1]; impulses are single frames with a strength in (0, 1])

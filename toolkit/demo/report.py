@@ -105,7 +105,8 @@ def anchor_verdict(ev) -> list[str]:
 
 def motion_clause(m, r) -> str:
     """The offset/motion split of the two rows, where the table has it (older caches do not)."""
-    if "l2_motion" not in m.index or m.isna()[["l2_offset", "l2_motion", "l2_motion_still"]].any():
+    cols = ["l2_offset", "l2_motion", "l2_motion_still"]
+    if not set(cols) <= set(m.index) or m[cols].isna().any():
         return ""
     return (f"; resting-face error {m.l2_offset:.4f} (ridge {r.l2_offset:.4f}), motion error "
             f"{m.l2_motion:.4f} (ridge {r.l2_motion:.4f}; a face that does not move {m.l2_motion_still:.4f})")
