@@ -1,6 +1,6 @@
 """Benchmark: ``b2f import-motion`` speed on a 60 s, 120 fps BVH, beside loading a Motion-X .npy.
 
-Writes a synthetic CMU-style BVH (``tests/bvh_support.py``, 7201 frames, 31 joints, cm, y up),
+Writes a synthetic CMU-style BVH (``b2f.mocap.synthetic_bvh``, 7201 frames, 31 joints, cm, y up),
 imports it (parse, retarget, resample to 30 fps) and loads the same-length Motion-X ``.npy``
 (1801 frames at 30 fps) as the anchor. Prints medians of ``--repeats`` runs: import time, source
 frames per second imported, and the .npy load time.
@@ -14,7 +14,6 @@ from __future__ import annotations
 
 import argparse
 import statistics
-import sys
 import tempfile
 import time
 from pathlib import Path
@@ -38,8 +37,7 @@ def main(argv: list[str] | None = None) -> int:
 
     from b2f.mocap import import_motion, write_motion_clip
     from b2f.mocap.bvh_reader import read_bvh
-    sys.path.insert(0, str(Path(__file__).resolve().parents[1] / "tests"))  # the tests' synthetic BVH writer
-    from bvh_support import make_bvh
+    from b2f.mocap.synthetic_bvh import make_bvh
 
     from b2f.motion.motionx import load_clip
 

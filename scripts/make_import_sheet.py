@@ -11,7 +11,6 @@ Usage::
 from __future__ import annotations
 
 import argparse
-import sys
 import tempfile
 from pathlib import Path
 
@@ -39,8 +38,7 @@ def main(argv: list[str] | None = None) -> int:
     from b2f.mocap.axes import UP_ROTATIONS
     from b2f.mocap.bvh_reader import read_bvh
     from b2f.mocap.source import from_bvh
-    sys.path.insert(0, str(Path(__file__).resolve().parents[1] / "tests"))  # the tests' synthetic BVH writer
-    from bvh_support import make_bvh
+    from b2f.mocap.synthetic_bvh import make_bvh
 
     from render.config import RenderConfig
     from render.motion import BodyMotion, SideSpec

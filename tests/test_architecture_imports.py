@@ -91,7 +91,8 @@ NEVER: dict[str, set[str]] = {
     "study.audit": {"study.server", "study.simulate", "study.platforms"},
     "study.server": {"study.stimuli", "study.audit", "study.simulate", "study.platforms", "render", "b2f"},
     "study.platforms": {"study.stimuli", "study.audit", "study.simulate", "render", "b2f"},
-    "study.simulate": {"study.stimuli", "study.platforms", "render", "b2f"},
+    # the observers draw the package's plan (study.manifest.plan), not the server's
+    "study.simulate": {"study.stimuli", "study.server", "study.platforms", "render", "b2f"},
     "render.avatar": {"render.character"},
 }
 

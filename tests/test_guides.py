@@ -170,7 +170,7 @@ def test_guide_mocap(tmp_path: Path, clips_dir: Path, monkeypatch) -> None:
     """Guide 'bring your own mocap': a CMU-style BVH from the tests' generator (120 fps, cm,
     A-pose) stands in for ``take_01.bvh``; ``b2f render`` gets ``--size 64 --max-frames 12``."""
     require(shutil.which("ffmpeg") is not None, "ffmpeg is needed to render")
-    from bvh_support import make_bvh
+    from b2f.mocap.synthetic_bvh import make_bvh
 
     monkeypatch.setenv("B2F_CACHE_DIR", str(tmp_path / "cache"))  # the commands' import cache
     (tmp_path / "take_01.bvh").write_text(make_bvh("cmu", rest="apose", fps=120.0, seconds=1.0).text)

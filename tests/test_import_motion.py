@@ -1,6 +1,6 @@
 """``b2f import-motion``: BVH (every convention, rest pose, unit, up axis, rate) and AMASS -> Motion-X.
 
-Every source is written by the test itself (``tests/bvh_support.py``: known rest pose, known
+Every source is written by the test itself (``b2f.mocap.synthetic_bvh``: known rest pose, known
 rotations, ground-truth joint positions from its own forward kinematics). The pose check compares
 rotation- and translation-free quantities: the pairwise distances between pelvis, head, wrists and
 ankles, each divided by its body's height (SMPL-X's proportions differ from the actor's, so the
@@ -13,7 +13,7 @@ import logging
 
 import numpy as np
 import pytest
-from bvh_support import COMPARE_JOINTS, CUSTOM_MAP_TOML, make_bvh
+from b2f.mocap.synthetic_bvh import COMPARE_JOINTS, CUSTOM_MAP_TOML, make_bvh
 from scipy.spatial.transform import Rotation
 
 from b2f.mocap import import_motion, import_motion_info

@@ -4,7 +4,7 @@ from __future__ import annotations
 
 import numpy as np
 import pytest
-from bvh_support import make_bvh
+from b2f.mocap.synthetic_bvh import make_bvh
 from scipy.spatial.transform import Rotation
 
 from b2f.mocap.cli import main as import_main

@@ -8,10 +8,10 @@ import logging
 import os
 from pathlib import Path
 
-import bvh_support as synthetic
+import b2f.mocap.synthetic_bvh as synthetic
 import numpy as np
 import pytest
-from bvh_support import make_bvh
+from b2f.mocap.synthetic_bvh import make_bvh
 
 from b2f.mocap import import_motion_info
 from b2f.mocap.axes import UNITS

@@ -13,13 +13,18 @@ import pytest
 
 from study.server.assignment import counts_toward_fill, slot_experiment
 from study.server.lifecycle import Status, advance, is_finished
-from study.server.plan import make_plan, participant_seed
-from study.server.served_study import load_package
+from study.manifest.plan import make_plan, participant_seed
+from study.server.served_study import Package, load_package
 
 NOW = datetime(2026, 1, 1, 12, tzinfo=timezone.utc)
 HOUR = timedelta(hours=1)
 
 pytest_plugins = ("server_fixtures",)  # fixtures: package_dir, db_url, app, client
+
+
+def plan_for(pkg: Package, experiment: str, seed: int) -> list:
+    """The plan the server draws for a participant of ``experiment`` (study.server.enrol)."""
+    return make_plan(pkg.presentation, pkg.experiment(experiment), pkg.stimuli.values(), seed)
 
 
 def test_lifecycle_is_ordered_and_forward_only():
@@ -61,9 +66,9 @@ def test_slots_go_round_robin_in_manifest_order():
 
 def test_plan_is_reproducible_from_the_seed(package_dir):
     pkg = load_package(package_dir)
-    a = make_plan(pkg, "static", 42)
-    assert a == make_plan(pkg, "static", 42)
-    assert a != make_plan(pkg, "static", 43)
+    a = plan_for(pkg, "static", 42)
+    assert a == plan_for(pkg, "static", 42)
+    assert a != plan_for(pkg, "static", 43)
     seed = participant_seed(1234, "abc")
     assert seed == participant_seed(1234, "abc") and seed != participant_seed(1234, "abd")
 
@@ -71,7 +76,7 @@ def test_plan_is_reproducible_from_the_seed(package_dir):
 def test_plan_content(package_dir):
     pkg = load_package(package_dir)
     for seed in range(30):
-        plan = make_plan(pkg, "misaligned", seed)
+        plan = plan_for(pkg, "misaligned", seed)
         assert [t.position for t in plan] == list(range(1, 11))  # 8 main + 2 catch (presentation)
         mains = [t for t in plan if t.kind == "main"]
         catches = [t for t in plan if t.kind != "main"]
@@ -93,7 +98,7 @@ def test_plan_refuses_an_impossible_presentation(package_dir, tmp_path):
     m["study"]["presentation"]["main_trials"] = 9
     (tmp_path / "p" / "manifest.json").write_text(json.dumps(m))
     with pytest.raises(ValueError, match="has 8 main pairs but a participant sees 9"):
-        make_plan(load_package(tmp_path / "p"), "static", 0)
+        plan_for(load_package(tmp_path / "p"), "static", 0)
 
 
 def test_package_reader_errors(package_dir, tmp_path):
@@ -176,8 +181,8 @@ def test_tournament_participants_see_each_comparison_equally_often(package_dir):
     pkg = dataclasses.replace(pkg, experiments=(exp,), stimuli=stimuli)
     n_main = pkg.presentation.main_trials
     for seed in range(20):
-        mains = [t for t in make_plan(pkg, "t", seed) if t.kind == "main"]
+        mains = [t for t in plan_for(pkg, "t", seed) if t.kind == "main"]
         assert len(mains) == n_main == len({t.pair for t in mains})
         per = Counter(tuple(sorted(t.pair.rsplit(":", 1)[1].split("~"))) for t in mains)
         assert len(per) == 6 and max(per.values()) - min(per.values()) <= 1, per
-        assert make_plan(pkg, "t", seed) == make_plan(pkg, "t", seed)
+        assert plan_for(pkg, "t", seed) == plan_for(pkg, "t", seed)

@@ -3,7 +3,7 @@
 A study package builds from a folder of BVH files (the manifest records each clip's source file
 and hash, imports are cached in ``DIR/.cache/imports``), ``b2f generate --body X.bvh`` and
 ``b2f render --body X.bvh`` work, and ``b2f.training.dataset.load_clip_set`` (``b2f evaluate --data``,
-``b2f train --data``) reads BVH folders. The BVH files come from ``tests/bvh_support.py``: a
+``b2f train --data``) reads BVH folders. The BVH files come from ``b2f.mocap.synthetic_bvh``: a
 walking-and-waving actor, small (2 main clips of 1 s, 128-px sides) so the build stays quick.
 """
 
@@ -16,7 +16,7 @@ from pathlib import Path
 
 import numpy as np
 import pytest
-from bvh_support import make_bvh
+from b2f.mocap.synthetic_bvh import make_bvh
 from conftest import require
 from study_build_support import require_default_models
 

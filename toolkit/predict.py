@@ -28,12 +28,11 @@ import pandas as pd
 
 from analysis.power import simulate_power
 from analysis.report import analyze
-from analysis.simulate import build_responses
 from contracts.files import atomic_write_text
 from study.audit.audit import write_audit
 from study.server.served_study import load_package
 from study.simulate.observer import ObserverSettings, observer_evidence, read_audit
-from study.simulate.offline import observer_rows
+from toolkit.predict_observers import SIZES, TARGET_POWER, observer_responses
 from toolkit.predict_systems import design_experiments, format_systems, predict_systems
 
 log = logging.getLogger(__name__)
@@ -41,20 +40,6 @@ log = logging.getLogger(__name__)
 #: the columns of prediction.csv (the first six are pinned)
 COLUMNS: tuple[str, ...] = ("experiment", "question", "net", "ci_low", "ci_high", "n_for_80_power",
                             "beta", "sd_clip", "participants")
-#: participants per experiment tried for the power search (smallest reaching the target wins)
-SIZES: tuple[int, ...] = (4, 6, 8, 10, 12, 16, 20, 24, 32, 40, 48, 64, 80, 96, 128, 160, 200, 256)
-TARGET_POWER = 0.8
-
-
-def observer_responses(package: str | Path, participants: int, *, seed: int = 0,
-                       settings: ObserverSettings | None = None,
-                       experiments: Sequence[str] | None = None) -> pd.DataFrame:
-    """Responses of ``participants`` model observers per experiment (all, or ``experiments``),
-    in the response schema (offline: ``study.simulate.offline``)."""
-    return build_responses(observer_rows(package, participants, seed=seed, settings=settings,
-                                         experiments=experiments))
-
-
 def _evidence(package: Path, experiment: str, question: str, settings: ObserverSettings) -> tuple[float, float]:
     """Mean and SD over the experiment's pairs of the observer's evidence, in noise units (the
     fallback effect and the ``sd_clip`` of the power simulation)."""

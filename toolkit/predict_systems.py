@@ -9,7 +9,7 @@ analysis of real responses (``analysis.designs``, ``analysis.bradley_terry``,
 * the **expected ranking**: Bradley–Terry scores with participant-bootstrap intervals of
   ``participants`` observers per experiment;
 * the **participants needed to separate adjacent systems**: the simulation looped over N
-  (:data:`toolkit.predict.SIZES`, bisection): at each N, ``sims`` fresh sets of observers are
+  (:data:`toolkit.predict_observers.SIZES`, bisection): at each N, ``sims`` fresh sets of observers are
   analysed and a pair counts as separated when its Holm-adjusted bootstrap p (over the pairs of
   the experiment × question, as the report computes it) is below 0.05; the smallest N where
   at least 80 % of the sets separate it;
@@ -26,6 +26,15 @@ from dataclasses import dataclass, field
 from pathlib import Path
 
 import pandas as pd
+
+from analysis.designs import infer_designs, read_designs
+from analysis.exclude import apply_exclusions
+from analysis.load import load_responses
+from analysis.multisystem import analyze_multisystem
+from analysis.remap import remap_responses
+from study.audit.audit import write_audit
+from study.simulate.observer import ObserverSettings
+from toolkit.predict_observers import SIZES, TARGET_POWER, observer_responses
 
 #: columns of ``ranking.csv``
 RANKING_COLUMNS: tuple[str, ...] = ("experiment", "question", "rank", "system", "score", "ci_low",
@@ -51,19 +60,11 @@ class SystemsPrediction:
 
 def design_experiments(package: str | Path) -> list[str]:
     """The package's tournament and appropriateness experiments."""
-    from analysis.designs import read_designs
-
     return [e for e, d in read_designs(package).experiments.items() if d != "pairwise"]
 
 
 def analyse_observers(data: pd.DataFrame, package: str | Path, *, n_boot: int, seed: int):
     """``analysis.multisystem.MultiSystem`` of observer responses (default exclusions)."""
-    from analysis.designs import infer_designs, read_designs
-    from analysis.exclude import apply_exclusions
-    from analysis.load import load_responses
-    from analysis.multisystem import analyze_multisystem
-    from analysis.remap import remap_responses
-
     kept = apply_exclusions(remap_responses(load_responses(data))).retained
     main = kept[kept["kind"] == "main"]
     designs = infer_designs(main, read_designs(package))
@@ -99,15 +100,10 @@ def predict_systems(package: str | Path, *, participants: int = 40, seed: int = 
                     sizes: Sequence[int] | None = None) -> SystemsPrediction:
     """Expected ranking, separation N and appropriateness of the package's multi-system
     experiments (module doc); ``settings`` are the observer's (``ObserverSettings``)."""
-    from study.simulate.observer import ObserverSettings
-    from toolkit.predict import SIZES, TARGET_POWER, observer_responses
-
     exps = design_experiments(package)
     if not exps:
         return SystemsPrediction()
     if not (Path(package) / "audit" / "audit.csv").is_file():  # the observer answers from the audit
-        from study.audit.audit import write_audit
-
         write_audit(package)
     cfg = settings or ObserverSettings()
     sizes = tuple(sizes or SIZES)

@@ -25,11 +25,12 @@ from sqlalchemy import delete, select
 from sqlalchemy.exc import IntegrityError
 from sqlalchemy.orm import Session
 
+from study.manifest.plan import make_plan, participant_seed
+
 from .assignment import add_round, release_slot, take_slot
 from .errors import StudyError
 from .lifecycle import Status
 from .models import Event, Participant, Refusal, Worker, utcnow
-from .plan import make_plan, participant_seed
 from .served_study import Package
 
 log = logging.getLogger(__name__)
@@ -233,7 +234,8 @@ def enrol(session: Session, package: Package, ids: EntryIds, *, timeout: timedel
                 session.add(worker)
                 session.flush()
             seed = participant_seed(package.presentation.seed, pid)
-            plan = [t.to_dict() for t in make_plan(package, experiment, seed)]
+            plan = [t.to_dict() for t in make_plan(package.presentation, package.experiment(experiment),
+                                                    package.stimuli.values(), seed)]
             participant = Participant(
                 id=pid, study=package.study_id, experiment=experiment, platform=ids.platform,
                 worker_pk=worker.id, assignment_id=ids.assignment_id, hit_id=ids.hit_id,

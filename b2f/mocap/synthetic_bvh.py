@@ -1,4 +1,5 @@
-"""Synthetic mocap in the common BVH conventions, for tests, docs and benchmarks.
+"""Synthetic mocap in the common BVH conventions, for tests, docs and benchmarks (imported by
+``tests/``, ``bench/`` and ``scripts/``; numpy and scipy only).
 
 :func:`make_bvh` writes a walking-and-waving actor (proportions unlike SMPL-X's) as BVH in a
 chosen naming convention, rest pose (T-pose, A-pose, arms forward), unit, up axis and frame rate,

@@ -1,6 +1,11 @@
-"""The seeded, server-side trial plan of one participant.
+"""The seeded trial plan of one participant: a contract of the study package.
 
-Given the package, the experiment and the participant's recorded seed the plan is a pure function:
+The HIT server draws it for every participant it allocates (``study.server.enrol``) and the
+offline model observers draw the same plan (``study.simulate.offline``); both read it from here,
+below either of them. Standard library and the manifest's records only.
+
+Given the presentation rules, the experiment, its stimuli and the participant's recorded seed the
+plan is a pure function:
 which main pairs (``presentation.main_trials`` of the experiment's main pairs), which catch pairs
 (``presentation.catch_trials`` of the catch/instructed pairs shared or owned by the experiment), the
 order, the catch positions (never the first trial) and the side the method appears on (balanced:
@@ -14,9 +19,10 @@ from __future__ import annotations
 
 import hashlib
 import random
+from collections.abc import Iterable
 from dataclasses import asdict, dataclass
 
-from .served_study import Package, Stimulus
+from study.manifest.model import Experiment, Presentation, Stimulus
 
 
 @dataclass(frozen=True)
@@ -39,12 +45,12 @@ def participant_seed(presentation_seed: int, participant_id: str) -> int:
     return int.from_bytes(digest[:4], "big") & 0x7FFFFFFF
 
 
-def _pairs(package: Package, experiment: str, kinds: tuple[str, ...],
+def _pairs(stimuli: list[Stimulus], experiment: str, kinds: tuple[str, ...],
            shared: bool) -> dict[str, dict[str, Stimulus]]:
     """``pair -> {method_side: stimulus}`` of the experiment (and the shared ones if ``shared``)."""
     owners = (experiment, None) if shared else (experiment,)
     pairs: dict[str, dict[str, Stimulus]] = {}
-    for stim in package.stimuli.values():
+    for stim in stimuli:
         if stim.kind in kinds and stim.experiment in owners:
             pairs.setdefault(stim.pair, {})[stim.method_side] = stim
     return dict(sorted(pairs.items()))
@@ -77,34 +83,41 @@ def balanced_subset(rng: random.Random, mains: dict[str, dict[str, Stimulus]], n
     return picked
 
 
-def _main_keys(rng: random.Random, package: Package, experiment: str, mains: dict[str, dict[str, Stimulus]]) -> list[str]:
-    pres = package.presentation
-    if package.experiment(experiment).design in ("tournament", "appropriateness"):
+def _main_keys(rng: random.Random, pres: Presentation, experiment: Experiment,
+               mains: dict[str, dict[str, Stimulus]]) -> list[str]:
+    if experiment.design in ("tournament", "appropriateness"):
         keys = balanced_subset(rng, mains, pres.main_trials)
         return rng.sample(keys, len(keys)) if pres.randomize_order else sorted(keys)
     keys = list(mains)
     return rng.sample(keys, pres.main_trials) if pres.randomize_order else keys[: pres.main_trials]
 
 
-def make_plan(package: Package, experiment: str, seed: int) -> list[Trial]:
-    """Draw the trial plan; the same ``(package, experiment, seed)`` always gives the same plan.
+def make_plan(pres: Presentation, experiment: Experiment, stimuli: Iterable[Stimulus],
+              seed: int) -> list[Trial]:
+    """Draw the trial plan; the same ``(pres, experiment, stimuli, seed)`` always gives the same plan.
+
+    Parameters
+    ----------
+    pres : the manifest's ``study.presentation``.
+    experiment : the participant's experiment (``Manifest.experiment(name)``).
+    stimuli : every stimulus of the package (the experiment's own and the shared catches are used).
+    seed : the participant's plan seed (:func:`participant_seed`).
 
     Raises
     ------
     ValueError : the experiment has fewer main or catch pairs than the presentation asks for.
     """
-    package.experiment(experiment)  # raises for an unknown name
-    pres = package.presentation
+    stimuli = list(stimuli)
     rng = random.Random(seed)
-    mains = _pairs(package, experiment, ("main",), shared=False)
-    catches = _pairs(package, experiment, ("catch", "instructed"), shared=True)
+    mains = _pairs(stimuli, experiment.name, ("main",), shared=False)
+    catches = _pairs(stimuli, experiment.name, ("catch", "instructed"), shared=True)
     if len(mains) < pres.main_trials:
-        raise ValueError(f"experiment {experiment!r} has {len(mains)} main pairs, "
+        raise ValueError(f"experiment {experiment.name!r} has {len(mains)} main pairs, "
                          f"presentation asks for {pres.main_trials}")
     if len(catches) < pres.catch_trials:
-        raise ValueError(f"experiment {experiment!r} has {len(catches)} catch pairs, "
+        raise ValueError(f"experiment {experiment.name!r} has {len(catches)} catch pairs, "
                          f"presentation asks for {pres.catch_trials}")
-    main_keys = _main_keys(rng, package, experiment, mains)
+    main_keys = _main_keys(rng, pres, experiment, mains)
     catch_keys = rng.sample(list(catches), pres.catch_trials)
     n = pres.main_trials + pres.catch_trials
     if pres.randomize_order:
