@@ -46,6 +46,10 @@ def _encode(ffmpeg: str, out_dir: Path, count: int, duration_s: float, size: str
     return out
 
 
+#: the consent parts the server needs to serve a package that is not a pilot (study.manifest.model)
+CONSENT = {"researcher": "Dr Ada Example", "contact": "ada@example.org", "approval": "ETH-2026-042"}
+
+
 def write_package(root: Path, ffmpeg: str, *, clips: int = 8, duration_s: float = 1.0,
                   study_id: str = "b2f-test", main_trials: int = 8, catch_trials: int = 2,
                   instructed: bool = True, exclude_studies: tuple[str, ...] = (),
@@ -54,8 +58,10 @@ def write_package(root: Path, ffmpeg: str, *, clips: int = 8, duration_s: float 
 
     ``clips`` main clips per experiment, each pair in both side orders; 2 step catch pairs plus an
     optional instructed catch pair (shared by both experiments); one practice video. ``posters``:
-    a PNG of each video's first frame; ``texts``: the manifest's optional ``study.texts``.
+    a PNG of each video's first frame; ``texts``: the manifest's optional ``study.texts``
+    (default: a consent with :data:`CONSENT`, so the server serves it; ``{}``: none).
     """
+    texts = {"consent": dict(CONSENT)} if texts is None else texts
     videos = root / "videos"
     videos.mkdir(parents=True, exist_ok=True)
     width, height = (int(v) for v in size.split("x"))

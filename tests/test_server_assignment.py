@@ -53,7 +53,7 @@ def test_abandoned_sessions_stop_filling_after_the_timeout(app):
     Walker(app.test_client(), {**MTURK_QS, "workerId": "W2", "assignmentId": "A2"}).enter()
     with Session(app.extensions["b2f_study_db.engine"]) as s:
         got = dict(s.execute(select(Participant.assignment_id, Participant.experiment)).all())
-    # W1 no longer fills 'static' (START_TIMEOUT_S = 1 h), so the tie goes to the first experiment
+    # W1 never passed the device check: its slot was held for CHECK_TIMEOUT_S only, so the tie goes to the first experiment
     assert got == {"A1": "static", "A2": "static"}
 
 

@@ -3,7 +3,7 @@ would meet the page (issue 23): the save queue never stops (the same link in a s
 a connection drop while reading the questions), the device check passes a 1366 x 657 laptop window
 and the page then fits, the video fills the space it has, a hanging video is tried exactly the
 configured number of times with honest status text, no ``stall`` before playback starts, an iPad
-in desktop mode is refused; plus the consent parts that ``b2f study check`` / ``serve`` require."""
+in desktop mode is refused (the consent rule: tests/test_server_launch_rules.py)."""
 
 from __future__ import annotations
 
@@ -23,7 +23,6 @@ from study.server.served_study import load_package, min_viewport
 
 pytest_plugins = ("server_fixtures",)
 SCALE = ["strongly_a", "slightly_a", "no_difference", "slightly_b", "strongly_b"]  # keys 1-5
-CONSENT = {"researcher": "Dr Ada Example", "contact": "ada@example.org", "approval": "ETH-2026-042"}
 IPAD_DESKTOP_UA = ("Mozilla/5.0 (Macintosh; Intel Mac OS X 10_15_7) AppleWebKit/605.1.15 "
                    "(KHTML, like Gecko) Version/17.4 Safari/605.1.15")
 
@@ -325,23 +324,6 @@ def _with_texts(src: Path, dst: Path, consent: dict[str, str]) -> Path:
     manifest["study"]["texts"] = {"consent": consent} if consent else {}
     (dst / "manifest.json").write_text(json.dumps(manifest))
     return dst
-
-
-def test_check_and_serve_refuse_a_consent_without_researcher_contact_and_approval(package_dir, tmp_path,
-                                                                                   capsys):
-    from study.manifest.cli import check_main
-    from study.server.cli import serve_main
-
-    bare = _with_texts(package_dir, tmp_path / "bare", {"researcher": "Dr Ada Example"})
-    assert check_main([str(bare), "--no-decode", "--no-hash"]) == 1
-    out = capsys.readouterr().out
-    assert "problem: consent:" in out and "contact, approval" in out and "--allow-incomplete-consent" in out
-    assert check_main([str(bare), "--no-decode", "--no-hash", "--allow-incomplete-consent"]) == 0
-    assert "warning: consent:" in capsys.readouterr().out
-    with pytest.raises(ValueError, match=r"manifest\.json.*lacks contact, approval.*--allow-incomplete-consent"):
-        serve_main([str(bare), "--port", "0"])
-    full = _with_texts(package_dir, tmp_path / "full", CONSENT)
-    assert check_main([str(full), "--no-decode", "--no-hash"]) == 0
 
 
 def test_the_consent_and_debrief_say_what_is_unknown_instead_of_broken_sentences(package_dir, tmp_path):

@@ -34,7 +34,7 @@ def _free_port() -> int:
 def _serve(package_dir: Path, db_url: str, port: int, instance: Path) -> subprocess.Popen:
     cmd = [sys.executable, "-c", "import sys; from toolkit.cli import main; sys.exit(main())", "study", "serve",
            str(package_dir), "--db", db_url, "--port", str(port), "--secret", "fault-secret",
-           "--instance", str(instance), "--allow-incomplete-consent"]  # the factory's package sets no texts
+           "--instance", str(instance)]
     proc = subprocess.Popen(cmd, stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)
     deadline = time.monotonic() + 30
     while time.monotonic() < deadline:

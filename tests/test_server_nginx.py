@@ -31,7 +31,7 @@ def app_server(package_dir: Path, tmp_path: Path):
     port, log = _free_port(), tmp_path / "app.log"
     cmd = [sys.executable, "-c", "import sys; from toolkit.cli import main; sys.exit(main())", "study", "serve",
            str(package_dir), "--db", f"sqlite:///{tmp_path / 'db.sqlite3'}", "--port", str(port),
-           "--secret", "nginx-secret", "--instance", str(tmp_path / "instance"), "--allow-incomplete-consent"]
+           "--secret", "nginx-secret", "--instance", str(tmp_path / "instance")]
     with open(log, "w") as fh:
         proc = subprocess.Popen(cmd, stdout=fh, stderr=subprocess.STDOUT)
         deadline = time.monotonic() + 30

@@ -5,7 +5,8 @@ fixed point), that every video and poster is present with the recorded size and 
 each video decodes as H.264 yuv420p with the recorded frame count, size, frame rate and duration
 (ffprobe, else imageio-ffmpeg), that no other file sits in ``videos/``, that the contact sheet
 exists, and that the consent names the researcher, a contact and the ethics approval
-(``--allow-incomplete-consent`` makes that a warning, for pilots). Exit code 0 when the package
+(a warning for a package built as a pilot, ``[study] pilot = true``, or with
+``--allow-incomplete-consent``). Exit code 0 when the package
 is sound, 1 when a problem was found (the command's exit code).
 """
 
@@ -19,7 +20,7 @@ from pathlib import Path
 from contracts.files import sha256_file
 from contracts.ood import OOD_Z, out_of_range
 from study.manifest.media import probe_video
-from study.manifest.model import Manifest, derangement_problem, missing_consent_parts
+from study.manifest.model import Manifest, derangement_problem, consent_refusal
 from study.manifest.reader import load_manifest
 
 DURATION_TOLERANCE_S = 0.05
@@ -79,12 +80,10 @@ def _check_video(report: CheckReport, root: Path, rel: str, frames: int, width: 
 
 
 def consent_problem(manifest: Manifest) -> str | None:
-    """What the consent lacks for participants to reach the researcher, or ``None``."""
-    missing = missing_consent_parts(manifest.study.texts)
-    if not missing:
-        return None
-    return (f"consent: [texts.consent] lacks {', '.join(missing)} (set them in the study TOML and "
-            "rebuild; --allow-incomplete-consent accepts the package for a pilot)")
+    """What the consent lacks for participants to reach the researcher (the server's rule,
+    ``consent_refusal``), or ``None``."""
+    problem = consent_refusal(manifest.study.texts)
+    return None if problem is None else f"consent: {problem}"
 
 
 def check_package(package_dir: str | Path, verify_hashes: bool = True, decode: bool = True,
@@ -103,8 +102,8 @@ def check_package(package_dir: str | Path, verify_hashes: bool = True, decode: b
         return report
     report.manifest = manifest
     consent = consent_problem(manifest)
-    if consent:
-        (report.problems if require_consent else report.warnings).append(consent)
+    if consent:  # the server serves a pilot package's incomplete consent too (with a warning)
+        (report.problems if require_consent and not manifest.study.pilot else report.warnings).append(consent)
     _check_experiments(report, manifest)
     _check_clips_ood(report, manifest)
     _check_side_orders(report, manifest)

@@ -19,8 +19,9 @@ TEXT_KEYS: tuple[str, ...] = ("ad", "consent", "instructions", "debrief")
 #: the parts of the consent text (``study.texts.consent``); ``text`` replaces the default body
 CONSENT_KEYS: tuple[str, ...] = ("text", "researcher", "contact", "institution", "approval", "pay",
                                  "duration", "risks", "data_use", "withdrawal")
-#: the consent parts without which participants cannot reach the researcher: ``b2f study check``
-#: and ``b2f study serve`` refuse a package that lacks one (``--allow-incomplete-consent``: pilots)
+#: the consent parts without which participants cannot reach the researcher: the server (``b2f
+#: study serve`` and gunicorn's ``create_app`` alike) and ``b2f study check`` refuse a package that
+#: lacks one, unless it was built as a pilot (``[study] pilot = true``; :func:`consent_refusal`)
 REQUIRED_CONSENT_KEYS: tuple[str, ...] = ("researcher", "contact", "approval")
 #: ``{name}`` placeholders the server fills in every text (from the package and the consent parts)
 TEXT_PLACEHOLDERS: tuple[str, ...] = ("title", "trials", "questions", "question_list", "minutes",
@@ -105,6 +106,17 @@ def missing_consent_parts(texts: StudyTexts) -> list[str]:
     return [k for k in REQUIRED_CONSENT_KEYS if not str(texts.consent.get(k) or "").strip()]
 
 
+def consent_refusal(texts: StudyTexts) -> str | None:
+    """Why a study with these texts may not be launched (one line, ``None`` when its consent names
+    the researcher, a contact and the approval). A pilot package (``StudyInfo.pilot``) may still be
+    served: the server logs this as a warning instead of refusing."""
+    missing = missing_consent_parts(texts)
+    if not missing:
+        return None
+    return (f"[texts.consent] lacks {', '.join(missing)}: participants could not reach the researcher; "
+            "set them in the study TOML and rebuild, or build the package as a pilot ([study] pilot = true)")
+
+
 @dataclass(frozen=True)
 class StudyInfo:
     """The study's identity, questions, scale, presentation rules and platform settings.
@@ -123,6 +135,9 @@ class StudyInfo:
     description: str = ""
     exclude_studies: list[str] = field(default_factory=list)
     texts: StudyTexts = field(default_factory=StudyTexts)
+    #: built as a pilot (``[study] pilot = true``): served with an incomplete consent (a warning),
+    #: every participant flagged pilot (left out of ``b2f study export``)
+    pilot: bool = False
 
 
 @dataclass(frozen=True)
@@ -284,6 +299,8 @@ class Manifest:
             out["study"]["texts"] = texts
         else:
             del out["study"]["texts"]
+        if not self.study.pilot:  # optional: only a pilot package has it
+            del out["study"]["pilot"]
         for stim in out["stimuli"]:
             for key in ("expected", "instruction"):
                 if stim[key] is None:

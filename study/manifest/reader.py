@@ -106,6 +106,7 @@ def _study(d: Fields) -> StudyInfo:
         description=d.get("description", str, default=""),
         exclude_studies=d.str_list("exclude_studies"),
         texts=_texts(d.child(d.get("texts", dict, default={}), "texts")),
+        pilot=d.get("pilot", bool, default=False),
     )
 
 

@@ -20,7 +20,7 @@ from flask.sessions import NullSession, SessionInterface
 from werkzeug.exceptions import HTTPException
 from werkzeug.middleware.proxy_fix import ProxyFix
 
-from study.manifest.model import missing_consent_parts
+from study.manifest.model import consent_refusal
 
 from . import admin, api, db, media, openapi, participant
 from .errors import StudyError
@@ -33,8 +33,9 @@ DEFAULTS: dict[str, Any] = {
     "DATABASE_URL": None,  # default: sqlite in the instance folder
     "SECRET_KEY": None,
     "ADMIN_SECRET": None,  # admin pages are disabled without one
-    "START_TIMEOUT_S": 3600,  # an unfinished participant stops filling a slot after this
-    "CHECK_TIMEOUT_S": 900,  # ... one that has not passed the device check, after this
+    # an unfinished participant holds their slot for the package's [presentation] resume_hours
+    # (study.server.assignment); one that has not passed the device check only this long
+    "CHECK_TIMEOUT_S": 900,
     # trusted reverse proxies in front of the app (0 = none): with N > 0 the last N hops'
     # X-Forwarded-Proto/-For/-Host are believed (werkzeug's ProxyFix), so HTTPS ending at nginx
     # is seen as HTTPS and the session cookie is Secure; SameSite=None (MTurk's iframe)
@@ -54,7 +55,7 @@ DEFAULTS: dict[str, Any] = {
     "PROLIFIC_COMPLETION_URL": "https://app.prolific.com/submissions/complete?cc={code}",
     "VIDEO_MAX_AGE_S": 7 * 24 * 3600,
     "CREATE_TABLES": True,
-    "PILOT": False,  # True (b2f study serve --pilot): every new participant is a pilot (study.server.pilot)
+    "PILOT": False,  # True (b2f study serve --pilot, or a pilot package): every new participant is a pilot (study.server.pilot)
     "PROBLEM_AFTER_S": 3.0,  # seconds of playback before the trial page offers "Report a problem"
 }
 ENV = {
@@ -106,6 +107,19 @@ def _instance_secret(instance: Path) -> str:
     return path.read_text().strip()
 
 
+#: settings that are gone, and where their rule lives now
+REMOVED_SETTINGS = {
+    "START_TIMEOUT_S": "an unfinished participant's slot is held for the study's [presentation] "
+                       "resume_hours (the study TOML), the window in which they can resume",
+}
+
+
+def _check_removed_settings(config: dict[str, Any]) -> None:
+    for key, instead in REMOVED_SETTINGS.items():
+        if key in config:
+            raise ValueError(f"{key} is no longer a setting: {instead}")
+
+
 def _check_video_settings(config: dict[str, Any]) -> None:
     """Refuse video settings the page cannot use (the message names the setting)."""
     tries = config["VIDEO_TRIES"]
@@ -136,6 +150,7 @@ def _configure(app: Flask, cfg: dict[str, Any], package_dir: str) -> None:
         app.config["SECRET_KEY"] = _instance_secret(Path(app.instance_path))
     if not app.config["DATABASE_URL"]:
         app.config["DATABASE_URL"] = f"sqlite:///{Path(app.instance_path) / 'study.sqlite3'}"
+    _check_removed_settings(app.config)
     _check_video_settings(app.config)
 
 
@@ -176,12 +191,32 @@ def _install_handlers(app: Flask) -> None:
         return resp
 
 
+def _check_consent(app: Flask, package_dir: str) -> None:
+    """The one consent rule (``study.manifest.model.consent_refusal``): a package whose consent does
+    not let participants reach the researcher is refused, unless it was built as a pilot — then it
+    is served with a warning and every participant is a pilot."""
+    pkg = app.extensions["b2f_package"]
+    problem = consent_refusal(pkg.texts)
+    where = Path(package_dir) / "manifest.json"
+    if problem and not pkg.pilot:
+        raise ValueError(f"{where}: {problem}")
+    if pkg.pilot:
+        app.config["PILOT"] = True
+        if problem:
+            log.warning("%s: a pilot package: %s", where, problem)
+
+
 def create_app(test_config: dict[str, Any] | None = None) -> Flask:
     """Build the app for one study package.
 
     Parameters
     ----------
     test_config : settings that override everything else (tests, ``b2f study serve``).
+
+    Raises
+    ------
+    ValueError : a setting is invalid, or the consent lacks the researcher, a contact or the
+        approval and the package is not a pilot (the message names the manifest).
     """
     cfg = dict(test_config or {})
     package_dir = cfg.get("PACKAGE_DIR") or os.environ.get("B2F_STUDY_PACKAGE")
@@ -194,12 +229,9 @@ def create_app(test_config: dict[str, Any] | None = None) -> Flask:
     app.session_interface = NoSessionInterface()
     _configure(app, cfg, package_dir)
     app.extensions["b2f_package"] = load_package(package_dir)
+    _check_consent(app, package_dir)
     db.init_app(app)
     _trust_proxies(app)
-    missing = missing_consent_parts(app.extensions["b2f_package"].texts)
-    if missing:  # b2f study check / serve refuse this without --allow-incomplete-consent
-        log.warning("%s: [texts.consent] lacks %s; participants cannot reach the researcher — "
-                    "set them before a real launch", Path(package_dir) / "manifest.json", ", ".join(missing))
     for blueprint in (participant.bp, api.bp, media.bp, admin.bp, openapi.bp):
         app.register_blueprint(blueprint)
     _install_handlers(app)

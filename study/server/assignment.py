@@ -9,6 +9,14 @@ SQLite the statement takes the database's write lock for the rest of a short tra
 slots are always (up to the in-flight ones) a prefix of the order plus a few re-taken ones, so the
 experiments stay within one participant of each other. A slot is free while its holder does not
 fill it (:func:`counts_toward_fill`, the rule; :func:`free_slot_clause`, the same rule in SQL).
+
+The slot rule: a participant who passed the device check holds their slot for the resume window
+(``[presentation] resume_hours``, default 24 h: the server passes it as ``timeout``), so one who
+returns within the window always finds it theirs; the slot is freed earlier only by an explicit
+end (declined consent, a refused device, a session ended by the server for failed checks or
+problem reports: ``study.server.endings``), and never held once the window ended (the session is
+then ``expired``). A provisional allocation, before the device check, holds it only for
+``CHECK_TIMEOUT_S`` (15 min). Finished participants fill their slot for good.
 """
 
 from __future__ import annotations
@@ -28,8 +36,10 @@ _TIME = DateTime(timezone=True)
 
 def counts_toward_fill(status: Status, started_at: datetime, now: datetime,
                        timeout: timedelta, check_timeout: timedelta | None = None) -> bool:
-    """A participant fills a slot when finished, or when in progress and started within ``timeout``;
-    one that has not passed the device check yet (``ALLOCATED``) only within ``check_timeout``."""
+    """A participant fills a slot when finished, or when in progress and started within ``timeout``
+    (the resume window, boundary included: a session may be resumed exactly ``timeout`` after it
+    started, ``study.server.endings.expire_if_stale``); one that has not passed the device check yet
+    (``ALLOCATED``) only within ``check_timeout``."""
     status = Status(status)
     if status >= Status.COMPLETED:
         return True

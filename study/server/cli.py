@@ -8,8 +8,6 @@ import argparse
 from collections.abc import Sequence
 from pathlib import Path
 
-from study.manifest.model import missing_consent_parts
-from study.manifest.reader import load_manifest
 from study.server.app import DEFAULTS, create_app
 from study.server.db import init_db, make_engine
 from study.server.export import default_db_url, export_responses
@@ -33,24 +31,18 @@ def _serve_parser() -> argparse.ArgumentParser:
     parser.add_argument("--instance", help="instance folder (default: DIR/instance)")
     parser.add_argument("--turk-submit-host", action="append", default=[],
                         help="extra allowed turkSubmitTo origin, e.g. http://127.0.0.1:8001 (tests)")
-    parser.add_argument("--allow-incomplete-consent", action="store_true",
-                        help="serve a consent without researcher, contact and approval (pilots only)")
     parser.add_argument("--pilot", action="store_true",
                         help="every new participant is a pilot (left out of b2f study export)")
     return parser
 
 
 def serve_main(argv: Sequence[str] | None = None) -> int:
-    """``b2f study serve DIR``."""
+    """``b2f study serve DIR``: refuses what ``create_app`` refuses (an incomplete consent of a
+    package not built as a pilot), with the same message."""
     args = _serve_parser().parse_args(argv)
     manifest_path = Path(args.package) / "manifest.json"
     if not manifest_path.is_file():
         raise FileNotFoundError(f"{manifest_path}: not a study package")
-    missing = missing_consent_parts(load_manifest(args.package).study.texts)
-    if missing and not args.allow_incomplete_consent:
-        raise ValueError(f"{manifest_path}: [texts.consent] lacks {', '.join(missing)}: participants could not "
-                         "reach the researcher; set them in the study TOML and rebuild, or pass "
-                         "--allow-incomplete-consent for a pilot")
     config: dict = {"PACKAGE_DIR": args.package}
     for key, value in (("DATABASE_URL", args.db), ("SECRET_KEY", args.secret),
                        ("ADMIN_SECRET", args.admin_secret), ("INSTANCE_PATH", args.instance)):

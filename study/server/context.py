@@ -22,8 +22,10 @@ def package() -> Package:
     return current_app.extensions["b2f_package"]
 
 
-def start_timeout() -> timedelta:
-    return timedelta(seconds=float(current_app.config["START_TIMEOUT_S"]))
+def slot_hold() -> timedelta:
+    """How long an unfinished participant holds their slot: the resume window
+    (``[presentation] resume_hours``; study.server.assignment)."""
+    return timedelta(hours=float(package().presentation.resume_hours))
 
 
 def check_timeout() -> timedelta:

@@ -76,7 +76,7 @@ def entry():  # noqa: ANN201 - Flask response
     pilot = bool(current_app.config["PILOT"]) or pilot_entry(request.args, current_app.config["SECRET_KEY"],
                                                               pkg.study_id)
     _check_cookie(ids)
-    participant, _created = enrol(get_session(), pkg, ids, timeout=context.start_timeout(),
+    participant, _created = enrol(get_session(), pkg, ids, timeout=context.slot_hold(),
                                   check_timeout=context.check_timeout(), pilot=pilot)
     token = participant_token(participant.id)
     # straight to the participant's page (not through the step dispatcher: one request less)

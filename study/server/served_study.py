@@ -58,6 +58,7 @@ class Package:
     practice: Stimulus | Practice
     exclude_studies: tuple[str, ...] = ()
     texts: StudyTexts = StudyTexts()
+    pilot: bool = False  # built as a pilot (study.manifest.model.StudyInfo.pilot)
 
     @property
     def question_ids(self) -> tuple[str, ...]:
@@ -132,4 +133,5 @@ def load_package(package_dir: str | Path) -> Package:
         practice=practice,
         exclude_studies=tuple(study.exclude_studies),
         texts=study.texts,
+        pilot=study.pilot,
     )

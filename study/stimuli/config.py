@@ -251,6 +251,8 @@ class StudyConfig:
     platforms: PlatformSettings = field(default_factory=PlatformSettings)
     render: dict[str, Any] = field(default_factory=dict)
     exclude_studies: tuple[str, ...] = ()
+    #: ``[study] pilot = true``: a pilot package (``study.manifest.model.StudyInfo.pilot``)
+    pilot: bool = False
     audit: AuditConfig = field(default_factory=AuditConfig)
     texts: StudyTexts = field(default_factory=StudyTexts)
     #: ``[systems.NAME]`` face sources by name, plus the ``misaligned:<system>`` ones experiments use

@@ -28,7 +28,7 @@ from study.stimuli.toml_values import default_or_path, ident, resolve_path
 
 
 def parse_study_table(st: Table) -> dict[str, Any]:
-    """``[study]``: id, title, description, seed, exclude_studies (as ``StudyConfig`` fields)."""
+    """``[study]``: id, title, description, seed, exclude_studies, pilot (as ``StudyConfig`` fields)."""
     study_id = ident(st, "id", st.get("id", str))
     title = st.get("title", str)
     description = st.get("description", str, default="")
@@ -36,9 +36,10 @@ def parse_study_table(st: Table) -> dict[str, Any]:
     exclude = st.get("exclude_studies", list, default=[])
     if not all(isinstance(x, str) and x for x in exclude):
         raise st.error("expected a list of study ids", "exclude_studies")
+    pilot = st.get("pilot", bool, default=False)
     st.done()
     return {"id": study_id, "title": title, "description": description, "seed": seed,
-            "exclude_studies": tuple(exclude)}
+            "exclude_studies": tuple(exclude), "pilot": pilot}
 
 
 def parse_model(mt: Table | None) -> ModelConfig:

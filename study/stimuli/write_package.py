@@ -96,7 +96,7 @@ def assemble_manifest(inputs: BuildInputs, jobs: list[StimulusJob], practice: St
                       scale=list(config.scale), presentation=config.presentation,
                       platforms=config.platforms.to_manifest(),
                       description=config.description, exclude_studies=list(config.exclude_studies),
-                      texts=config.texts)
+                      texts=config.texts, pilot=config.pilot)
     return Manifest(study=study, experiments=experiments, stimuli=stimuli, practice=practice_rec,
                     seeds=_seeds(inputs), versions=tool_versions(inputs.render_config.get("ffmpeg")),
                     study_file=config.source_text, contact_sheet="contact_sheet.png",
