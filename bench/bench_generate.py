@@ -35,7 +35,7 @@ def main(argv: list[str] | None = None) -> int:
         for variant in a.variants:
             torch.manual_seed(0)
             m = B2F(make_config(preset, variant)).eval()
-            code = np.zeros(m.cfg.style_dim, np.float32)
+            code = np.zeros(m.cfg.style_code_dim, np.float32)
             code[:: m.cfg.style_classes] = 1
             generate_sequence(m, body[:200], code)  # warm-up
             t0 = time.perf_counter()

@@ -91,7 +91,7 @@ def _time_stream(fn, body: np.ndarray, warmup: int) -> tuple[np.ndarray, np.ndar
 def bench(preset: str, variant: str, window: int, frames: int, warmup: int, modes: tuple[str, ...],
           onnx_threads: int = 1, check: int = 300) -> list[dict]:
     m = _model(preset, variant)
-    code = np.zeros(m.cfg.style_dim, np.float32)
+    code = np.zeros(m.cfg.style_code_dim, np.float32)
     code[:: m.cfg.style_classes] = 1
     body = np.random.default_rng(0).normal(size=(frames + warmup, m.cfg.body_dim)).astype(np.float32)
     e = torch.from_numpy(code)[None]

@@ -36,6 +36,7 @@ import torch
 from b2f.inference.ood import OODReport, ood_report
 from b2f.model import B2F
 from b2f.model.checkpoint import model_from_checkpoint
+from b2f.model.embedded import resolve_b2f_checkpoint
 from b2f.motion.features import model_body
 from contracts.files import sha256_file
 
@@ -110,8 +111,8 @@ def generate_sequence(model: B2F, body: np.ndarray, style_embedding: np.ndarray,
         return np.zeros((0, cfg.face_dim), np.float32)
     emb = np.asarray(style_embedding, dtype=np.float32)
     per_frame = emb.ndim == 2
-    if emb.shape[-1] != cfg.style_dim or (per_frame and emb.shape[0] != n):
-        raise ValueError(f"style embedding must be ({cfg.style_dim},) or ({n}, {cfg.style_dim}), got {emb.shape}")
+    if emb.shape[-1] != cfg.style_code_dim or (per_frame and emb.shape[0] != n):
+        raise ValueError(f"style embedding must be ({cfg.style_code_dim},) or ({n}, {cfg.style_code_dim}), got {emb.shape}")
     device = next(model.parameters()).device
     if cfg.causal_window and not per_frame:
         return _generate_causal(model, body, emb, device)
@@ -171,8 +172,9 @@ class FaceGenerator:
 
     @classmethod
     def from_checkpoint(cls, path: str | Path | None = None, device: str = "cpu") -> FaceGenerator:
-        """Load a ``kind="b2f"`` checkpoint (``None`` = :data:`DEFAULT_CHECKPOINT`)."""
-        path = DEFAULT_CHECKPOINT if path is None else Path(path)
+        """Load a ``kind="b2f"`` checkpoint (``None`` or ``"default"`` = :data:`DEFAULT_CHECKPOINT`;
+        other shipped names: :data:`b2f.model.embedded.EMBEDDED_B2F`)."""
+        path = resolve_b2f_checkpoint(path)
         model, payload = model_from_checkpoint(path, device)
         return cls(model, payload, sha256_file(path))
 
@@ -217,8 +219,8 @@ class FaceGenerator:
 
     def _code(self, style: np.ndarray) -> np.ndarray:
         style = np.asarray(style, dtype=np.float32)
-        if style.ndim == 1 or (style.ndim == 2 and style.shape[1] == self.config.style_dim
-                               and self.config.style_dim != self.config.face_dim):
+        if style.ndim == 1 or (style.ndim == 2 and style.shape[1] == self.config.style_code_dim
+                               and self.config.style_code_dim != self.config.face_dim):
             return style
         return self.style_embedding(style)
 

@@ -42,8 +42,8 @@ def load_style(gen: FaceGenerator, source: str | Path) -> tuple[np.ndarray, str]
     source = Path(source)
     if is_embedding_file(source):
         emb, _ = load_embedding(source)
-        if emb.shape != (gen.config.style_dim,):
-            raise ValueError(f"{source}: embedding has {emb.shape[0]} values, the model expects {gen.config.style_dim}")
+        if emb.shape != (gen.config.style_code_dim,):
+            raise ValueError(f"{source}: embedding has {emb.shape[0]} values, the model expects {gen.config.style_code_dim}")
         return emb, "embedding"
     if needs_import(source):
         raise ValueError(f"{source}: a BVH / AMASS file carries no face to take a style from; give a "

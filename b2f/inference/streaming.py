@@ -64,8 +64,8 @@ class StreamingGenerator:
         self.window = window
         self.device = next(model.parameters()).device
         code = np.asarray(style_embedding, np.float32)
-        if code.shape != (cfg.style_dim,):
-            raise ValueError(f"style embedding must be ({cfg.style_dim},), got {code.shape}")
+        if code.shape != (cfg.style_code_dim,):
+            raise ValueError(f"style embedding must be ({cfg.style_code_dim},), got {code.shape}")
         self.style = torch.as_tensor(code, device=self.device)[None]
         self.stepper = None
         if backend == "onnx":

@@ -49,6 +49,12 @@ class B2FConfig:
     #: "argmax" (deterministic one-hots) or "sample" (authors': fresh Gumbel noise every call)
     style_infer_mode: str = "argmax"
     vq_codes: int = 64
+    #: resting-face path (F20): the style code also carries the reference's resting face, the
+    #: time-mean of the (standardised) reference, appended to the categorical code (the code is
+    #: then ``D*K + face_dim`` wide); the generator adds it to its output through a learned
+    #: ``face_dim x face_dim`` map initialised to the identity, so the head predicts how the face
+    #: moves about the reference's resting face. False = the paper (and every older checkpoint)
+    style_rest_face: bool = False
     # --- content encoders E_b, E_f
     content_dim: int = 512
     content_layers: int = 8
@@ -141,6 +147,8 @@ class B2FConfig:
             raise ValueError(f"unknown lr_schedule {self.lr_schedule!r}")
         if self.style_infer_mode not in ("argmax", "sample"):
             raise ValueError(f"unknown style_infer_mode {self.style_infer_mode!r}")
+        if self.style_rest_face and self.faithful:
+            raise ValueError("style_rest_face is an option of the fixed variant (the authors' network has no such path)")
         if self.w_motion < 0:
             raise ValueError(f"w_motion must be >= 0, got {self.w_motion}")
         if self.causal_window < 0:
@@ -160,9 +168,15 @@ class B2FConfig:
         return self.style_groups * self.style_classes
 
     @property
+    def style_code_dim(self) -> int:
+        """Width of the code the generator takes: ``D * K``, plus ``face_dim`` with the
+        resting-face path (``style_rest_face``)."""
+        return self.style_dim + (self.face_dim if self.style_rest_face else 0)
+
+    @property
     def decoder_dim(self) -> int:
         """Decoder width: (projected) style + content."""
-        return (self.style_proj_dim or self.style_dim) + self.content_dim
+        return (self.style_proj_dim or self.style_code_dim) + self.content_dim
 
     @property
     def faithful(self) -> bool:

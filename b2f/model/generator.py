@@ -24,7 +24,7 @@ class GeneratorOutput:
 
 
 class Generator(nn.Module):
-    """G: style ``(B, D*K)`` + content ``(B, T, C)`` -> face ``(B, T, 53)``.
+    """G: style ``(B, S)`` + content ``(B, T, C)`` -> face ``(B, T, 53)``, ``S = cfg.style_code_dim``.
 
     The style is projected (``style_proj_dim > 0``; the authors' code has no projection), repeated
     over time and concatenated with the content; memory = Linear(content). Self-attention uses
@@ -32,13 +32,15 @@ class Generator(nn.Module):
     With ``decoder_axis == "batch"`` the authors' layout is reproduced: attention runs across the
     samples of the batch (the mask's axis), with cross-attention limited to the same sample, so
     at B=1 the decoder is a per-frame function. With ``causal_window > 0`` both attentions
-    also stop ``causal_window`` frames back.
+    also stop ``causal_window`` frames back. With ``style_rest_face`` (F20) the code's last
+    ``face_dim`` entries (the reference's resting face) are also added to the head's output
+    through ``rest_map`` (initialised to the identity).
     """
 
     def __init__(self, cfg: B2FConfig) -> None:
         super().__init__()
         self.cfg = cfg
-        self.style_proj = nn.Linear(cfg.style_dim, cfg.style_proj_dim) if cfg.style_proj_dim else nn.Identity()
+        self.style_proj = nn.Linear(cfg.style_code_dim, cfg.style_proj_dim) if cfg.style_proj_dim else nn.Identity()
         self.memory_proj = nn.Linear(cfg.content_dim, cfg.decoder_dim)
         layer = nn.TransformerDecoderLayer(
             cfg.decoder_dim, cfg.decoder_heads, dim_feedforward=cfg.decoder_ff,
@@ -47,6 +49,10 @@ class Generator(nn.Module):
         self.head = nn.Linear(cfg.decoder_dim, cfg.face_dim)
         nn.init.zeros_(self.head.weight)
         nn.init.zeros_(self.head.bias)
+        if cfg.style_rest_face:
+            self.rest_map = nn.Linear(cfg.face_dim, cfg.face_dim)
+            nn.init.eye_(self.rest_map.weight)
+            nn.init.zeros_(self.rest_map.bias)
         if cfg.normalize_face:  # normalize_face: the head predicts standardised faces (zero = mean face)
             self.register_buffer("face_mean", torch.zeros(cfg.face_dim))
             self.register_buffer("face_std", torch.ones(cfg.face_dim))
@@ -56,6 +62,18 @@ class Generator(nn.Module):
         if self.cfg.normalize_face:
             return x * self.face_std + self.face_mean
         return x
+
+    def rest_offset(self, style: torch.Tensor) -> torch.Tensor | None:
+        """``(B, 1, 53)`` the resting face's share of the head output (F20), or None without it."""
+        if not self.cfg.style_rest_face:
+            return None
+        return self.rest_map(style[:, -self.cfg.face_dim:])[:, None, :]
+
+    def output(self, hidden: torch.Tensor, style: torch.Tensor) -> torch.Tensor:
+        """Decoder output ``(B, T, E)`` -> face ``(B, T, 53)`` in data units."""
+        y = self.head(hidden)
+        rest = self.rest_offset(style)
+        return self.denorm(y if rest is None else y + rest)
 
     def inputs(self, content: torch.Tensor, style: torch.Tensor) -> tuple[torch.Tensor, torch.Tensor]:
         """Decoder target and memory, each ``(B, T, decoder_dim)``."""
@@ -83,7 +101,7 @@ class Generator(nn.Module):
         h = self.decoder(t_, m_, tgt_mask=self_mask, memory_mask=cross_mask)
         if self.cfg.decoder_axis == "batch":
             h = h.transpose(0, 1)
-        return GeneratorOutput(self.denorm(self.head(h)), tgt, memory, h)
+        return GeneratorOutput(self.output(h, style), tgt, memory, h)
 
     def forward_last(self, content: torch.Tensor, style: torch.Tensor) -> torch.Tensor:
         """Face of the last frame only, ``(B, 1, 53)``, equal to ``forward(...).face[:, -1:]``."""
@@ -105,4 +123,4 @@ class Generator(nn.Module):
         c = last.multihead_attn(x, memory, memory, attn_mask=cross_mask[-1:], need_weights=False)[0]
         x = last.norm2(x + last.dropout2(c))
         f = last.linear2(last.dropout(last.activation(last.linear1(x))))
-        return self.denorm(self.head(last.norm3(x + last.dropout3(f))))
+        return self.output(last.norm3(x + last.dropout3(f)), style)

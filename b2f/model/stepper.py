@@ -143,8 +143,8 @@ class CausalStepper:
         model.eval()
         self.cfg, self.window = cfg, cfg.causal_window
         style = torch.as_tensor(style_embedding, dtype=torch.float32).reshape(-1)
-        if style.shape != (cfg.style_dim,):
-            raise ValueError(f"style embedding must be ({cfg.style_dim},), got {tuple(style.shape)}")
+        if style.shape != (cfg.style_code_dim,):
+            raise ValueError(f"style embedding must be ({cfg.style_code_dim},), got {tuple(style.shape)}")
         with torch.no_grad():
             self._build(model, style)
         self.reset()
@@ -173,7 +173,9 @@ class CausalStepper:
         steps = torch.div(ages, cfg.bias_period, rounding_mode="floor")
         self.dec_bias = _ring_bias(-alibi_slopes(cfg.decoder_heads)[:, None] * steps, w)
         self.cross_bias = _ring_bias(torch.zeros(cfg.decoder_heads, w), w)
-        self.head = (gen.head.weight.detach(), gen.head.bias.detach())
+        rest = gen.rest_offset(style[None])  # F20: the resting face is constant over the stream
+        bias = gen.head.bias.detach() if rest is None else gen.head.bias.detach() + rest.reshape(-1)
+        self.head = (gen.head.weight.detach(), bias.contiguous())
         if cfg.normalize_face:
             self.face_mean, self.face_std = gen.face_mean.clone(), gen.face_std.clone()
         else:

@@ -21,7 +21,8 @@ from b2f.model.layers import SinusoidalPositions
 class StyleOutput:
     """Result of :class:`StyleEncoder`.
 
-    embedding : (B, D*K) the style code fed to the generator.
+    embedding : (B, D*K) the style code fed to the generator; (B, D*K + 53) with the resting-face
+        path (``style_rest_face``): the categorical code, then the reference's time-mean face.
     logits : (B, D, K) categorical logits (Gumbel), the Gaussian mean (VAE) or the pre-quantised
         vectors (VQ) reshaped to (B, D, K).
     pooled : (B, D*K) the time-mean of the backbone output.
@@ -138,6 +139,14 @@ class StyleEncoder(nn.Module):
         noise : (B, D, K) Gumbel noise to use instead of drawing it (conformance tests).
         hard : straight-through one-hots of the sample.
         """
+        out = self._encode(style, mode, tau, noise, hard)
+        if self.cfg.style_rest_face:  # F20: the reference's resting face rides along with the code
+            out.embedding = torch.cat([out.embedding, style.mean(dim=1)], dim=-1)  # (B, D*K + 53)
+        return out
+
+    def _encode(self, style: torch.Tensor, mode: str | None, tau: float | None, noise: torch.Tensor | None,
+                hard: bool) -> StyleOutput:
+        """The categorical (or VAE / VQ) code of :meth:`forward`, without the resting face."""
         cfg = self.cfg
         pooled = self.pooled(style)
         b = pooled.shape[0]

@@ -14,6 +14,7 @@ import json
 import logging
 import re
 import time
+import zlib
 from dataclasses import dataclass, field
 from pathlib import Path
 
@@ -52,12 +53,22 @@ BANDAI_PERSONAS: dict[str, str] = {
     "not-confident": "fearful", "masculinity": "neutral", "feminine": "happy", "childish": "surprised",
     "old": "sad", "tired": "sad", "active": "happy", "musical": "happy", "giant": "angry",
     "chimpira": "disgusted",
+    # Motiondataset-2's styles not in dataset 1 (the closest dataset-1 label's persona)
+    "elderly": "sad", "exhausted": "sad", "masculine": "neutral", "youthful": "surprised",
 }  # fmt: skip
 #: file stems of the form ``<dataset>_<content>_<style>_<id>`` (Bandai Namco's naming)
 DEFAULT_LABEL_PATTERN = r"^[^_]+_(?P<content>[^_]+)_(?P<style>[^_]+)_\d+$"
 #: the documented held-out split of ``../shared/mocap/bandai-dataset-1`` (docs/synthetic_world.md)
 BANDAI_HOLDOUT_CONTENTS = ("byebye", "dash", "kick")
 BANDAI_HOLDOUT_STYLES = ("proud", "childish")
+#: the documented held-out split of Motiondataset-2 (docs/synthetic_world.md): seven whole
+#: content x style cells, one per style and each of another content, so every content and every
+#: style is still trained on in other cells; and 5 % of the takes of every other cell
+BANDAI2_HOLDOUT_CELLS = (
+    ("walk", "elderly"), ("run", "active"), ("walk-turn-left", "feminine"), ("wave-both-hands", "exhausted"),
+    ("wave-right-hand", "masculine"), ("raise-up-both-hands", "youthful"), ("raise-up-left-hand", "normal"),
+)
+BANDAI2_HOLDOUT_TAKES = 0.05
 MIN_FRAMES = 30
 
 
@@ -101,6 +112,72 @@ def clip_labels(stem: str, pattern: str = DEFAULT_LABEL_PATTERN) -> tuple[str, s
     return g.get("content", "") or "", g.get("style", "") or ""
 
 
+def parse_cells(text: str) -> tuple[tuple[str, str], ...]:
+    """``"walk:elderly,run:active"`` -> ``(("walk", "elderly"), ("run", "active"))``.
+
+    Raises ``ValueError`` for an item that is not ``content:style``.
+    """
+    cells = []
+    for item in (x.strip() for x in text.split(",")):
+        if not item:
+            continue
+        content, sep, style = item.partition(":")
+        if not sep or not content or not style or ":" in style:
+            raise ValueError(f"--holdout-cells: {item!r} is not CONTENT:STYLE")
+        cells.append((content, style))
+    return tuple(dict.fromkeys(cells))
+
+
+def held_out_takes(stems: list[str], fraction: float, seed: int,
+                   pattern: str = DEFAULT_LABEL_PATTERN) -> set[str]:
+    """The takes (file stems) held out from their content x style cell: ``round(fraction * n)``
+    of each cell's ``n`` takes (at least one of a cell of two or more when ``fraction > 0``),
+    drawn with a generator seeded by the world seed and the cell's name, so a take's fate does not
+    depend on the other cells or on the order of the files.
+
+    Raises ``ValueError`` for a fraction outside [0, 1).
+    """
+    if not 0.0 <= fraction < 1.0:
+        raise ValueError(f"--holdout-takes must be in [0, 1), got {fraction}")
+    cells: dict[tuple[str, str], list[str]] = {}
+    for stem in stems:
+        cells.setdefault(clip_labels(stem, pattern), []).append(stem)
+    out: set[str] = set()
+    if fraction == 0.0:
+        return out
+    for (content, style), members in cells.items():
+        members = sorted(members)
+        k = int(round(fraction * len(members)))
+        k = max(1, k) if len(members) > 1 else 0
+        rng = np.random.default_rng([seed, zlib.crc32(f"{content}:{style}".encode())])
+        out.update(members[j] for j in rng.permutation(len(members))[:k])
+    return out
+
+
+def holdout_reason(content: str, style: str, stem: str, rule: HoldoutRule) -> str | None:
+    """Why a clip is held out (``"content"``, ``"style"``, ``"cell"``, ``"take"``), or None."""
+    if content in rule.contents:
+        return "content"
+    if style in rule.styles:
+        return "style"
+    if (content, style) in rule.cells:
+        return "cell"
+    if stem in rule.takes:
+        return "take"
+    return None
+
+
+@dataclass(frozen=True)
+class HoldoutRule:
+    """What a real-body world holds out: whole contents, whole styles, whole content x style cells
+    and single takes (file stems). Augmented copies are made of training clips only."""
+
+    contents: tuple[str, ...] = ()
+    styles: tuple[str, ...] = ()
+    cells: tuple[tuple[str, str], ...] = ()
+    takes: frozenset[str] = frozenset()
+
+
 def body_face(clip: MotionXClip, persona: Persona, style_rng: np.random.Generator,
               noise_rng: np.random.Generator, unpredictable: bool = True) -> tuple[np.ndarray, dict]:
     """The world's ARKit face ``(T, 51)`` of a body and its causes (name -> ``(T,)``)."""
@@ -125,9 +202,14 @@ def generate_body_world(
     overwrite: bool = False,
     progress: bool = True,
     augment: tuple[str, ...] = (),
+    holdout_cells: tuple[tuple[str, str], ...] = (),
+    holdout_takes: float = 0.0,
 ) -> BodyWorldSummary:
     """Write the real-body worlds ``out_dir/train`` and ``out_dir/heldout`` from the bodies below
-    ``bodies`` (a clip is held out when its content or its style label is in the held-out lists).
+    ``bodies``. A clip is held out when its content or its style label is in the held-out lists,
+    when its ``(content, style)`` cell is in ``holdout_cells``, or when it is one of the
+    ``holdout_takes`` fraction of its cell's takes (:func:`held_out_takes`, seeded by ``seed``);
+    its metadata records which (``holdout``).
     ``augment`` (names of :data:`b2f.synth.augment.AUGMENTATIONS`) adds mirrored / time-rescaled
     copies of every *training* clip, each its own clip with its face from its own body.
 
@@ -143,6 +225,8 @@ def generate_body_world(
     m = load_arkit_to_flame(arkit_map_path)
     t0 = time.perf_counter()
     summary = BodyWorldSummary(out_dir=out)
+    rule = HoldoutRule(tuple(holdout_contents), tuple(holdout_styles), tuple(holdout_cells),
+                       frozenset(held_out_takes([f.stem for f in files], holdout_takes, seed, label_pattern)))
     entries: dict[str, list[dict]] = {"train": [], "heldout": []}
     for i, path in enumerate(tqdm(files, desc="bodies", unit="clip", disable=not progress)):
         try:
@@ -152,10 +236,12 @@ def generate_body_world(
             summary.skipped.append((str(path), str(exc)))
             continue
         content, style = clip_labels(path.stem, label_pattern)
-        part = "heldout" if (content in holdout_contents or style in holdout_styles) else "train"
+        reason = holdout_reason(content, style, path.stem, rule)
+        part = "heldout" if reason else "train"
         for label, index, body in _copies(clip, i, len(files), augment if part == "train" else ()):
             name = f"{path.stem}_{label}" if label else path.stem
-            _write_body_clip(out / part, body, path, (name, index, label), (content, style, part), personas, m, seed)
+            _write_body_clip(out / part, body, path, (name, index, label), (content, style, part, reason),
+                             personas, m, seed)
             entries[part].append({"name": name, "index": index})
             getattr(summary, part).append(name)
     if not (summary.train or summary.heldout):
@@ -164,6 +250,7 @@ def generate_body_world(
         "kind": "bodies", "seed": seed, "bodies": str(src),
         "persona_map": str(persona_map) if persona_map else "builtin-bandai",
         "holdout_contents": list(holdout_contents), "holdout_styles": list(holdout_styles),
+        "holdout_cells": [f"{c}:{s}" for c, s in holdout_cells], "holdout_takes": holdout_takes,
         "augment": list(augment),
     }  # fmt: skip
     for part, rows in entries.items():
@@ -195,11 +282,13 @@ def _copies(clip: MotionXClip, index: int, n_files: int, augment: tuple[str, ...
                                   for label, c in augmented_clips(clip, augment, MIN_FRAMES)]
 
 
-def _write_body_clip(part_dir: Path, clip, path: Path, ident: tuple[str, int, str], labels: tuple[str, str, str],
-                     personas: dict, arkit_map: np.ndarray, seed: int) -> None:
+def _write_body_clip(part_dir: Path, clip, path: Path, ident: tuple[str, int, str],
+                     labels: tuple[str, str, str, str | None], personas: dict, arkit_map: np.ndarray,
+                     seed: int) -> None:
     """Author the face of clip ``ident = (name, index, augmentation)`` from its body and write its
-    files below ``part_dir`` (augmentation ``""`` for the captured body itself)."""
-    content, style, part = labels
+    files below ``part_dir`` (augmentation ``""`` for the captured body itself); ``labels`` =
+    ``(content, style, split, why held out or None)``."""
+    content, style, part, reason = labels
     name, index, aug = ident
     style_rng, noise_rng = body_streams(seed, index)
     pers = draw_persona(style_rng, personas.get(style))
@@ -210,7 +299,7 @@ def _write_body_clip(part_dir: Path, clip, path: Path, ident: tuple[str, int, st
     clip.name = name
     meta = {
         "clip": name, "frames": clip.n_frames, "fps": FPS, "source": str(path), "index": index,
-        "content": content, "style": style, "split": part, "augment": aug or None,
+        "content": content, "style": style, "split": part, "holdout": reason, "augment": aug or None,
         "persona": {"name": pers.name, "label": pers.label, "intensity": round(pers.intensity, 4),
                     "asymmetry": round(pers.asymmetry, 4), "from_label": style in personas},
         "events": face_rule_events(causes), "generator_version": GENERATOR_VERSION, "world_seed": seed,
@@ -227,6 +316,7 @@ def _write_world_files(part_dir: Path, part: str, rows: list[dict], arkit_map: n
         "kind": settings["kind"], "seed": settings["seed"], "clips": len(rows), "fps": FPS, "subset": "captured",
         "split": part, "bodies": settings["bodies"], "persona_map": settings["persona_map"],
         "holdout_contents": settings["holdout_contents"], "holdout_styles": settings["holdout_styles"],
+        "holdout_cells": settings["holdout_cells"], "holdout_takes": settings["holdout_takes"],
         "augment": settings["augment"] if part == "train" else [],
         "arkit_to_flame": {"file": "arkit_to_flame.npy", "shape": list(arkit_map.shape)},
         "clip_names": [r["name"] for r in rows], "clip_index": [r["index"] for r in rows],

@@ -7,7 +7,7 @@ import argparse
 from pathlib import Path
 
 from b2f.synth.augment import parse_augment
-from b2f.synth.bodies import DEFAULT_LABEL_PATTERN, generate_body_world
+from b2f.synth.bodies import DEFAULT_LABEL_PATTERN, generate_body_world, parse_cells
 from b2f.synth.world import generate_world
 
 
@@ -20,6 +20,13 @@ def _augment(text: str) -> tuple[str, ...]:
         return parse_augment(text)
     except ValueError as exc:
         raise argparse.ArgumentTypeError(str(exc).removeprefix("--augment: ")) from None
+
+
+def _cells(text: str) -> tuple[tuple[str, str], ...]:
+    try:
+        return parse_cells(text)
+    except ValueError as exc:
+        raise argparse.ArgumentTypeError(str(exc).removeprefix("--holdout-cells: ")) from None
 
 
 def build_parser() -> argparse.ArgumentParser:
@@ -44,6 +51,10 @@ def build_parser() -> argparse.ArgumentParser:
                    help="content labels held out (written to OUT/heldout)")
     b.add_argument("--holdout-style", type=_names, default=(), metavar="A,B",
                    help="style labels held out (written to OUT/heldout)")
+    b.add_argument("--holdout-cells", type=_cells, default=(), metavar="CONTENT:STYLE,...",
+                   help="whole content x style cells held out (every take of that content in that style)")
+    b.add_argument("--holdout-takes", type=float, default=0.0, metavar="FRACTION",
+                   help="also hold out this fraction of the takes of every other cell (seeded by --seed)")
     b.add_argument("--augment", type=_augment, default=(), metavar="mirror,speed",
                    help="also write, for every training clip (never a held-out one), a left/right "
                    "mirrored copy (mirror) and copies played at 0.8x and 1.25x speed (speed), "
@@ -58,7 +69,8 @@ def main(argv: list[str] | None = None) -> int:
     if args.bodies is not None:
         s = generate_body_world(args.bodies, args.out, args.seed, args.personas, args.label_pattern,
                                 args.holdout_content, args.holdout_style, args.arkit_map, args.overwrite,
-                                progress=not args.no_progress, augment=args.augment)  # fmt: skip
+                                progress=not args.no_progress, augment=args.augment,
+                                holdout_cells=args.holdout_cells, holdout_takes=args.holdout_takes)  # fmt: skip
         print(f"wrote {len(s.train)} training clips to {args.out / 'train'} and {len(s.heldout)} held-out clips "
               f"to {args.out / 'heldout'} ({s.seconds:.1f} s; {len(s.skipped)} files skipped)")
         return 0

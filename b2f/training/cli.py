@@ -10,6 +10,7 @@ from pathlib import Path
 import torch
 
 from b2f.model.config import ABLATIONS, PRESETS, VARIANTS
+from b2f.training.split import HOLDOUT_BY
 from b2f.training.train import TrainConfig, train
 
 
@@ -46,7 +47,12 @@ def main(argv: list[str] | None = None) -> int:
     p.add_argument("--seed", type=int, default=0)
     p.add_argument("--holdout", type=float, default=0.1, help="fraction of clips held out (stored in the checkpoint)")
     p.add_argument("--batch-size", type=int, help="per-process batch size (default: the preset's)")
+    p.add_argument("--holdout-by", choices=HOLDOUT_BY, default="source",
+                   help="what --holdout holds out whole: a captured take with all its augmented copies "
+                   "(source, default), a content x style cell, an actor, or single clips")
     p.add_argument("--ckpt-every", type=int, default=500)
+    p.add_argument("--ckpt-minutes", type=float,
+                   help="also write RUN_DIR/last.pt whenever this many minutes passed since the last checkpoint")
     p.add_argument("--device", default="cuda" if torch.cuda.is_available() else "cpu")
     p.add_argument("--threads", type=int, help="torch CPU threads")
     p.add_argument("--time-limit", type=float, help="stop after this many seconds")
@@ -67,7 +73,8 @@ def main(argv: list[str] | None = None) -> int:
     final = train(TrainConfig(data, a.out, a.preset, a.variant, a.ablation, a.steps, a.epochs, a.resume,
                               a.seed, a.holdout, a.ckpt_every, a.device, overrides,
                               time_limit_s=a.time_limit, init_from=a.init_from,
-                              refit_body_stats=a.refit_body_stats, balance_sources=a.balance_sources))
+                              refit_body_stats=a.refit_body_stats, balance_sources=a.balance_sources,
+                              holdout_by=a.holdout_by, ckpt_minutes=a.ckpt_minutes))
     logging.getLogger(__name__).info("final checkpoint %s", final)
     print(final)
     return 0

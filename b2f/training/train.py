@@ -7,8 +7,10 @@ cross terms), then a fresh forward and one update on B (with A's style). Python 
     ckpt = train(TrainConfig(data="world/", out="runs/tiny", preset="tiny", steps=600))
 
 Outputs in ``out``: ``log.csv`` (every loss term of every update), ``step_NNNNNN.pt`` every
-``ckpt_every`` steps, ``last.pt`` (with the optimizer, for ``resume``) and ``final.pt``
-(weights only).
+``ckpt_every`` steps, ``last.pt`` (with the optimizer and the random state, for ``resume``; also
+every ``ckpt_minutes``) and ``final.pt`` (weights only). A resumed run continues exactly: the sampler
+is a function of ``(seed, step)`` and the checkpoint restores the torch random state (dropout,
+Gumbel noise), so its next step equals the uninterrupted run's.
 """
 
 from __future__ import annotations
@@ -30,6 +32,7 @@ from tqdm import tqdm
 from b2f.model import B2F, B2FOutput
 from b2f.model.checkpoint import load_checkpoint, load_weights, save_checkpoint
 from b2f.model.config import B2FConfig, config_from_dict, make_config
+from b2f.model.embedded import resolve_b2f_checkpoint
 from b2f.training.dataset import (
     Batch,
     ClipSet,
@@ -39,9 +42,9 @@ from b2f.training.dataset import (
     load_clip_set,
     make_segments,
     segment_sources,
-    split_clips,
 )
 from b2f.training.losses import LossTerms, b2f_loss
+from b2f.training.split import clip_groups, dataset_split, split_groups
 
 log = logging.getLogger(__name__)
 
@@ -80,6 +83,11 @@ class TrainConfig:
     #: several data folders: each gets about the same share of the segments (a smaller folder's
     #: repeated, at most ``b2f.training.dataset.MAX_REPEAT`` times) and of the body statistics
     balance_sources: bool = False
+    #: what ``holdout`` holds out whole (``b2f.training.split``): ``source`` (a captured take with
+    #: all its augmented copies), ``cell`` (a content x style cell), ``actor``, or ``clip``
+    holdout_by: str = "source"
+    #: also write ``last.pt`` whenever this many minutes passed since the last checkpoint
+    ckpt_minutes: float | None = None
 
 
 class Objective(nn.Module):
@@ -194,13 +202,38 @@ class TrainRun:
     model: B2F
     opt: torch.optim.Optimizer
     face_mean: torch.Tensor
+    #: the group key of every clip (``b2f.training.split``), in ``clips`` order
+    groups: list[str] = field(default_factory=list)
     extra: dict = field(default_factory=dict)
+    #: training seconds of the stages before a resume, and when this process started training
+    seconds_before: float = 0.0
+    t_start: float = field(default_factory=time.perf_counter)
 
     def save(self, path: Path, step: int, with_optimizer: bool = True) -> Path:
-        """A checkpoint of the model (and optimizer) at ``step``."""
+        """A checkpoint of the model at ``step``; ``with_optimizer`` adds the optimizer and the torch
+        random state (what ``resume`` needs to continue exactly)."""
+        extra = {**self.extra, "steps_done": step,
+                 "train_seconds": round(self.seconds_before + time.perf_counter() - self.t_start, 1)}
+        if with_optimizer:
+            extra["rng"] = rng_state()
         return save_checkpoint(path, kind="b2f", model=self.model.state_dict(), model_config=self.cfg.to_dict(),
                                optimizer=self.opt.state_dict() if with_optimizer else None, step=step,
-                               extra=self.extra)
+                               extra=extra)
+
+
+def rng_state() -> dict:
+    """The torch random state of this process (CPU, and every CUDA device when there is one)."""
+    state = {"torch": torch.get_rng_state()}
+    if torch.cuda.is_available():
+        state["cuda"] = torch.cuda.get_rng_state_all()
+    return state
+
+
+def set_rng_state(state: dict) -> None:
+    """Restore :func:`rng_state` (the CUDA part where CUDA is available)."""
+    torch.set_rng_state(state["torch"])
+    if "cuda" in state and torch.cuda.is_available():
+        torch.cuda.set_rng_state_all(state["cuda"])
 
 
 def setup_run(tc: TrainConfig) -> TrainRun:
@@ -213,10 +246,14 @@ def setup_run(tc: TrainConfig) -> TrainRun:
     device = torch.device(tc.device if tc.device != "cuda" else f"cuda:{rank % max(1, torch.cuda.device_count())}")
     if (out / "last.pt").exists() and not tc.resume:
         raise FileExistsError(f"{out}: already holds a run (use resume)")
-    init = load_checkpoint(tc.init_from, kind="b2f") if tc.init_from is not None else None
+    init = load_checkpoint(resolve_b2f_checkpoint(tc.init_from), kind="b2f") if tc.init_from is not None else None
     cfg = run_config(tc, init)
     clips = load_clip_set(tc.data, body_kind_of(cfg))
-    train_idx, held_idx = split_clips(len(clips), tc.holdout, tc.seed)
+    groups = clip_groups(clips.names, clips.paths, tc.holdout_by)
+    if tc.holdout_by == "split":  # the data set's own split (BEAT2's train_test_split.csv)
+        train_idx, held_idx = dataset_split(clips.names, clips.paths)
+    else:
+        train_idx, held_idx = split_groups(groups, tc.holdout, tc.seed)
     train_clips = clips.subset(train_idx)
     seg = make_segments(train_clips)
     sources = segment_sources(seg, train_clips)
@@ -243,7 +280,7 @@ def setup_run(tc: TrainConfig) -> TrainRun:
     model.to(device)
     opt = torch.optim.AdamW(model.parameters(), lr=cfg.lr, weight_decay=cfg.weight_decay)
     return TrainRun(tc, out, rank, world, device, cfg, clips, train_idx, held_idx, sampler, total, model,
-                    opt, face_mean)
+                    opt, face_mean, groups)
 
 
 def body_stats(seg: Segments, weight: torch.Tensor | None = None) -> tuple[torch.Tensor, torch.Tensor]:
@@ -275,15 +312,33 @@ def run_config(tc: TrainConfig, init: dict | None = None) -> B2FConfig:
 
 
 def resume_run(run: TrainRun) -> int:
-    """Load ``out/last.pt`` into the model and optimizer when resuming; returns the start step."""
+    """Load ``out/last.pt`` into the model, the optimizer and the random state when resuming;
+    returns the start step.
+
+    Raises ``ValueError`` when the checkpoint was trained with another configuration or on another
+    split of the clips.
+    """
     tc, out = run.tc, run.out
     if not (tc.resume and (out / "last.pt").exists()):
         return 0
-    ck = load_checkpoint(out / "last.pt", kind="b2f")
+    path = out / "last.pt"
+    ck = load_checkpoint(path, kind="b2f")
     if ck["model_config"] != run.cfg.to_dict():
-        raise ValueError(f"{out / 'last.pt'}: was trained with another configuration")
-    load_weights(run.model, ck, out / "last.pt")
+        raise ValueError(f"{path}: was trained with another configuration")
+    extra = ck.get("extra", {})
+    names = [run.clips.names[i] for i in run.train_idx]
+    if "train_clips" in extra and extra["train_clips"] != names:
+        raise ValueError(f"{path}: was trained on another split of the clips (other data, --holdout or --seed)")
+    if extra.get("total_steps", run.total) != run.total:  # extending a run: its rate schedule is stretched
+        log.warning("%s: a run of %s steps resumed for %d: the learning-rate schedule differs from the "
+                    "uninterrupted run's", path, extra["total_steps"], run.total)
+    load_weights(run.model, ck, path)
     run.opt.load_state_dict(ck["optimizer"])
+    if "rng" in extra:
+        set_rng_state(extra["rng"])
+    else:
+        log.warning("%s holds no random state: the resumed run's dropout and noise differ", path)
+    run.seconds_before = float(extra.get("train_seconds", 0.0))
     start = int(ck["step"])
     log.info("resuming %s at step %d", out, start)
     return start
@@ -299,9 +354,15 @@ def _plain(v: object) -> object:
 def _run_extra(run: TrainRun) -> dict:
     """The checkpoint's ``extra``: body kind, face mean, the split, the training settings."""
     tc, cfg, clips = run.tc, run.cfg, run.clips
+    keys = list(dict.fromkeys(run.groups))
+    index = {k: i for i, k in enumerate(keys)}
     extra = {"body_kind": body_kind_of(cfg),
              "face_mean": run.face_mean.tolist(), "train_clips": [clips.names[i] for i in run.train_idx],
              "heldout_clips": [clips.names[i] for i in run.held_idx], "data": _plain(tc.data),
+             # the split's groups: key names, and the group of every training / held-out clip
+             "clip_groups": {"by": tc.holdout_by, "keys": keys,
+                             "train": [index[run.groups[i]] for i in run.train_idx],
+                             "heldout": [index[run.groups[i]] for i in run.held_idx]},
              "train": {k: _plain(v) for k, v in dataclasses.asdict(tc).items()},
              "total_steps": run.total, "world_size": run.world}
     if cfg.normalize_body:
@@ -311,11 +372,19 @@ def _run_extra(run: TrainRun) -> dict:
 
 
 def _open_log(run: TrainRun, start: int):
-    """``(file, csv writer)`` of ``out/log.csv`` on rank 0 (appended to when resuming), else ``(None, None)``."""
+    """``(file, csv writer)`` of ``out/log.csv`` on rank 0 (appended to when resuming, after dropping
+    the rows of steps past the checkpoint, which the resumed run writes again), else ``(None, None)``."""
     if run.rank != 0:
         return None, None
     run.out.mkdir(parents=True, exist_ok=True)
     new = not (run.out / "log.csv").exists() or start == 0
+    if not new:
+        with open(run.out / "log.csv", newline="") as fh:
+            rows = [r for r in csv.DictReader(fh) if int(r["step"]) <= start]
+        with open(run.out / "log.csv", "w", newline="") as fh:
+            w = csv.DictWriter(fh, LOG_FIELDS)
+            w.writeheader()
+            w.writerows(rows)
     fh = open(run.out / "log.csv", "w" if new else "a", newline="")  # noqa: SIM115 - closed by train_loop
     writer = csv.DictWriter(fh, LOG_FIELDS)
     if new:
@@ -339,7 +408,8 @@ def _step(run: TrainRun, objective: nn.Module, step: int, writer, t0: float) -> 
             values = terms.as_floats()
             row = {k: values[k] for k in LOG_FIELDS if k in values}
             row.update(step=step + 1, update="AB"[update], epoch=step // sampler.steps_per_epoch,
-                       lr=opt.param_groups[0]["lr"], seconds=round(time.perf_counter() - t0, 3))
+                       lr=opt.param_groups[0]["lr"],
+                       seconds=round(run.seconds_before + time.perf_counter() - t0, 3))
             writer.writerow(row)
     return terms
 
@@ -361,6 +431,8 @@ def train_loop(run: TrainRun, objective: nn.Module, start: int) -> tuple[int, fl
     run.model.train()
     done = start
     t0 = time.perf_counter()
+    run.t_start = t0
+    last_save = t0
     bar = tqdm(range(start, total), initial=start, total=total, desc="train", disable=rank != 0 or not tc.progress_bar)
     try:
         for step in bar:
@@ -373,6 +445,10 @@ def train_loop(run: TrainRun, objective: nn.Module, start: int) -> tuple[int, fl
                 if (step + 1) % tc.ckpt_every == 0 and step + 1 < total:
                     run.save(run.out / f"step_{step + 1:06d}.pt", step + 1)
                     run.save(run.out / "last.pt", step + 1)
+                    last_save = time.perf_counter()
+                elif tc.ckpt_minutes and time.perf_counter() - last_save >= 60 * tc.ckpt_minutes and step + 1 < total:
+                    run.save(run.out / "last.pt", step + 1)
+                    last_save = time.perf_counter()
             if _time_is_up(run, t0):
                 log.info("time limit reached after %d of %d steps", done, total)
                 break
@@ -385,8 +461,6 @@ def train_loop(run: TrainRun, objective: nn.Module, start: int) -> tuple[int, fl
 def save_final(run: TrainRun, done: int, t0: float) -> Path:
     """``last.pt`` (with the optimizer) and ``final.pt`` (weights only) on rank 0; returns ``final.pt``."""
     final = run.out / "final.pt"
-    run.extra["steps_done"] = done
-    run.extra["train_seconds"] = round(time.perf_counter() - t0, 1)
     if run.rank == 0:
         run.save(run.out / "last.pt", done)
         run.save(final, done, with_optimizer=False)
