@@ -14,6 +14,7 @@ from collections.abc import Sequence
 
 from analysis.exclude import DEFAULT_RULES, RULES
 from analysis.power import TESTS, power_curve
+from analysis.provenance import format_provenance
 from analysis.report import write_report
 from analysis.stats import ZERO_METHODS
 
@@ -92,6 +93,8 @@ def main(argv: Sequence[str] | None = None) -> int:
     if not result.multi.bradley_terry.empty:
         print(result.multi.bradley_terry[["experiment", "question", "system", "score", "ci_low",
                                           "ci_high"]].round(3).to_string(index=False))
+    if not result.systems.empty:
+        print(format_provenance(result.systems))
     if not result.multi.appropriateness.empty:
         print(result.multi.appropriateness[["experiment", "question", "system", "matched_share",
                                             "ci_low", "ci_high", "n"]].round(3).to_string(index=False))

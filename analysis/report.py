@@ -22,6 +22,7 @@ from matplotlib.figure import Figure
 
 from analysis import multisystem, plots
 from analysis.designs import Designs, infer_designs, read_designs
+from analysis.provenance import PROVENANCE_COLUMNS, provenance_table, read_provenance
 from analysis.distributions import clip_table, preference_table
 from analysis.exclude import DEFAULT_RULES, Exclusions, apply_exclusions, describe_rule
 from analysis.load import Source, load_responses
@@ -64,6 +65,16 @@ class AnalysisResult:
     figures: dict[str, Figure] = field(default_factory=dict)
     #: tournaments and appropriateness experiments (analysis.multisystem)
     multi: multisystem.MultiSystem = field(default_factory=multisystem.MultiSystem)
+    #: what each compared system is, from the manifest (analysis.provenance; empty without one)
+    systems: pd.DataFrame = field(default_factory=lambda: pd.DataFrame(columns=list(PROVENANCE_COLUMNS)))
+
+
+def _provenance(manifest: Any, designs: Designs) -> pd.DataFrame:
+    """The systems table of the multi-system experiments, when ``manifest`` is a manifest path."""
+    if manifest is None or isinstance(manifest, Designs):
+        return pd.DataFrame(columns=list(PROVENANCE_COLUMNS))
+    compared = {e: s for e, s in designs.systems.items() if designs.design(e) != "pairwise"}
+    return provenance_table(compared, read_provenance(manifest))
 
 
 def analyze(source: Source | pd.DataFrame, settings: AnalysisSettings | None = None, *,
@@ -104,7 +115,7 @@ def analyze(source: Source | pd.DataFrame, settings: AnalysisSettings | None = N
         settings=cfg, responses=responses, exclusions=excl,
         preferences=preference_table(paired), stats=stats,
         side_bias=side_bias(kept, ci=cfg.ci), clips=clip_table(paired),
-        participants=participant_scores(paired), multi=multi)
+        participants=participant_scores(paired), multi=multi, systems=_provenance(cfg.manifest, designs))
 
 
 def make_figures(result: AnalysisResult) -> dict[str, Figure]:
@@ -324,6 +335,11 @@ def _multi_sections(result: AnalysisResult) -> list[tuple[str, pd.DataFrame, str
                     multisystem.appropriateness_summary(ms),
                     "% of non-tie votes for the matched face (50% = chance); MAS = mean "
                     "appropriateness score (+2 … −2)."))
+    if not result.systems.empty:
+        out.append(("Systems compared", result.systems.astype(object).where(result.systems.notna(), "–"),
+                    "From the package's manifest: each system's kind, B2F checkpoint and ARKit converter "
+                    "SHA-256, ridge anchor world hash, truth face source, and the system a misaligned one "
+                    "borrows from."))
     return out
 
 
@@ -416,6 +432,8 @@ def write_report(source: Source | pd.DataFrame, out_dir: str | os.PathLike,
         _write_csv(result.multi.pairwise, out / "bt_pairwise.csv")
     if not result.multi.appropriateness.empty:
         _write_csv(result.multi.appropriateness, out / "appropriateness.csv")
+    if not result.systems.empty:
+        _write_csv(result.systems, out / "systems.csv")
     result.figures = make_figures(result)
     pngs = {}
     for name, fig in result.figures.items():

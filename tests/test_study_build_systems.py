@@ -5,8 +5,10 @@ model observer's prediction. One tiny package per module (2 main clips of 1 s, 9
 
 from __future__ import annotations
 
+import hashlib
 import json
 import random
+import re
 import shutil
 from pathlib import Path
 
@@ -65,11 +67,14 @@ derangement_seed = 4
 
 [catch]
 clips = 1
+end_after_failures = 1
 
 [presentation]
 main_trials = 4
 catch_trials = 1
 seed = 5
+resume_hours = 6
+end_after_problems = 3
 
 [texts.consent]
 researcher = "Dr Test"
@@ -144,6 +149,35 @@ def test_the_manifest_records_designs_systems_and_every_pair(built):
     assert report.ok, report.problems
 
 
+def test_the_manifest_records_what_each_system_is_and_the_presentation_keys(built, study):
+    # issue 39: a reported result names exactly what was compared (docs/manifest.md, systems)
+    from b2f.arkit.converter import default_checkpoint_path
+    from b2f.inference.face_generator import DEFAULT_CHECKPOINT
+
+    m = load_manifest(built.out_dir)
+    p = m.study.presentation
+    assert (p.resume_hours, p.end_after_problems, p.end_after_failures) == (6.0, 3, 1)  # the TOML's keys
+    raw = json.loads((built.out_dir / "manifest.json").read_text())["systems"]
+    assert raw == m.systems and set(raw) == {*SYSTEMS, "misaligned:b2f", "misaligned:anchor"}
+
+    def sha(path: Path) -> str:  # an independent sha256 of the file
+        return hashlib.sha256(Path(path).read_bytes()).hexdigest()
+
+    conv = sha(default_checkpoint_path())
+    none = {"checkpoint_sha256": None, "ridge_world_hash": None, "face_source": None, "of": None}
+    assert raw["b2f"] == {**none, "kind": "checkpoint", "checkpoint_sha256": sha(DEFAULT_CHECKPOINT),
+                          "converter_sha256": conv}
+    assert raw["b2f_v2"] == {**none, "kind": "checkpoint", "checkpoint_sha256": sha(study / "v2.pt"),
+                             "converter_sha256": conv}
+    assert raw["b2f_v2"]["checkpoint_sha256"] != raw["b2f"]["checkpoint_sha256"]
+    assert raw["static"] == {**none, "kind": "static", "converter_sha256": conv}
+    world = raw["anchor"]["ridge_world_hash"]
+    assert raw["anchor"]["kind"] == "ridge" and re.fullmatch(r"[0-9a-f]{64}", world)
+    assert raw["anchor"]["checkpoint_sha256"] is None
+    assert raw["misaligned:anchor"] == {**none, "kind": "misaligned", "ridge_world_hash": world,
+                                        "converter_sha256": conv, "of": "anchor"}
+
+
 def test_each_system_shows_its_own_face(built, study):
     from b2f.evaluation.ridge import fit_ridge
     from b2f.motion.features import face_features, model_body
@@ -192,7 +226,7 @@ def _answer(stim, rng: random.Random) -> str:
     return "strongly_a" if a_wins else "strongly_b"
 
 
-def test_served_exported_and_analysed(built, tmp_path):
+def test_served_exported_and_analysed(built, tmp_path, capsys):
     from study.server import create_app
     from study.server.export import export_responses
 
@@ -222,8 +256,23 @@ def test_served_exported_and_analysed(built, tmp_path):
     assert set(served["experiment"]) == {"tournament", "appropriateness"}
     assert set(served["stimulus"]) <= {s.id for s in m.stimuli}  # the server serves the pairs as built
     out = tmp_path / "report"
+    capsys.readouterr()
     assert b2f(["analyze", str(csv), "--manifest", str(built.out_dir), "--out", str(out),
                 "--bootstrap", "500"]) == 0
+    printed = capsys.readouterr().out
+    records = m.systems
+    for name in SYSTEMS:  # beside the ranking: each system's kind and hashes (12 hex digits)
+        rec = records[name]
+        line = next(x for x in printed.splitlines() if x.startswith(f"  tournament / {name}: "))
+        assert rec["kind"] in line
+        for key in ("checkpoint_sha256", "converter_sha256", "ridge_world_hash"):
+            assert (rec[key] or "-")[:12] in line
+    prov = pd.read_csv(out / "systems.csv", keep_default_na=False)
+    assert len(prov) == len(SYSTEMS) + 2  # the tournament's four, the appropriateness test's two
+    got = prov.set_index(["experiment", "system"])
+    assert got.loc[("tournament", "b2f_v2"), "checkpoint_sha256"] == records["b2f_v2"]["checkpoint_sha256"]
+    assert got.loc[("appropriateness", "anchor"), "ridge_world_hash"] == records["anchor"]["ridge_world_hash"]
+    assert "Systems compared" in (out / "report.md").read_text()
     bt = pd.read_csv(out / "bradley_terry.csv")
     for _, rows in bt.groupby("question"):
         assert list(rows.sort_values("rank")["system"]) == SYSTEMS  # the planted order

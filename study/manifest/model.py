@@ -34,6 +34,14 @@ CLIP_FORMATS = ("motionx", "bvh", "amass")
 DESIGNS: tuple[str, ...] = ("pairwise", "tournament", "appropriateness")
 #: an appropriateness experiment's baseline side: ``misaligned:<system>``
 MISALIGNED_PREFIX = "misaligned:"
+#: the fields of a system's provenance record (``Manifest.systems[NAME]``, docs/manifest.md):
+#: ``kind`` (a ``[systems.NAME] kind``) and, each a string or ``None`` where it does not apply,
+#: the B2F checkpoint's sha256, the ARKit converter's sha256 (the file that turns the system's
+#: faces into the character's blendshapes), the ridge anchor's world hash, the source of a
+#: ``truth`` face, and the system a ``misaligned`` one borrows its faces from. A record may carry
+#: more keys (readers ignore the ones they do not know, as everywhere in format 1).
+SYSTEM_RECORD_KEYS: tuple[str, ...] = ("kind", "checkpoint_sha256", "converter_sha256", "ridge_world_hash",
+                                       "face_source", "of")
 
 
 
@@ -253,6 +261,9 @@ class Manifest:
     #: the character the stimuli show (``[render] character``): ``file``, ``sha256`` (of the
     #: file, ``+`` its mapping TOML's), ``skeleton``, ``arkit_found`` / ``arkit_missing`` counts
     character: dict[str, Any] | None = None
+    #: provenance of every ``[systems.NAME]`` a multi-system experiment compares: name -> a record
+    #: with :data:`SYSTEM_RECORD_KEYS` (``None``: a package built before the record existed)
+    systems: dict[str, dict[str, Any]] | None = None
 
     # --- lookups used by the server and the check ---------------------------------------------
     def experiment(self, name: str) -> Experiment:
@@ -289,7 +300,7 @@ class Manifest:
         d = asdict(self)
         out: dict[str, Any] = {"format": d.pop("format")}
         out.update(d)
-        for key in ("contact_sheet", "built_at", "clips", "character"):
+        for key in ("contact_sheet", "built_at", "clips", "character", "systems"):
             if out[key] is None:
                 del out[key]
         if self.clips is not None:

@@ -26,6 +26,7 @@ from study.manifest.model import (
     Practice,
     Presentation,
     Question,
+    SYSTEM_RECORD_KEYS,
     ScaleOption,
     Stimulus,
     StudyInfo,
@@ -83,12 +84,28 @@ def manifest_from_dict(data: Any, source: str = MANIFEST_NAME) -> Manifest:
     clips_raw = top.get("clips", dict, default=None, nullable=True)
     clips = None if clips_raw is None else _clips(top.child(clips_raw, "clips"), stimuli)
     character = top.get("character", dict, default=None, nullable=True)
+    systems_raw = top.get("systems", dict, default=None, nullable=True)
+    systems = None if systems_raw is None else _systems(top.child(systems_raw, "systems"))
     check_presentation_fits(top, study.presentation, experiments, stimuli)
     check_design_sides(top, experiments, stimuli)
     return Manifest(study=study, experiments=experiments, stimuli=stimuli, practice=practice,
                     seeds=dict(seeds.data), versions=versions, study_file=study_file,
-                    character=None if character is None else dict(character), format=fmt,
+                    character=None if character is None else dict(character), systems=systems, format=fmt,
                     contact_sheet=contact_sheet, built_at=built_at, clips=clips)
+
+
+def _systems(d: Fields) -> dict[str, dict[str, Any]]:
+    """``systems``: name -> provenance record (``kind`` required, the other known fields a string
+    or null; further keys are kept as they are)."""
+    out: dict[str, dict[str, Any]] = {}
+    for name in d.data:
+        rec = d.child(d.get(name, dict), name)
+        record = dict(rec.data)
+        record["kind"] = rec.text("kind")
+        for key in SYSTEM_RECORD_KEYS[1:]:
+            record[key] = rec.get(key, str, default=None, nullable=True)
+        out[name] = record
+    return out
 
 
 # --- study ---------------------------------------------------------------------------------------

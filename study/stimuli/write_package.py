@@ -21,6 +21,7 @@ from study.stimuli.inputs import BuildInputs
 from study.stimuli.render_plan import Product
 from study.stimuli.render_settings import character_record
 from study.stimuli.stimulus_jobs import StimulusJob
+from study.stimuli.system_provenance import system_records
 from study.stimuli.systems import manifest_design
 
 #: the libraries whose versions the manifest records
@@ -102,7 +103,8 @@ def assemble_manifest(inputs: BuildInputs, jobs: list[StimulusJob], practice: St
                     study_file=config.source_text, contact_sheet="contact_sheet.png",
                     built_at=datetime.now(timezone.utc).isoformat(timespec="seconds"),
                     clips={cid: clip_record(c, config, inputs.generator) for cid, c in sorted(inputs.clips.items())},
-                    character=character_record(inputs.render_config, config.base_dir))
+                    character=character_record(inputs.render_config, config.base_dir),
+                    systems=system_records(config, inputs.systems, inputs.converter_sha))
 
 
 def prune(out_dir: Path, manifest: Manifest) -> int:
