@@ -5,7 +5,9 @@ row) at the same instants. Without ``--bvh``, a synthetic walking-and-waving CMU
 Usage::
 
     PYOPENGL_PLATFORM=osmesa python scripts/make_import_sheet.py [--bvh REAL.bvh] [--start S]
-        [--out docs/img/import/contact_sheet.png]
+        [--skeleton auto|cmu|bandai|mixamo|secondlife|MAP.toml] [--out docs/img/import/contact_sheet.png]
+
+Any rig the importer accepts works: the sides and the hips come from the importer's joint map.
 """
 
 from __future__ import annotations
@@ -16,6 +18,9 @@ from pathlib import Path
 
 import numpy as np
 
+from b2f.mocap.conventions import JointMap, resolve_joint_map
+from b2f.motion.skeleton import BODY_JOINT_NAMES
+
 INSTANTS_S = (0.0, 0.5, 1.0, 1.5, 2.0, 2.5)
 
 
@@ -24,6 +29,7 @@ def main(argv: list[str] | None = None) -> int:
     p.add_argument("--out", type=Path, default=Path("docs/img/import/contact_sheet.png"))
     p.add_argument("--bvh", type=Path, default=None, help="a real BVH file (default: a synthetic CMU-style one)")
     p.add_argument("--start", type=float, default=0.0, help="seconds into the clip of the first instant")
+    p.add_argument("--skeleton", default="auto", help="BVH joint names, as b2f import-motion --skeleton (default: auto)")
     args = p.parse_args(argv)
 
     from render.gl import configure
@@ -49,16 +55,18 @@ def main(argv: list[str] | None = None) -> int:
         if src is None:
             src = Path(tmp) / "walk_wave.bvh"
             src.write_text(make_bvh("cmu", rest="apose", fps=120, seconds=3.0).text)
-        clip, info = import_motion_info(src)
+        clip, info = import_motion_info(src, skeleton=args.skeleton)
         bvh = read_bvh(src)
+        joint_map = resolve_joint_map(bvh.names, args.skeleton, str(src))
     source = from_bvh(bvh)
     _, spos = source.world()  # (N, J, 3) file units and axes
     up = UP_ROTATIONS[info.up]
     spos = info.units_m * spos @ up.T  # metres, y up
     instants = [args.start + t for t in INSTANTS_S]
     idx30 = np.array([round(t * 30) for t in instants])
-    idx_src = np.array([round(t * bvh.fps) + int(info.dropped_rest_frame) for t in instants])
-    facing = _facing_rotations(spos, bvh.names)  # (N, 3, 3): the actor's front towards the viewer
+    idx_src = np.array([round(t * bvh.fps) + info.dropped_frames for t in instants])
+    sides = _joint_sides(bvh.parents, joint_map)
+    facing = _facing_rotations(spos, *_hips(joint_map))  # (N, 3, 3): the actor's front towards the viewer
 
     body = BodyMotion.from_clip(clip).take(idx30)
     side = SideSpec(body=body, arkit=np.zeros((len(idx30), 51), np.float32))
@@ -75,7 +83,7 @@ def main(argv: list[str] | None = None) -> int:
         for j, par in enumerate(parents):
             if par >= 0 and "root" not in bvh.names[par].lower():  # front view, as the avatar's camera (the actor's left on the right)
                 ax.plot([pts[par, 0] - root[0], pts[j, 0] - root[0]], [pts[par, 1], pts[j, 1]], "-",
-                        color=_side_colour(bvh.names[j]), lw=1.5)
+                        color=SIDE_COLOURS[sides[j]], lw=1.5)
         ax.set_xlim(-0.9, 0.9)
         ax.set_ylim(-0.05, 1.95)
         ax.set_aspect("equal")
@@ -96,21 +104,29 @@ def main(argv: list[str] | None = None) -> int:
     return 0
 
 
-def _side_colour(name: str) -> str:
-    low = name.lower()
-    if "left" in low or low.endswith("_l") or low.startswith("l"):
-        return "tab:blue"
-    if "right" in low or low.endswith("_r") or low.startswith("r"):
-        return "tab:red"
-    return "k"
+#: stick-figure colour of the actor's left, right and centre joints
+SIDE_COLOURS = {"left": "tab:blue", "right": "tab:red", "": "k"}
 
 
-def _facing_rotations(pos: np.ndarray, names: list[str]) -> np.ndarray:
+def _joint_sides(parents: np.ndarray, joint_map: JointMap) -> list[str]:
+    """Per source joint, ``"left"``, ``"right"`` or ``""``: the side of the SMPL-X joint it drives,
+    else its parent's (fingers, End-Site chains); from the joint map, so any naming works."""
+    driven = {int(s): n.split("_")[0] for n, s in zip(BODY_JOINT_NAMES, joint_map.source, strict=True)
+              if s >= 0 and n.startswith(("left_", "right_"))}
+    sides: list[str] = []
+    for j, par in enumerate(parents):
+        sides.append(driven.get(j, sides[par] if par >= 0 else ""))
+    return sides
+
+
+def _hips(joint_map: JointMap) -> tuple[int, int]:
+    """The source joints driving SMPL-X's left and right hip."""
+    return tuple(int(joint_map.source[BODY_JOINT_NAMES.index(f"{side}_hip")]) for side in ("left", "right"))
+
+
+def _facing_rotations(pos: np.ndarray, left: int, right: int) -> np.ndarray:
     """Per frame, the rotation about +y that turns the actor's front (from the hips' left-right
-    line) towards +z (the viewer), smoothed over 1 s."""
-    lo = [n.lower() for n in names]
-    left = next(k for k, n in enumerate(lo) if ("left" in n or n.endswith("_l")) and ("up" in n or "thigh" in n or "hip" in n))
-    right = next(k for k, n in enumerate(lo) if ("right" in n or n.endswith("_r")) and ("up" in n or "thigh" in n or "hip" in n))
+    line, source joints ``left`` and ``right``) towards +z (the viewer), smoothed over 1 s."""
     lat = pos[:, left] - pos[:, right]
     kernel = np.ones(31) / 31
     lat = np.stack([np.convolve(np.pad(lat[:, i], 15, mode="edge"), kernel, "valid") for i in range(3)], 1)

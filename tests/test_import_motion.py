@@ -71,7 +71,7 @@ def test_bvh_pose_matches_source(case, tmp_path, caplog):
     assert clip.n_frames == len(synth.positions[::step])
     assert info.dropped_rest_frame == kw.get("rest_frame", False)
     if info.dropped_rest_frame:
-        assert "rest/calibration" in caplog.text
+        assert "calibration T-pose" in caplog.text and "dropped" in caplog.text
     err = pose_error(clip, synth.positions[::step], synth.height)
     print(f"pose error {case}: {100 * err:.2f} % of height")
     assert err <= MAX_POSE_ERROR

@@ -33,6 +33,8 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--up", choices=("auto", "y", "z"), default="auto", help="up axis of the source (default: auto)")
     p.add_argument("--start", type=float, default=None, metavar="S", help="first second of the source to keep")
     p.add_argument("--end", type=float, default=None, metavar="S", help="last second of the source to keep")
+    p.add_argument("--keep-first-frame", action="store_true",
+                   help="keep a BVH's leading calibration T-/A-pose (or all-zero rest) frame(s), which are dropped by default")
     return p
 
 
@@ -42,8 +44,10 @@ def main(argv: list[str] | None = None) -> int:
         raise ValueError(f"{args.out}: --out must be a .npy (or .npz) clip file")
     if args.fps <= 0:
         raise ValueError(f"--fps must be positive, got {args.fps:g}")
-    clip, info = import_motion_info(args.src, args.skeleton, args.fps, args.units, args.up, args.start, args.end)
+    clip, info = import_motion_info(args.src, args.skeleton, args.fps, args.units, args.up, args.start, args.end,
+                                    drop_rest_frame=not args.keep_first_frame)
     out = write_motion_clip(clip, args.out)
-    dropped = ", leading rest frame dropped" if info.dropped_rest_frame else ""
+    dropped = (f", {info.dropped_frames} leading calibration frame(s) dropped (--keep-first-frame keeps them)"
+               if info.dropped_rest_frame else "")
     print(f"{out}: {clip.n_frames} frames at {args.fps:g} fps from {info.kind} ({info.convention}){dropped}")
     return 0

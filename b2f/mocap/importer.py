@@ -14,12 +14,13 @@ import numpy as np
 
 from b2f.mocap.amass import read_amass
 from b2f.mocap.axes import detect_units, path_length, up_rotation
-from b2f.mocap.bvh_reader import read_bvh
+from b2f.mocap.bvh_reader import BvhMotion, read_bvh
+from b2f.mocap.calibration import leading_calibration
 from b2f.mocap.checks import HEAD_YAW_WARN_DEG, median_head_yaw_deg
-from b2f.mocap.conventions import resolve_joint_map
+from b2f.mocap.conventions import JointMap, resolve_joint_map
 from b2f.mocap.resample import output_times, same_rate
 from b2f.mocap.retarget import retarget, smplx_leg_length
-from b2f.mocap.source import from_bvh, rest_frame_first
+from b2f.mocap.source import SourceMotion, from_bvh, rest_frame_first
 from b2f.motion.motionx import FPS, LAYOUT, MotionXClip, save_clip
 from b2f.motion.skeleton import BODY_JOINT_NAMES
 
@@ -42,6 +43,7 @@ class ImportInfo:
     src_frames: int = 0
     frames: int = 0
     dropped_rest_frame: bool = False
+    dropped_frames: int = 0  # leading calibration / rest frames dropped (b2f.mocap.calibration)
     root_scale: float = 1.0
     head_yaw_deg: float = 0.0  # median |head yaw from the pelvis| of the imported clip (b2f.mocap.checks)
     unmapped: list[str] = field(default_factory=list)
@@ -84,24 +86,24 @@ def import_bvh(
     jm = resolve_joint_map(motion.names, skeleton, where)
     info = ImportInfo(source=where, kind="bvh", convention=jm.convention, src_fps=motion.fps,
                       src_frames=len(motion.frames), unmapped=jm.unmapped())
-    if drop_rest_frame and rest_frame_first(motion):
-        logger.info("%s: frame 0 is a rest/calibration pose (all joint rotations zero); dropped", where)
-        motion.frames = motion.frames[1:]
-        info.dropped_rest_frame = True
     src = from_bvh(motion)
+    names = {n: k for k, n in enumerate(BODY_JOINT_NAMES)}
+    s = {n: jm.source[k] for n, k in names.items()}
+    height = path_length(src.rest_local, src.parents, s["left_ankle"], s["head"])
+    if drop_rest_frame:
+        src = _drop_leading_rest(src, motion, jm, height, info)
     if not same_rate(src.fps, fps) or start is not None or end is not None:
         src = src.resampled(output_times(src.n_frames, src.fps, fps, start, end), fps)
     rot, pos = src.world()  # (N, J, 3, 3), (N, J, 3) source units and axes
     rest = src.rest_positions()
-    names = {n: k for k, n in enumerate(BODY_JOINT_NAMES)}
-    s = {n: jm.source[k] for n, k in names.items()}
-    height = path_length(src.rest_local, src.parents, s["left_ankle"], s["head"])
     legs = [path_length(src.rest_local, src.parents, s[f"{side}_hip"], s[f"{side}_ankle"]) for side in ("left", "right")]
     info.units, info.units_m = detect_units(height, units, where, float(np.mean(legs)), smplx_leg_length())
     up_vec = pos[:, s["head"]] - 0.5 * (pos[:, s["left_ankle"]] + pos[:, s["right_ankle"]])
     info.up, u = up_rotation(up_vec, up, where)
     rel = u @ rot @ u.T  # rotation relative to the (identity) rest, in y-up axes
-    res = retarget(rel, info.units_m * pos @ u.T, info.units_m * rest @ u.T, jm, info.units_m * height)
+    ends = np.array([j.end_site if j.end_site is not None else np.full(3, np.nan) for j in motion.joints])
+    res = retarget(rel, info.units_m * pos @ u.T, info.units_m * rest @ u.T, jm, info.units_m * height,
+                   end_sites=info.units_m * ends @ u.T)
     info.root_scale, info.frames = res.root_scale, res.trans.shape[0]
     clip = _clip(res.root_orient, res.body_pose, res.trans, path)
     info.head_yaw_deg = round(median_head_yaw_deg(clip), 2)
@@ -116,6 +118,24 @@ def import_bvh(
                        "looks ahead, the skeleton's mapping is wrong (pass --skeleton or a MAP.toml)", where,
                        info.head_yaw_deg)
     return clip, info
+
+
+def _drop_leading_rest(src: SourceMotion, motion: BvhMotion, jm: JointMap, height: float,
+                       info: ImportInfo) -> SourceMotion:
+    """``src`` without its leading calibration T-/A-pose frames (:mod:`b2f.mocap.calibration`) or
+    its leading all-zero rest frame; one log line says what was dropped."""
+    found = leading_calibration(src.world()[1], jm, height)
+    if found.frames:
+        what = (f"frame 0 is a calibration {found.pose}" if found.frames == 1 else
+                f"frames 0-{found.frames - 1} are a calibration {found.pose}")
+        why = f"arms straight, {found.arm_raise_deg:.0f} deg from hanging down, legs straight"
+    elif rest_frame_first(motion):
+        found.frames, what, why = 1, "frame 0 is a rest pose", "all joint rotations zero"
+    else:
+        return src
+    logger.info("%s: %s (%s); dropped (--keep-first-frame keeps it)", info.source, what, why)
+    info.dropped_rest_frame, info.dropped_frames = True, found.frames
+    return src.take(np.arange(found.frames, src.n_frames))
 
 
 def import_amass(path: Path, fps: float = FPS, up: str = "auto", start: float | None = None,
@@ -172,7 +192,9 @@ def import_motion(
     units : BVH units ``auto``, ``m``, ``cm`` or ``inch``.
     up : up axis ``auto``, ``y`` or ``z``.
     start, end : seconds of the source to keep (from its first frame of motion).
-    drop_rest_frame : drop a leading BVH rest/calibration frame (logged).
+    drop_rest_frame : drop a BVH's leading calibration T-/A-pose frames (found by the pose,
+        :mod:`b2f.mocap.calibration`) or all-zero rest frame (logged); ``--keep-first-frame``
+        turns it off.
 
     Returns
     -------

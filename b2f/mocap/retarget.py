@@ -20,7 +20,11 @@ For every SMPL-X body joint ``j`` driven by source joint ``s``:
 4. SMPL-X world rotation ``W_j(t) = S_j(t) D_s(t) A_j``, local rotation ``W_parent^T W_j``.
 
 So the SMPL-X body takes the source's pose (bone directions and twists), not its bone lengths.
-Joints without a child in the map (head, wrists, toes) take ``D_s(t) A_parent``; SMPL-X joints
+A joint whose SMPL-X child is driven by nothing but whose source joint ends in an ``End Site``
+(Second Life's ``lFoot``, a rig without toes) lays that child's bone on the End Site: the foot
+points where the source's foot points (without it, a toeless rig's feet came out twisted by the
+alignment chain, 17-36 degrees). Other joints without a child in the map (head, wrists, toes)
+take ``D_s(t) A_parent``; SMPL-X joints
 driven by nothing keep the identity local rotation. The root trajectory is the source pelvis
 scaled by the leg-length ratio (SMPL-X / source), so strides keep their length relative to the
 legs, then shifted vertically so SMPL-X's ankle/toe joints reach the source's (scaled) lowest
@@ -48,6 +52,9 @@ DEGENERATE_CROSS = 0.05
 GROUND_PERCENTILE = 10.0
 #: a source rest bone this close to opposite SMPL-X's (cosine) leaves its twist to the motion
 ANTIPARALLEL_COS = -0.8
+#: an End Site leads a childless joint's bone only within this cosine of where the bone points
+#: already (60 degrees): an End Site placed elsewhere (at the heel, straight down) is ignored
+END_SITE_MIN_COS = 0.5
 
 
 @dataclass
@@ -163,6 +170,7 @@ def retarget(
     height: float,
     skeleton: Skeleton | None = None,
     scale_root: bool = True,
+    end_sites: np.ndarray | None = None,
 ) -> RetargetResult:
     """Source motion (metres, y up) -> SMPL-X body motion.
 
@@ -175,6 +183,8 @@ def retarget(
     height : source body height (metres), the scale for "zero-length" bones.
     skeleton : SMPL-X rest skeleton (default: the embedded one).
     scale_root : scale the pelvis trajectory by the leg-length ratio.
+    end_sites : ``(J, 3)`` rest offset of each source joint's ``End Site`` (metres, y up; NaN
+        where it has none): the bone direction of a joint whose SMPL-X child is not driven.
     """
     skeleton = default_skeleton() if skeleton is None else skeleton
     idx, srest, parents, children = _body_tree(skeleton)
@@ -204,9 +214,9 @@ def retarget(
                 parent_world = world[:, parents[j]] if j > 0 else np.broadcast_to(np.eye(3), swing.shape)
                 align[j] = _single_bone_alignment(j, a_up, d_smplx[0], r_src[0], parent_world, swing @ rel_rot[:, s])
             world[:, j] = swing @ rel_rot[:, s] @ align[j]
-        else:
-            align[j] = a_up
-            world[:, j] = rel_rot[:, s] @ a_up
+        else:  # no driven child: the End Site, if it gives the bone's direction, or the parent's alignment
+            align[j] = _end_site_alignment(j, s, a_up, children, srest, end_sites, min_len)
+            world[:, j] = rel_rot[:, s] @ align[j]
     local = np.einsum("nkba,nkbc->nkac", world[:, parents[1:]], world[:, 1:])  # W_p^T W_j
     root_orient = Rotation.from_matrix(world[:, 0]).as_rotvec()
     body_pose = Rotation.from_matrix(local.reshape(-1, 3, 3)).as_rotvec().reshape(n, len(idx) - 1, 3)
@@ -237,6 +247,22 @@ def _single_bone_alignment(j: int, a_up: np.ndarray, d_smplx: np.ndarray, r_src:
         align = align @ _least_twist(parent_world, swung @ align, d_smplx)
         logger.info("joint %s: rest bone opposite to SMPL-X's, twist set from the motion", BODY_JOINT_NAMES[j])
     return align
+
+
+def _end_site_alignment(j: int, s: int, a_up: np.ndarray, children: dict[int, list[int]], srest: np.ndarray,
+                        end_sites: np.ndarray | None, min_len: float) -> np.ndarray:
+    """Rest alignment of a joint ``j`` (source joint ``s``) none of whose SMPL-X descendants is
+    driven: its first child's bone laid on ``s``'s End Site (the End Site moves rigidly with
+    ``s``, so no residual swing), or ``a_up`` where there is no usable End Site."""
+    if end_sites is None or not children[j] or not np.isfinite(end_sites[s]).all():
+        return a_up
+    if np.linalg.norm(end_sites[s]) < min_len:
+        return a_up
+    moved = a_up @ _unit(srest[children[j][0]] - srest[j])
+    lead = _unit(end_sites[s])
+    if float(moved @ lead) < END_SITE_MIN_COS:
+        return a_up
+    return shortest_arc(moved, lead) @ a_up
 
 
 def _root_scale(rest: np.ndarray, srest: np.ndarray, src: np.ndarray) -> float:

@@ -11,7 +11,7 @@ rest pose gets the channel values that produce the same world pose.
 
 from __future__ import annotations
 
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 
 import numpy as np
 from scipy.spatial.transform import Rotation
@@ -97,12 +97,15 @@ class SyntheticBvh:
         frame (metres, y up; the leading rest frame excluded).
     height : the actor's height measure (rest, head above ankles), metres.
     fps : the file's frame rate.
+    joints : every canonical joint's world positions ``(N, 3)`` (as ``positions``), also those
+        the convention lacks (a toeless rig's toe).
     """
 
     text: str
     positions: np.ndarray
     height: float
     fps: float
+    joints: dict[str, np.ndarray] = field(default_factory=dict)
 
 
 def _name(conv: str, joint: str) -> str | None:
@@ -147,6 +150,19 @@ def _motion(n: int, fps: float, seed: int) -> tuple[dict[str, np.ndarray], np.nd
     return rot, root
 
 
+def _with_calibration_frame(rot: dict[str, np.ndarray], root: np.ndarray,
+                            pose: str) -> tuple[dict[str, np.ndarray], np.ndarray]:
+    """``rot``, ``root`` with a leading frame of the actor standing in a T-pose (``"tpose"``) or
+    A-pose (``"apose"``, arms 45 degrees down), the pelvis turned 17 degrees."""
+    if pose not in ("tpose", "apose"):
+        raise ValueError(f"unknown calibration pose {pose!r}")
+    first = {j: np.zeros((1, 3)) for j in rot}
+    first["pelvis"][0, 1] = np.radians(17.0)
+    if pose == "apose":
+        first["left_shoulder"][0, 2], first["right_shoulder"][0, 2] = -np.pi / 4, np.pi / 4
+    return {j: np.vstack([first[j], r]) for j, r in rot.items()}, np.vstack([root[:1], root])
+
+
 def _rest_bend(joint: str, rest: str) -> np.ndarray:
     """Rotation ``B`` taking the canonical T-pose bone of ``joint`` to the file's rest bone."""
     if not joint.endswith(("_collar", "_shoulder", "_elbow", "_wrist")):
@@ -185,6 +201,7 @@ def make_bvh(
     fps: float = 30.0,
     seconds: float = 2.0,
     rest_frame: bool = False,
+    calibration: str = "",
     yaw: float = 0.0,
     seed: int = 0,
 ) -> SyntheticBvh:
@@ -197,10 +214,13 @@ def make_bvh(
     rest : the file's rest pose: ``tpose``, ``apose`` or ``forward`` (arms along +z).
     units : ``m``, ``cm`` or ``inch``. up : ``y`` or ``z``. fps : frame rate.
     rest_frame : write a leading all-zero calibration frame.
+    calibration : ``"tpose"`` or ``"apose"``: open with one frame in which the actor stands in that
+        pose with the pelvis turned 17 degrees (CMU-style: its rotations are not zero).
     yaw : the actor's facing (radians about the vertical).
     """
     n = int(round(seconds * fps)) + 1
-    sk, tpos = _file_skeleton(convention, rest, units, up, n, fps, seed, yaw)
+    sk, tpos = _file_skeleton(convention, rest, units, up, n, fps, seed, yaw, calibration)
+    n += int(bool(calibration))
     lines = ["HIERARCHY"]
     order: list[str] = []
     if convention == "bandai":  # Bandai-style: a joint_Root above the hips
@@ -219,18 +239,21 @@ def make_bvh(
         frames_arr = np.vstack([zero, frames_arr])
     lines += ["MOTION", f"Frames: {len(frames_arr)}", f"Frame Time: {1.0 / fps:.7f}"]
     lines += [" ".join(f"{v:.6f}" for v in row) for row in frames_arr]
-    positions = np.stack([sk.pos[j] for j in COMPARE_JOINTS], axis=1)
+    positions = np.stack([sk.pos[j] for j in COMPARE_JOINTS], axis=1)[int(bool(calibration)):]
     height = float(tpos["head"][1] - tpos["left_ankle"][1])
-    return SyntheticBvh(text="\n".join(lines) + "\n", positions=positions, height=height, fps=fps)
+    joints = {j: p[int(bool(calibration)):] for j, p in sk.pos.items()}
+    return SyntheticBvh(text="\n".join(lines) + "\n", positions=positions, height=height, fps=fps, joints=joints)
 
 
 def _file_skeleton(convention: str, rest: str, units: str, up: str, n: int, fps: float, seed: int,
-                   yaw: float) -> tuple[_FileSkeleton, dict[str, np.ndarray]]:
+                   yaw: float, calibration: str = "") -> tuple[_FileSkeleton, dict[str, np.ndarray]]:
     """The file's skeleton and motion, and the canonical T-pose positions."""
     names = [j for j, _, _ in _ACTOR]
     parent = {j: p for j, p, _ in _ACTOR}
     offset = {j: np.array(o) for j, _, o in _ACTOR}
     rot_aa, root = _motion(n, fps, seed)
+    if calibration:
+        rot_aa, root = _with_calibration_frame(rot_aa, root, calibration)
     for j in names:  # a joint the file lacks cannot rotate (it is merged into its parent)
         if _name(convention, j) is None:
             rot_aa[j][:] = 0.0
@@ -289,8 +312,10 @@ def _emit(sk: _FileSkeleton, lines: list[str], order: list[str], j: str | None, 
     for c in children:
         _emit(sk, lines, order, c, depth + 1, sk.rpos[c] - sk.rpos[j] if j is not None else sk.rpos[c],
               _name(sk.convention, c), len(order))
-    if j is not None and not children:
-        e = sk.scale * (sk.u @ (sk.bend[j] @ np.array(_END_SITES.get(j, (0.0, 0.05, 0.0)))))
+    if j is not None and not children:  # the End Site: where a skipped child would be (a toeless foot's toe)
+        skipped = [o for c, p, o in _ACTOR if p == j and c not in sk.present]
+        end = skipped[0] if skipped else _END_SITES.get(j, (0.0, 0.05, 0.0))
+        e = sk.scale * (sk.u @ (sk.bend[j] @ np.array(end)))
         lines += [f"{pad}\tEnd Site", f"{pad}\t{{", f"{pad}\t\tOFFSET {e[0]:.6f} {e[1]:.6f} {e[2]:.6f}", f"{pad}\t}}"]
     lines.append(f"{pad}}}")
 
