@@ -124,11 +124,28 @@ def test_high_level_convert_pads_like_official_export(reference_dir, io_ref):
     flame = io_ref["inputs"][8:].numpy()
     face53 = np.concatenate([flame[:, :50], flame[:, 100:]], axis=1)
     np.testing.assert_array_equal(face53_to_flame103(face53), flame)
-    arkit = conv.convert(face53)
-    assert arkit.shape == (8, 51) and arkit.dtype == np.float32
-    np.testing.assert_allclose(arkit, io_ref["outputs"][8:].numpy(), atol=1e-5, rtol=1e-4)
+    raw = conv.convert_raw(face53)
+    assert raw.shape == (8, 51) and raw.dtype == np.float32
+    np.testing.assert_allclose(raw, io_ref["outputs"][8:].numpy(), atol=1e-5, rtol=1e-4)
+    assert raw.min() < 0  # the official outputs go below 0: the clamp below is exercised
+    arkit = conv.convert(face53)  # what stimuli, renders and exports get
+    assert arkit.dtype == np.float32 and arkit.min() >= 0.0 and arkit.max() <= 1.0
+    np.testing.assert_allclose(arkit, np.clip(raw, 0.0, 1.0), atol=0)
     with pytest.raises(ValueError, match="53"):
         conv.convert(np.zeros((4, 52)))
+
+
+def test_default_converter_hands_out_weights_in_unit_range():
+    # the embedded default on faces 3x beyond a generated face's scale: the network leaves [0, 1],
+    # what every consumer gets from the converter (stimuli, renderer, exports) does not
+    conv = ArkitConverter.from_checkpoint(None)
+    face53 = 3.0 * np.random.default_rng(0).standard_normal((64, 53)).astype(np.float32)
+    raw = conv.convert_raw(face53)
+    assert raw.min() < 0.0 or raw.max() > 1.0  # the clamp is exercised
+    arkit = conv.convert(face53)
+    assert arkit.dtype == np.float32 and arkit.min() >= 0.0 and arkit.max() <= 1.0
+    np.testing.assert_array_equal(arkit, np.clip(raw, 0.0, 1.0))
+    np.testing.assert_array_equal(conv.convert_flame(face53_to_flame103(face53)), arkit)
 
 
 def test_mlp_baseline_similar_size_and_shapes():

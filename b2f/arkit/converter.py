@@ -8,8 +8,10 @@ multiplied by 100 inside ``forward``. Unlike the authors' code, ``forward`` neve
 caller's tensor.
 
 Input ``(N, 103)`` = ``[FLAME expression 100, jaw axis-angle 3 (radians)]``; output ``(N, 51)``
-ARKit weights in :data:`b2f.arkit.names.ARKIT_NAMES` order, raw (not clamped; the official
-outputs reach slightly below 0).
+ARKit weights in :data:`b2f.arkit.names.ARKIT_NAMES` order. The networks' outputs are raw (the
+official ones reach slightly below 0); :class:`ArkitConverter`, which the stimulus builder, the
+renderer and the exports use, clamps them to :data:`ARKIT_RANGE` in :func:`clamp_arkit`, the one
+place an ARKit weight is clamped.
 """
 
 from __future__ import annotations
@@ -35,6 +37,8 @@ N_FLAME = 103  # 100 expression + 3 jaw
 N_FLAME_EXPR = 100
 CHECKPOINT_KIND = "flame_to_arkit"
 ARCHS = ("moe", "mlp")
+#: the range of an ARKit blendshape weight (0 = rest, 1 = fully on)
+ARKIT_RANGE: tuple[float, float] = (0.0, 1.0)
 
 
 @dataclass
@@ -276,6 +280,11 @@ def load_official_converter(path: str | Path) -> FlameToArkit:
 # High-level API used by the stimulus builder, the renderer and the exports
 
 
+def clamp_arkit(weights: np.ndarray) -> np.ndarray:
+    """ARKit weights ``(T, K)`` clamped to :data:`ARKIT_RANGE`, float32 (a new array)."""
+    return np.clip(np.asarray(weights, dtype=np.float32), *ARKIT_RANGE)
+
+
 def default_checkpoint_path() -> Path:
     """The embedded default converter shipped in the package (trained on the synthetic world)."""
     return Path(__file__).resolve().parents[1] / "data" / "default_arkit.pt"
@@ -333,8 +342,9 @@ class ArkitConverter:
         return cls(load_official_converter(path), str(path), {"official": True})
 
     @torch.no_grad()
-    def convert_flame(self, flame103: np.ndarray) -> np.ndarray:
-        """``(T, 103) [expr 100, jaw 3]`` -> raw ARKit ``(T, 51)`` float32 (not clamped)."""
+    def convert_flame_raw(self, flame103: np.ndarray) -> np.ndarray:
+        """``(T, 103) [expr 100, jaw 3]`` -> the network's raw ARKit ``(T, 51)`` float32 (may leave
+        [0, 1] slightly; for diagnostics and the NPZ export's ``arkit_raw``)."""
         x = torch.as_tensor(np.asarray(flame103, dtype=np.float32))
         if x.ndim != 2 or x.shape[1] != N_FLAME:
             raise ValueError(f"FLAME input must be (T, {N_FLAME}), got {tuple(x.shape)}")
@@ -342,12 +352,18 @@ class ArkitConverter:
             return np.zeros((0, N_ARKIT), dtype=np.float32)
         return self.model(x).numpy().astype(np.float32, copy=False)
 
-    def convert(self, face53: np.ndarray) -> np.ndarray:
-        """Generated face ``(T, 53) [expr 50, jaw 3]`` -> raw ARKit weights ``(T, 51)``.
+    def convert_flame(self, flame103: np.ndarray) -> np.ndarray:
+        """``(T, 103) [expr 100, jaw 3]`` -> ARKit weights ``(T, 51)`` float32 in [0, 1]."""
+        return clamp_arkit(self.convert_flame_raw(flame103))
 
-        Values are the network's raw outputs (may leave [0, 1] slightly); exports clamp.
-        """
-        return self.convert_flame(face53_to_flame103(face53))
+    def convert_raw(self, face53: np.ndarray) -> np.ndarray:
+        """Generated face ``(T, 53) [expr 50, jaw 3]`` -> the network's raw ARKit ``(T, 51)``."""
+        return self.convert_flame_raw(face53_to_flame103(face53))
+
+    def convert(self, face53: np.ndarray) -> np.ndarray:
+        """Generated face ``(T, 53) [expr 50, jaw 3]`` -> ARKit weights ``(T, 51)`` in [0, 1]
+        (:func:`clamp_arkit`): what the stimuli store, the renderer shows and the exports write."""
+        return clamp_arkit(self.convert_raw(face53))
 
     def config(self) -> dict[str, Any]:
         """The model's configuration as plain data."""

@@ -27,7 +27,7 @@ from typing import Any
 
 import numpy as np
 
-from b2f.arkit.converter import ArkitConverter
+from b2f.arkit.converter import ArkitConverter, clamp_arkit
 from b2f.arkit.livelink import livelink_csv_text
 from b2f.arkit.names import ARKIT_NAMES, ARKIT_NAMES_52
 from b2f.arkit.rig_maps import load_rig_map
@@ -96,10 +96,10 @@ def load_face_npz(path: str | Path) -> FaceFile:
 
 def arkit52_from_raw(raw51: np.ndarray) -> np.ndarray:
     """Raw converter output ``(T, 51)`` -> clamped ``(T, 52)`` in :data:`ARKIT_NAMES_52` order
-    (``tongueOut`` = 0)."""
+    (``tongueOut`` = 0), clamped as the converter clamps (:func:`b2f.arkit.converter.clamp_arkit`)."""
     raw51 = np.asarray(raw51, dtype=np.float32)
     out = np.zeros((raw51.shape[0], len(ARKIT_NAMES_52)), dtype=np.float32)
-    out[:, : len(ARKIT_NAMES)] = np.clip(raw51, 0.0, 1.0)
+    out[:, : len(ARKIT_NAMES)] = clamp_arkit(raw51)
     return out
 
 
@@ -221,7 +221,7 @@ def export_face(
     needs_arkit = bool(rigs) or any(f in formats for f in ("csv", "json", "npz"))
     if needs_arkit:
         conv = ArkitConverter.from_checkpoint(converter)
-        raw = conv.convert(face.face53)  # (T, 51)
+        raw = conv.convert_raw(face.face53)  # (T, 51) the network's output, unclamped
         arkit52 = arkit52_from_raw(raw)  # (T, 52) clamped
         source = {
             "face": str(face_path),

@@ -21,7 +21,7 @@ from contracts.files import sha256_file
 from study.manifest.writer import write_json_atomic
 
 #: bump when the meaning of a cached product changes (invalidates every cache entry)
-BUILD_VERSION = 1
+BUILD_VERSION = 2  # 2: stored ARKit weights are clamped to [0, 1] (b2f.arkit.converter.clamp_arkit)
 
 
 def sha256_array(array: np.ndarray) -> str:
