@@ -55,16 +55,28 @@ class RidgeAnchor:
 
 def fit_ridge(bodies: list[np.ndarray], faces: list[np.ndarray], lam: float = DEFAULT_LAMBDA,
               half: int = DEFAULT_HALF, stride: int = DEFAULT_STRIDE) -> RidgeAnchor:
-    """Fit on whole clips (each clip's own face is its style reference, as in training)."""
+    """Fit on whole clips (each clip's own face is its style reference, as in training).
+
+    The normal equations are accumulated clip by clip (memory ``O(n_in^2)``, not ``O(frames x n_in)``,
+    so the anchor fits on thousands of captured clips).
+    """
     if not bodies:
         raise ValueError("fit_ridge needs at least one clip")
-    flat = np.concatenate(bodies).astype(np.float64)
-    anchor = RidgeAnchor(flat.mean(0), np.maximum(flat.std(0), 1e-3), np.zeros(1), np.zeros(1),
+    n = sum(len(b) for b in bodies)
+    mean = sum(np.asarray(b, np.float64).sum(0) for b in bodies) / n
+    var = sum(((np.asarray(b, np.float64) - mean) ** 2).sum(0) for b in bodies) / n
+    anchor = RidgeAnchor(mean, np.maximum(np.sqrt(var), 1e-3), np.zeros(1), np.zeros(1),
                          np.zeros(1), half, stride, lam)
-    x = np.concatenate([anchor.design(b, f) for b, f in zip(bodies, faces, strict=True)])
-    y = np.concatenate(faces).astype(np.float64)
-    anchor.x_mean, anchor.y_mean = x.mean(0), y.mean(0)
-    xc, yc = x - anchor.x_mean, y - anchor.y_mean
-    gram = xc.T @ xc + lam * np.eye(xc.shape[1])
-    anchor.coef = np.linalg.solve(gram, xc.T @ yc)
+    n_in, n_out = anchor.design(bodies[0][:1], faces[0]).shape[1], np.shape(faces[0])[1]
+    sx, sy = np.zeros(n_in), np.zeros(n_out)
+    sxx, sxy = np.zeros((n_in, n_in)), np.zeros((n_in, n_out))
+    for b, f in zip(bodies, faces, strict=True):
+        x, y = anchor.design(b, f), np.asarray(f, np.float64)
+        sx += x.sum(0)
+        sy += y.sum(0)
+        sxx += x.T @ x
+        sxy += x.T @ y
+    anchor.x_mean, anchor.y_mean = sx / n, sy / n
+    gram = sxx - n * np.outer(anchor.x_mean, anchor.x_mean) + lam * np.eye(n_in)
+    anchor.coef = np.linalg.solve(gram, sxy - n * np.outer(anchor.x_mean, anchor.y_mean))
     return anchor
