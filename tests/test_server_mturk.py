@@ -233,3 +233,82 @@ def test_create_defaults_without_mturk_settings(mt, package_dir, tmp_path):
     assert (request["MaxAssignments"], request["LifetimeInSeconds"], request["AssignmentDurationInSeconds"],
             request["AutoApprovalDelayInSeconds"]) == (10, 72 * 3600, 3600, 72 * 3600)
     assert request["Reward"] == "2.00" and request["QualificationRequirements"] == []
+
+
+def _problem_ended(app, worker: str, assignment: str) -> tuple[str, str]:  # noqa: ANN001
+    """An MTurk participant who reported a problem on trial 1 (the package ends a session at 1
+    report); returns the ended page's HTML and the participant's completion code."""
+    w = Walker(app.test_client(), {**MTURK_QS, "workerId": worker, "assignmentId": assignment})
+    w.enter()
+    w.to_trials()
+    resp = w.post("events", {"trial": 1, "type": "problem", "key": f"problem-{assignment}",
+                             "data": {"reason": "video does not play"}})
+    assert resp.status_code == 200 and resp.get_json()["ended"] is True
+    page = w.client.get(f"/s/{w.token}/ended").get_data(as_text=True)
+    from sqlalchemy import select
+    from sqlalchemy.orm import Session
+
+    with Session(app.extensions["b2f_study_db.engine"]) as s:
+        part = s.scalar(select(Participant).where(Participant.assignment_id == assignment))
+        assert (Status(part.status), part.ended) == (Status.ENDED, "problems")
+        return page, part.completion_code
+
+
+def _answered(aid: str, wid: str, code: str, outcome: str) -> dict:
+    asg = _asg(aid, wid, code)
+    asg["Answer"] = asg["Answer"].replace("</QuestionFormAnswers>", (
+        f"<Answer><QuestionIdentifier>outcome</QuestionIdentifier><FreeText>{outcome}</FreeText></Answer>"
+        "</QuestionFormAnswers>"))
+    return asg
+
+
+def test_a_problem_ending_is_submitted_marked_and_paid_never_rejected(mt, package_dir, tmp_path, capsys):
+    # issue 39: MTurk's counterpart of Prolific's problem_code
+    import argparse
+    import json
+    import shutil
+
+    from server_support import make_config
+
+    from study.platforms.cli import _mturk_review
+    from study.server import create_app
+
+    pkg = tmp_path / "pkg"
+    shutil.copytree(package_dir, pkg, ignore=shutil.ignore_patterns("instance"))
+    manifest = json.loads((pkg / "manifest.json").read_text())
+    manifest["study"]["presentation"]["end_after_problems"] = 1
+    (pkg / "manifest.json").write_text(json.dumps(manifest))
+    db = f"sqlite:///{tmp_path / 'db.sqlite3'}"
+    app = create_app(make_config(pkg, db, tmp_path))
+    page, code = _problem_ended(app, "WP", "ASGP")
+    assert 'name="outcome" value="problem"' in page and code in page  # the HIT is submitted marked
+    assert "you are paid in full" in page
+    _, other = _problem_ended(app, "WQ", "ASGQ")
+    client, stub = mt  # no reject_assignment response queued: a rejection would fail the test
+    assignments = [_answered("ASGP", "WP", code, "problem"), _asg("ASGQ", "WQ", other)]  # ASGQ: no marker
+    stub.add_response("list_assignments_for_hit", {"Assignments": assignments, "NumResults": 2},
+                      {"HITId": "H1", "AssignmentStatuses": ["Submitted"], "MaxResults": 100})
+    for aid in ("ASGP", "ASGQ"):  # the server's own record decides: both ended after a report
+        stub.add_response("approve_assignment", {}, {"AssignmentId": aid, "RequesterFeedback": ANY})
+    _mturk_review(client, argparse.Namespace(action="approve", db=db, package=None, hit_id="H1", study=None,
+                                             bonus=None, reason="thanks"))
+    out = capsys.readouterr().out
+    assert "2 assignment(s) approved" in out and "FLAGGED" not in out
+    assert "PROBLEM ASGP (worker WP): ended after problem reports, paid in full (never rejected)" in out
+    from sqlalchemy.orm import Session
+
+    with Session(app.extensions["b2f_study_db.engine"]) as s:  # still ended: incomplete answers
+        assert {Status(p.status) for p in s.query(Participant)} == {Status.ENDED}
+    app.extensions["b2f_study_db.engine"].dispose()
+
+
+def test_a_problem_marker_the_server_did_not_record_is_flagged(mt, app):
+    code = _participants(app)  # ASG1 completed, ASG2 unfinished
+    from sqlalchemy.orm import Session
+
+    with Session(app.extensions["b2f_study_db.engine"]) as session:
+        result = mturk.reconcile(session, [_answered("ASG2", "W2", "", "problem"),
+                                           _answered("ASG1", "WORKER1", code, "completed")])
+        assert [a["AssignmentId"] for a in result.approvable] == ["ASG1"] and result.problems == []
+        assert [why for _, why in result.flagged] == [
+            "submitted as ended after problem reports, which the server did not record"]

@@ -96,6 +96,9 @@ def _mturk_review(client: object, args: argparse.Namespace) -> None:
             result = mturk.approve(client, session, args.hit_id, study=args.study, bonus=args.bonus,
                                    reason=args.reason)
     print(f"{len(result.approvable)} assignment(s) {'approved' if args.action == 'approve' else 'approvable'}")
+    for asg in result.problems:
+        print(f"PROBLEM {asg['AssignmentId']} (worker {asg['WorkerId']}): ended after problem reports, "
+              f"{'paid' if args.action == 'approve' else 'will be paid'} in full (never rejected)")
     for asg, why in result.flagged:
         print(f"FLAGGED {asg['AssignmentId']} (worker {asg['WorkerId']}): {why}")
 

@@ -10,6 +10,11 @@ Every money-moving call carries a deterministic ``UniqueRequestToken``, so a ret
 creates a second HIT or pays a bonus twice. Approval reconciles the submitted assignments with the
 study database first: bonuses are sent before approval, and assignments the database does not
 know, that did not complete, or whose code does not match are **flagged, never rejected**.
+
+A session the server ended after problem reports (``[presentation] end_after_problems``,
+``study.server.endings``) is MTurk's counterpart of Prolific's ``problem_code``: the page submits
+the HIT with its completion code and the marker ``outcome = problem`` (``MTURK_OUTCOME_FIELD``), and
+``approve`` pays it in full (never rejects it) and lists it apart (``Reconciled.problems``).
 """
 
 from __future__ import annotations
@@ -28,6 +33,7 @@ from sqlalchemy import select
 from sqlalchemy.orm import Session
 
 from study.manifest.platform_settings import MturkSettings
+from study.server.endings import MTURK_OUTCOME_FIELD, PROBLEMS
 from study.server.lifecycle import Status
 from study.server.models import Participant
 from study.server.served_study import Package
@@ -168,32 +174,48 @@ def submitted_assignments(client, hit_id: str) -> list[dict[str, Any]]:  # noqa:
 class Reconciled:
     approvable: list[dict[str, Any]] = field(default_factory=list)  # assignment dicts
     flagged: list[tuple[dict[str, Any], str]] = field(default_factory=list)  # (assignment, why)
+    #: the approvable assignments whose session the server ended after problem reports (paid)
+    problems: list[dict[str, Any]] = field(default_factory=list)
+
+
+def _answer(answer_xml: str, question: str) -> str | None:
+    """The free-text answer to ``question`` in MTurk's QuestionFormAnswers XML (``None``: absent)."""
+    m = re.search(rf"<QuestionIdentifier>{re.escape(question)}</QuestionIdentifier>\s*<FreeText>([^<]*)</FreeText>",
+                  answer_xml or "")
+    return m.group(1).strip() if m else None
 
 
 def _answer_code(answer_xml: str) -> str | None:
-    m = re.search(r"<QuestionIdentifier>completion_code</QuestionIdentifier>\s*<FreeText>([^<]*)</FreeText>",
-                  answer_xml or "")
-    return m.group(1).strip() if m else None
+    return _answer(answer_xml, "completion_code")
+
+
+def _ended_for_problems(part: Participant) -> bool:
+    return Status(part.status) == Status.ENDED and part.ended == PROBLEMS
 
 
 def reconcile(session: Session, assignments: Sequence[dict[str, Any]], study: str | None = None) -> Reconciled:
     """Match submitted assignments with the database; mark matched ones SUBMITTED, flag the rest.
 
     Flags (never rejections): unknown assignment, another worker id, not completed on the server,
-    a completion code that differs, a failed attention check (for the researcher to decide).
+    a completion code that differs, a failed attention check (for the researcher to decide), a
+    problem marker the server did not record. A session the server ended after problem reports is
+    approvable (no penalty) and also listed in ``problems``.
     """
     out = Reconciled()
     for asg in assignments:
         part = session.scalar(select(Participant).where(Participant.platform == "mturk",
                                                         Participant.assignment_id == asg["AssignmentId"]))
+        answer = asg.get("Answer", "")
         why = None
         if part is None or (study is not None and part.study != study):
             why = "unknown to the study database"
         elif part.worker.worker_id != asg["WorkerId"]:
             why = "submitted by another worker id than the one that took part"
-        elif Status(part.status) < Status.COMPLETED:
+        elif _answer(answer, MTURK_OUTCOME_FIELD) == "problem" and not _ended_for_problems(part):
+            why = "submitted as ended after problem reports, which the server did not record"
+        elif Status(part.status) < Status.COMPLETED and not _ended_for_problems(part):
             why = "submitted without completing the study on the server"
-        elif _answer_code(asg.get("Answer", "")) not in (None, part.completion_code):
+        elif _answer_code(answer) not in (None, part.completion_code):
             why = "completion code differs from the server's"
         elif part.catch_failed:
             why = "failed the attention check (decide by hand)"
@@ -201,6 +223,8 @@ def reconcile(session: Session, assignments: Sequence[dict[str, Any]], study: st
             part.status = int(Status.SUBMITTED)
         if why is None:
             out.approvable.append(asg)
+            if _ended_for_problems(part):
+                out.problems.append(asg)
         else:
             out.flagged.append((asg, why))
             if part is not None:
@@ -218,16 +242,20 @@ def send_bonus(client, worker_id: str, assignment_id: str, amount: str, reason: 
 
 def approve(client, session: Session, hit_id: str, *, study: str | None = None,  # noqa: ANN001
             bonus: str | None = None, reason: str = "Thank you for your careful answers.") -> Reconciled:
-    """Reconcile, then for every approvable assignment send the bonus (if any) and approve it."""
+    """Reconcile, then for every approvable assignment send the bonus (if any) and approve it.
+    A session ended after problem reports is paid the same (its status stays ``ENDED``: its
+    answers are incomplete and stay out of the analysis)."""
     result = reconcile(session, submitted_assignments(client, hit_id), study)
+    problems = {a["AssignmentId"] for a in result.problems}
     for asg in result.approvable:
         if bonus:
             send_bonus(client, asg["WorkerId"], asg["AssignmentId"], bonus, reason)
-        client.approve_assignment(AssignmentId=asg["AssignmentId"],
-                                  RequesterFeedback="Thank you for taking part.")
+        feedback = ("Thank you for reporting the problem; you are paid in full." if asg["AssignmentId"] in problems
+                    else "Thank you for taking part.")
+        client.approve_assignment(AssignmentId=asg["AssignmentId"], RequesterFeedback=feedback)
         part = session.scalar(select(Participant).where(Participant.platform == "mturk",
                                                         Participant.assignment_id == asg["AssignmentId"]))
-        if part is not None:
+        if part is not None and asg["AssignmentId"] not in problems:
             part.status = int(Status.CREDITED)
     session.commit()
     return result

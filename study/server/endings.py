@@ -7,7 +7,8 @@
   Prolific participants are sent back with ``failed_check_code``.
 * ``problems``: ``[presentation] end_after_problems = N``: the N-th ``problem`` event (the
   trial page's "Report a problem" button) ends the session without penalty: Prolific's
-  ``problem_code``, MTurk's ordinary submission.
+  ``problem_code``; on MTurk the HIT is submitted with ``outcome = problem``
+  (:data:`MTURK_OUTCOME_FIELD`) and ``b2f study mturk approve`` pays it.
 * ``expired``: ``[presentation] resume_hours = H`` (default 24): a session unfinished H hours
   after it started cannot be resumed; the returning participant sees the ended page.
 
@@ -29,6 +30,10 @@ from .served_study import Package
 from .timing import aware
 
 FAILED_CHECKS, PROBLEMS, EXPIRED = "failed_checks", "problems", "expired"
+#: the answer field an MTurk HIT is submitted with beside ``completion_code``: how the session
+#: ended, ``completed`` or ``problem`` (ended after problem reports; ``b2f study mturk approve``
+#: pays it, study.platforms.mturk)
+MTURK_OUTCOME_FIELD = "outcome"
 CHECK_KINDS = ("catch", "instructed")
 
 

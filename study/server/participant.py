@@ -18,7 +18,7 @@ from sqlalchemy.exc import IntegrityError
 
 from . import context
 from .db import get_session
-from .endings import FAILED_CHECKS, PROBLEMS, prolific_code
+from .endings import FAILED_CHECKS, MTURK_OUTCOME_FIELD, PROBLEMS, prolific_code
 from .enrol import device_message, enrol, is_phone, is_provisional, parse_entry, refuse_device
 from .errors import StudyError
 from .lifecycle import NEXT_PAGE, Status
@@ -136,10 +136,11 @@ def page(token: str, name: str):  # noqa: ANN201
             code = prolific_code(pkg, participant)
             if code:
                 return redirect(current_app.config["PROLIFIC_COMPLETION_URL"].format(code=code))
-        if participant.platform == "mturk" and participant.ended == PROBLEMS:  # no penalty: submit
+        if participant.platform == "mturk" and participant.ended == PROBLEMS:  # no penalty: submit, marked
             return render_template("complete_mturk.html", package=pkg, participant=participant,
                                    texts=context.texts(), auto_submit=_first_submit(participant),
-                                   action=f"{participant.turk_submit_to}/mturk/externalSubmit")
+                                   action=f"{participant.turk_submit_to}/mturk/externalSubmit", outcome="problem",
+                                   outcome_field=MTURK_OUTCOME_FIELD)
     if name == "complete":
         code = participant.completion_code
         if participant.platform == "prolific":
@@ -149,7 +150,8 @@ def page(token: str, name: str):  # noqa: ANN201
         if participant.platform == "mturk":
             return render_template("complete_mturk.html", package=pkg, participant=participant,
                                    texts=context.texts(), auto_submit=_first_submit(participant),
-                                   action=f"{participant.turk_submit_to}/mturk/externalSubmit")
+                                   action=f"{participant.turk_submit_to}/mturk/externalSubmit", outcome="completed",
+                                   outcome_field=MTURK_OUTCOME_FIELD)
     # the pages that run trials carry the state (GET /state's object): no request of their own
     state = participant_state(token, participant) if name in ("instructions", "trials") else None
     return render_template(f"{name}.html", package=pkg, participant=participant, token=token, state=state,
