@@ -7,6 +7,11 @@ centre with the head's up axis, so the inset shows the face frontally whatever t
 ``RenderConfig.inset_smooth_frames`` frames (zero phase: the whole clip is known) so capture
 jitter does not shake the view; the centre is not smoothed, so the face stays centred.
 ``RenderConfig.inset_follow = "body"`` keeps the earlier camera along the body's heading.
+
+The close-up frames the head alone: the camera aims at the middle of the head's vertices (the
+motion's ``head_mask``) along the head's up axis, at the distance where the head's height is
+``RenderConfig.inset_head_fraction`` of the inset's (70 %), and the scene shows that camera the
+head-only copy of the mesh (``render.scene.StageScene``), so hands and arms never cross the face.
 """
 
 from __future__ import annotations
@@ -76,10 +81,32 @@ def head_rotations(motion) -> np.ndarray:
     return motion.rotations[:, motion.skeleton.names.index("head")]
 
 
+def head_extent(motion) -> tuple[float, float] | None:
+    """``(height, middle)`` of the head's vertices (``motion.head_mask``) along the head's up axis
+    at frame 0, metres, ``middle`` measured from ``motion.head_center(0)``; ``None`` without a mask."""
+    mask = getattr(motion, "head_mask", None)
+    if mask is None or not np.any(mask):
+        return None
+    v, _ = motion.frame(0)
+    up = head_rotations(motion)[0][:, 1]
+    h = (np.asarray(v, np.float64)[np.asarray(mask, bool)] - motion.head_center(0)) @ up
+    return float(np.ptp(h)), float(h.max() + h.min()) / 2
+
+
+def inset_distance(height: float, config: RenderConfig) -> float:
+    """Camera distance at which a head ``height`` metres tall fills ``inset_head_fraction`` of the inset."""
+    return height / config.inset_head_fraction / (2 * np.tan(np.radians(config.inset_yfov_deg) / 2))
+
+
 def inset_poses(motion, config: RenderConfig) -> np.ndarray:
     """``(T, 4, 4)`` close-up camera of every frame of ``motion`` (see the module docstring)."""
     centers = np.stack([motion.head_center(i) for i in range(motion.n_frames)])
     distance = config.inset_distance * float(getattr(motion, "inset_scale", 1.0))
+    extent = head_extent(motion) if config.inset_head_fraction > 0 else None
+    if extent is not None:
+        height, middle = extent
+        distance = inset_distance(height, config)
+        centers = centers + middle * head_rotations(motion)[:, :, 1]
     if config.inset_follow == "body":
         return body_heading_poses(centers, motion.rotations[:, 0], distance)
     return head_track_poses(centers, head_rotations(motion), distance, config.inset_smooth_frames)

@@ -1,7 +1,10 @@
 """Cameras that follow the root, the face inset (picture-in-picture) and the A|B composition.
 
 Each side is a full-body view with a face close-up in its top-right corner; the two sides sit
-next to each other with a dark divider and "A" / "B" labels in their top-left corners.
+next to each other with a dark divider and "A" / "B" labels in their top-left corners, in a band
+the figure stays out of: the body camera is fitted (:func:`fit_camera`) so every frame's joints,
+raised hands included, fall inside ``RenderConfig.figure_box`` (below the label band, left of
+the inset).
 """
 
 from __future__ import annotations
@@ -61,9 +64,83 @@ class Stage:
         return cls(heading=heading, floor_y=float(low) - SOLE_BELOW_FOOT_JOINT)
 
 
-def main_camera_pose(stage: Stage, root: np.ndarray, config: RenderConfig) -> np.ndarray:
+@dataclass
+class CameraFit:
+    """A body camera fitted to a clip: its axes and its eye relative to the followed ground point.
+
+    Attributes
+    ----------
+    rotation : ``(3, 3)`` camera axes as columns (right, up, back; the camera looks down -back).
+    offset : ``(3,)`` eye minus the ground point under the root (world metres).
+    """
+
+    rotation: np.ndarray
+    offset: np.ndarray
+
+
+#: padding (metres) around the joints the fit keeps in frame: hands reach past the wrist, the
+#: head's top lies above the head joint, limbs have thickness
+_FIT_PAD = {"left_wrist": 0.2, "right_wrist": 0.2, "head": 0.26, "left_foot": 0.12, "right_foot": 0.12}
+_FIT_PAD_DEFAULT = 0.12
+
+
+def camera_rotation(stage: Stage, config: RenderConfig) -> np.ndarray:
+    """``(3, 3)`` body camera axes: looking along ``-heading``, pitched down as the fixed camera is."""
+    h = np.array([stage.heading[0], 0.0, stage.heading[1]])
+    pitch = np.arctan2(config.camera_height - config.camera_target_height, config.camera_distance)
+    back = np.cos(pitch) * h + np.array([0.0, np.sin(pitch), 0.0])
+    right = np.cross([0.0, 1.0, 0.0], back)
+    right /= np.linalg.norm(right)
+    return np.stack([right, np.cross(back, right), back], axis=1)
+
+
+def fit_points(positions: np.ndarray, names: tuple[str, ...], floor_y: float) -> np.ndarray:
+    """``(T * J, 3)`` joint positions ``(T, J, 3)`` relative to each frame's ground point (root on
+    the floor), and ``(T * J,)`` their padding radii, for :func:`fit_camera`."""
+    ground = positions[:, :1].copy()
+    ground[..., 1] = floor_y
+    rel = positions - ground
+    pad = np.array([_FIT_PAD.get(n, _FIT_PAD_DEFAULT) for n in names[: positions.shape[1]]])
+    return rel.reshape(-1, 3), np.tile(pad, len(positions))
+
+
+def fit_camera(stage: Stage, points: np.ndarray, radii: np.ndarray, config: RenderConfig) -> CameraFit:
+    """The nearest body camera (fixed axes, :func:`camera_rotation`) that shows every point
+    ``(N, 3)`` (relative to the followed ground point) with its padding ``radii (N,)`` inside
+    ``config.figure_box()``, centred in it.
+
+    For fixed axes the constraints are linear in the eye ``e`` (camera-axis coordinates): a point
+    ``q`` is inside ``[l, r] x [b, t]`` (tangents) when ``l <= (q_x - e_x) / (e_z - q_z) <= r``
+    (and so for y), so the least ``e_z`` is closed-form and ``e_x``, ``e_y`` centre the interval.
+    """
+    rot = camera_rotation(stage, config)
+    floor = np.array([[0.0, 0.0, 0.0]])
+    q = np.concatenate([points, floor]) @ rot  # (N, 3) in camera axes
+    rad = np.concatenate([radii, [0.0]])
+    f = 0.5 * config.height / np.tan(np.radians(config.camera_yfov_deg) / 2)
+    x0, y0, x1, y1 = config.figure_box()
+    lo_x, hi_x = (x0 - config.width / 2) / f, (x1 - config.width / 2) / f
+    lo_y, hi_y = (config.height / 2 - y1) / f, (config.height / 2 - y0) / f
+    # padded extremes (a sphere of radius r widens the point's extent by r on each axis)
+    ez = max(
+        (np.max(q[:, 0] + rad + hi_x * q[:, 2]) - np.min(q[:, 0] - rad + lo_x * q[:, 2])) / (hi_x - lo_x),
+        (np.max(q[:, 1] + rad + hi_y * q[:, 2]) - np.min(q[:, 1] - rad + lo_y * q[:, 2])) / (hi_y - lo_y),
+        float(np.max(q[:, 2] + rad)) + 0.6,
+    )
+    ex = 0.5 * ((np.max(q[:, 0] + rad + hi_x * q[:, 2]) - hi_x * ez) + (np.min(q[:, 0] - rad + lo_x * q[:, 2]) - lo_x * ez))
+    ey = 0.5 * ((np.max(q[:, 1] + rad + hi_y * q[:, 2]) - hi_y * ez) + (np.min(q[:, 1] - rad + lo_y * q[:, 2]) - lo_y * ez))
+    return CameraFit(rotation=rot, offset=rot @ np.array([ex, ey, ez]))
+
+
+def main_camera_pose(stage: Stage, root: np.ndarray, config: RenderConfig, fit: CameraFit | None = None) -> np.ndarray:
     """``(4, 4)`` full-body camera for a root position ``(3,)``: in front of the body along the
-    stage heading, at a fixed height above the floor, following the root on the ground."""
+    stage heading, at a fixed height above the floor, following the root on the ground; with
+    ``fit`` (:func:`fit_camera`) at the fitted offset, else at ``config``'s fixed distance."""
+    if fit is not None:
+        pose = np.eye(4)
+        pose[:3, :3] = fit.rotation
+        pose[:3, 3] = np.array([root[0], stage.floor_y, root[2]]) + fit.offset
+        return pose
     h = np.array([stage.heading[0], 0.0, stage.heading[1]])
     side = np.cross([0.0, 1.0, 0.0], h)  # the character's left on the ground
     ground = np.array([root[0], stage.floor_y, root[2]]) + config.camera_lateral * side

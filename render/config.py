@@ -12,18 +12,25 @@ RGB = tuple[float, float, float]
 class RenderConfig:
     """Everything that decides how a stimulus looks and is encoded.
 
-    Sizes are pixels, lengths metres, angles degrees, colours linear RGB in [0, 1].
+    Sizes are pixels, lengths metres, angles degrees, colours display (sRGB) values in [0, 1]
+    (the renderer lights in linear light and encodes sRGB on output).
+
+    The layout sizes left ``None`` follow one rule, whoever builds the config (``b2f render``,
+    ``b2f study build``'s ``[render]`` table, the Python API): they scale with the side,
+    ``min(width, height) / 512`` times their 512-px value; the inset is
+    ``inset_fraction`` (34.4 %) of the side, 176 px at 512 and 118 px at 344.
     """
 
     # layout: each side is ``width x height``; the composed frame is ``2 * width x height``
     width: int = 512
     height: int = 512
-    inset_size: int = 176  # face close-up, square, pixels
-    inset_margin: int = 10  # gap between the inset and the side's top-right corner
-    inset_border: int = 3
-    label_size: int = 44  # height of the "A"/"B" label box
-    divider: int = 4  # dark line between the two sides
+    inset_size: int | None = None  # face close-up, square, pixels (None: inset_fraction of the side)
+    inset_margin: int | None = None  # gap between the inset and the side's top-right corner (10 at 512)
+    inset_border: int | None = None  # (3 at 512)
+    label_size: int | None = None  # height of the "A"/"B" label box (44 at 512)
+    divider: int | None = None  # dark line between the two sides (4 at 512)
     fps: int = 30
+    inset_fraction: float = 176 / 512
 
     # main camera: fixed heading per pair, follows the root on the ground plane every frame
     camera_yfov_deg: float = 30.0
@@ -34,10 +41,21 @@ class RenderConfig:
     # face close-up (render/closeup.py): in front of the face from the head joint's own
     # orientation, smoothed over inset_smooth_frames (Gaussian sigma, frames); "body": along the
     # body's heading (the earlier camera)
+    # the body camera fits the clip's whole motion (every frame's joints, raised hands included)
+    # into the side below the label band and left of the inset ("fixed": the earlier fixed distance)
+    camera_fit: str = "motion"
     inset_yfov_deg: float = 22.0
-    inset_distance: float = 0.85
+    inset_distance: float = 0.85  # used when inset_head_fraction is 0
+    inset_head_fraction: float = 0.70  # the head's height over the inset's height (sets the distance)
+    inset_head_only: bool = True  # the close-up camera sees the head alone (hands never cross the face)
     inset_follow: str = "head"
     inset_smooth_frames: float = 2.0
+
+    # image quality: "msaa" (multisampled framebuffer, aa_samples per pixel), "ssaa" (aa_samples
+    # per pixel: rendered sqrt(aa_samples) times larger per axis, area-filtered in linear light), "none"
+    antialias: str = "msaa"
+    aa_samples: int = 4
+    contact_shadow: float = 0.75  # darkness of the soft contact shadow under the body and feet (0: none)
 
     # look
     background: RGB = (0.83, 0.86, 0.90)
@@ -48,9 +66,11 @@ class RenderConfig:
     trousers: RGB = (0.24, 0.26, 0.33)
     shoes: RGB = (0.16, 0.14, 0.13)
     hair: RGB = (0.28, 0.18, 0.11)
-    key_light: float = 0.55
-    fill_light: float = 0.25
-    ambient: float = 0.52
+    # three-point rig (per vertex, linear light): key above camera-left, fill camera-right, rim behind
+    key_light: float = 0.80
+    fill_light: float = 0.30
+    rim_light: float = 0.45
+    ambient: float = 0.38
 
     # encoding (libx264)
     crf: int = 20
@@ -66,6 +86,22 @@ class RenderConfig:
     character_mapping: Path | None = None
 
     def __post_init__(self) -> None:
+        if min(self.width, self.height) <= 0:
+            raise ValueError(f"RenderConfig: width and height must be positive, got {self.width}x{self.height}")
+        k = min(self.width, self.height) / 512
+        if self.inset_size is None:
+            self.inset_size = max(2, 2 * round(self.inset_fraction * min(self.width, self.height) / 2))
+        for name, at_512, low in (("inset_margin", 10, 1), ("inset_border", 3, 1), ("label_size", 44, 8)):
+            if getattr(self, name) is None:
+                setattr(self, name, max(low, round(at_512 * k)))
+        if self.divider is None:
+            self.divider = max(2, 2 * round(4 * k / 2))
+        if self.antialias not in ("msaa", "ssaa", "none"):
+            raise ValueError(f"RenderConfig.antialias must be 'msaa', 'ssaa' or 'none', got {self.antialias!r}")
+        if self.aa_samples < 1:
+            raise ValueError(f"RenderConfig.aa_samples must be >= 1, got {self.aa_samples}")
+        if self.camera_fit not in ("motion", "fixed"):
+            raise ValueError(f"RenderConfig.camera_fit must be 'motion' or 'fixed', got {self.camera_fit!r}")
         for name in ("width", "height", "inset_size"):
             value = getattr(self, name)
             if value <= 0 or value % 2:
@@ -81,19 +117,19 @@ class RenderConfig:
 
     @classmethod
     def for_size(cls, width: int, height: int, **overrides) -> RenderConfig:
-        """A config whose inset, margins and label scale with the side size (512 = defaults)."""
-        base = cls()
-        k = min(width, height) / min(base.width, base.height)
-        scaled = dict(
-            width=width, height=height,
-            inset_size=max(2, 2 * round(base.inset_size * k / 2)),
-            inset_margin=max(1, round(base.inset_margin * k)),
-            inset_border=max(1, round(base.inset_border * k)),
-            label_size=max(8, round(base.label_size * k)),
-            divider=max(2, 2 * round(base.divider * k / 2)),
-        )  # fmt: skip
-        scaled.update(overrides)
-        return cls(**scaled)
+        """A ``width x height`` config (the inset, margins and label scale by the class's one rule)."""
+        return cls(width=width, height=height, **overrides)
+
+    @property
+    def label_band(self) -> int:
+        """Height of the band at the top of each side that holds the label (the figure stays below)."""
+        return self.label_size + 2 * self.inset_margin
+
+    def figure_box(self) -> tuple[int, int, int, int]:
+        """``(x0, y0, x1, y1)`` of one side the body camera fits the motion into: below the label
+        band, left of the inset column."""
+        m = self.inset_margin
+        return m, self.label_band, self.inset_box()[0] - m, self.height - m
 
     @property
     def frame_size(self) -> tuple[int, int]:

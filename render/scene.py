@@ -1,23 +1,31 @@
-"""The pyrender scene built once per pair: a dynamic avatar mesh and two cameras per side, a floor.
+"""The pyrender scene built once per pair, and the GL context that renders it anti-aliased.
 
-Per frame only the avatar's vertex buffer (uploaded in place with ``glBufferSubData``) and the
-node poses change. :class:`OffscreenContext` wraps ``pyrender.OffscreenRenderer`` in a context
-manager that calls ``delete()``.
+Per side: the avatar mesh (one primitive per material part), a head-only copy of it for the face
+close-up, a main and an inset camera, three soft contact-shadow blobs; shared: the floor. Per
+frame only the vertex buffers (uploaded in place with ``glBufferSubData``) and node poses change.
+
+Image pipeline (:class:`OffscreenContext`): every view renders into our own framebuffer with an
+sRGB colour buffer (``GL_FRAMEBUFFER_SRGB``): textures are uploaded as sRGB, the shader works in
+linear light and the hardware encodes sRGB on write, so blending and the multisample resolve
+average linear light. Anti-aliasing is multisampling (``samples`` per pixel, resolved by a blit)
+or supersampling (:func:`supersample`: rendered ``k`` times larger, area-filtered in linear light).
 
 Two pyrender 0.1.45 quirks are handled here (both pinned by the install):
 
 * under OSMesa, PyOpenGL returns a new context handle object on every call, so pyrender's
   shader cache (keyed by that handle) missed on every draw and recompiled the shaders (~0.5 s a
   frame); :class:`_StableProgramCache` keys programs by shader names and defines only (one
-  context per renderer).
-* ``OffscreenRenderer.render`` recreates an OSMesa context whenever the size changes and always
-  reads back (and linearises) depth; :meth:`OffscreenContext.render` renders a smaller viewport
-  into the same buffer and reads colour only.
+  context per renderer), and swaps in our ``flat.frag`` (alpha modes, see ``render/shaders``).
+* pyrender binds either the window or its own (re-created whenever the size changes)
+  framebuffer; :class:`OffscreenContext` binds its per-size framebuffers instead and reads colour
+  only.
 """
 
 from __future__ import annotations
 
 import logging
+from dataclasses import dataclass
+from pathlib import Path
 
 import numpy as np
 import pyrender
@@ -25,12 +33,28 @@ from OpenGL import GL
 from pyrender.shader_program import ShaderProgramCache
 
 from render.config import RenderConfig
+from render.parts import MeshPart, single_part, subset_parts
 
 logger = logging.getLogger(__name__)
 
+_SHADERS = Path(__file__).with_name("shaders")
+
+
+def srgb_to_linear(c: np.ndarray) -> np.ndarray:
+    """Display (sRGB) values in [0, 1] to linear light (IEC 61966-2-1)."""
+    c = np.asarray(c, np.float32)
+    return np.where(c <= 0.04045, c / 12.92, ((c + 0.055) / 1.055) ** 2.4).astype(np.float32)
+
+
+def linear_to_srgb(c: np.ndarray) -> np.ndarray:
+    """Linear light in [0, 1] to display (sRGB) values."""
+    c = np.clip(np.asarray(c, np.float32), 0.0, 1.0)
+    return np.where(c <= 0.0031308, 12.92 * c, 1.055 * c ** (1 / 2.4) - 0.055).astype(np.float32)
+
 
 class _StableProgramCache(ShaderProgramCache):
-    """pyrender's shader cache keyed without the (unstable under OSMesa) context handle."""
+    """pyrender's shader cache keyed without the (unstable under OSMesa) context handle; the
+    unlit path uses ``render/shaders/flat.frag``."""
 
     def __init__(self, shader_dir=None) -> None:
         super().__init__(shader_dir)
@@ -40,6 +64,8 @@ class _StableProgramCache(ShaderProgramCache):
         key = (vertex_shader, fragment_shader, geometry_shader, tuple(sorted((defines or {}).items())))
         program = self._stable.get(key)
         if program is None:
+            if fragment_shader == "flat.frag":
+                fragment_shader = str(_SHADERS / "flat.frag")  # os.path.join keeps an absolute path
             program = super().get_program(vertex_shader, fragment_shader, geometry_shader, defines)
             self._stable[key] = program
         return program
@@ -49,23 +75,53 @@ class _StableProgramCache(ShaderProgramCache):
         self._stable = {}
 
 
+@dataclass
+class _Target:
+    """A framebuffer of one size: multisampled (``samples > 1``) with its resolve target."""
+
+    width: int
+    height: int
+    samples: int
+    draw_fb: int
+    read_fb: int
+    buffers: list[int]
+
+
 class OffscreenContext:
     """One GL context for all rendering of a process; ``with OffscreenContext(w, h) as gl:``.
 
-    ``width x height`` is the largest image it renders; :meth:`render` takes any smaller size.
+    ``width x height`` is the window of the GL context (kept small: rendering goes to our own
+    framebuffers of any size); ``samples`` is the multisample count (1: none); ``srgb``: an sRGB
+    colour buffer (shader output is linear light).
     """
 
-    def __init__(self, width: int, height: int) -> None:
+    def __init__(self, width: int, height: int, samples: int = 1, srgb: bool = True) -> None:
         self.width, self.height = width, height
+        self.samples, self.srgb = samples, srgb
         self._offscreen: pyrender.OffscreenRenderer | None = None
+        self._targets: dict[tuple[int, int, int], _Target] = {}
+        self._bound: _Target | None = None
 
     def __enter__(self) -> OffscreenContext:
-        self._offscreen = pyrender.OffscreenRenderer(self.width, self.height)
-        self._offscreen._renderer._program_cache = _StableProgramCache()
+        self._offscreen = pyrender.OffscreenRenderer(8, 8)
+        inner = self._offscreen._renderer
+        inner._program_cache = _StableProgramCache()
+        inner._configure_forward_pass_viewport = self._configure_viewport  # bind our framebuffer
+        self._offscreen._platform.make_current()
+        max_samples = int(GL.glGetIntegerv(GL.GL_MAX_SAMPLES))
+        if self.samples > max_samples:
+            logger.info("GL offers %d samples per pixel, not %d: using %d", max_samples, self.samples, max_samples)
+            self.samples = max_samples
         return self
 
     def __exit__(self, *exc) -> None:
         if self._offscreen is not None:
+            self._offscreen._platform.make_current()
+            for t in self._targets.values():
+                fbs = sorted({t.draw_fb, t.read_fb})
+                GL.glDeleteFramebuffers(len(fbs), fbs)
+                GL.glDeleteRenderbuffers(len(t.buffers), t.buffers)
+            self._targets = {}
             self._offscreen.delete()
             self._offscreen = None
 
@@ -77,66 +133,200 @@ class OffscreenContext:
     def make_current(self) -> None:
         self._require()._platform.make_current()
 
-    def render(self, scene: pyrender.Scene, width: int | None = None, height: int | None = None, flat: bool = True) -> np.ndarray:
-        """Render ``scene`` from its main camera: ``(height, width, 4)`` uint8 RGBA (alpha 0
-        where nothing was drawn when the scene's ``bg_color`` alpha is 0). ``flat``: vertex
-        colours only (``RenderFlags.FLAT``), else pyrender's lit PBR shader."""
+    def _target(self, width: int, height: int, samples: int) -> _Target:
+        key = (width, height, samples)
+        if key in self._targets:
+            return self._targets[key]
+        colour = GL.GL_SRGB8_ALPHA8 if self.srgb else GL.GL_RGBA8
+
+        def framebuffer(n: int) -> tuple[int, list[int]]:
+            cb, db = (int(b) for b in GL.glGenRenderbuffers(2))
+            for buf, fmt in ((cb, colour), (db, GL.GL_DEPTH_COMPONENT24)):
+                GL.glBindRenderbuffer(GL.GL_RENDERBUFFER, buf)
+                if n > 1:
+                    GL.glRenderbufferStorageMultisample(GL.GL_RENDERBUFFER, n, fmt, width, height)
+                else:
+                    GL.glRenderbufferStorage(GL.GL_RENDERBUFFER, fmt, width, height)
+            fb = int(GL.glGenFramebuffers(1))
+            GL.glBindFramebuffer(GL.GL_FRAMEBUFFER, fb)
+            GL.glFramebufferRenderbuffer(GL.GL_FRAMEBUFFER, GL.GL_COLOR_ATTACHMENT0, GL.GL_RENDERBUFFER, cb)
+            GL.glFramebufferRenderbuffer(GL.GL_FRAMEBUFFER, GL.GL_DEPTH_ATTACHMENT, GL.GL_RENDERBUFFER, db)
+            status = GL.glCheckFramebufferStatus(GL.GL_FRAMEBUFFER)
+            if status != GL.GL_FRAMEBUFFER_COMPLETE:
+                raise RuntimeError(f"offscreen framebuffer {width}x{height}x{n} incomplete (status {status:#x})")
+            return fb, [cb, db]
+
+        draw_fb, bufs = framebuffer(samples)
+        read_fb = draw_fb
+        if samples > 1:
+            read_fb, more = framebuffer(1)
+            bufs += more
+        self._targets[key] = t = _Target(width, height, samples, draw_fb, read_fb, bufs)
+        return t
+
+    def _configure_viewport(self, flags) -> None:
+        t = self._bound
+        GL.glBindFramebuffer(GL.GL_DRAW_FRAMEBUFFER, t.draw_fb)
+        if self.srgb:
+            GL.glEnable(GL.GL_FRAMEBUFFER_SRGB)
+        GL.glViewport(0, 0, t.width, t.height)
+        GL.glEnable(GL.GL_DEPTH_TEST)
+        GL.glDepthMask(GL.GL_TRUE)
+        GL.glDepthFunc(GL.GL_LESS)
+        GL.glDepthRange(0.0, 1.0)
+
+    def render(self, scene: pyrender.Scene, width: int | None = None, height: int | None = None,
+               flat: bool = True, samples: int | None = None) -> np.ndarray:
+        """Render ``scene`` from its main camera: ``(height, width, 4)`` uint8 RGBA, sRGB-encoded
+        colour (alpha 0 where nothing was drawn when the scene's ``bg_color`` alpha is 0; partial
+        at anti-aliased edges). ``flat``: vertex colours and base-colour textures only
+        (``RenderFlags.FLAT``), else pyrender's lit PBR shader. ``samples``: multisampling (default
+        the context's).
+
+        The scene's ``bg_color`` is a display (sRGB) colour, as everywhere in ``RenderConfig``.
+        """
         off = self._require()
         width = self.width if width is None else width
         height = self.height if height is None else height
         if width > self.width or height > self.height:
             raise ValueError(f"render size {width}x{height} exceeds the context's {self.width}x{self.height}")
         off._platform.make_current()
+        self._bound = t = self._target(width, height, self.samples if samples is None else max(1, samples))
         inner = off._renderer
         inner.viewport_width, inner.viewport_height = width, height
-        flags = pyrender.RenderFlags.FLAT if flat else pyrender.RenderFlags.NONE
-        if off._platform.supports_framebuffers():  # EGL: pyrender's own offscreen framebuffer
-            color, _ = inner.render(scene, flags | pyrender.RenderFlags.OFFSCREEN | pyrender.RenderFlags.RGBA)
-            return color
-        inner.render(scene, flags)
-        GL.glBindFramebuffer(GL.GL_READ_FRAMEBUFFER, 0)
-        GL.glReadBuffer(GL.GL_FRONT)
+        bg = np.array(scene.bg_color, dtype=np.float32)
+        if self.srgb:  # glClear writes linear light into the sRGB buffer: give it the linear colour
+            scene.bg_color = np.concatenate([srgb_to_linear(bg[:3]), bg[3:]])
+        try:
+            inner.render(scene, pyrender.RenderFlags.FLAT if flat else pyrender.RenderFlags.NONE)
+        finally:
+            scene.bg_color = bg
+        GL.glBindFramebuffer(GL.GL_READ_FRAMEBUFFER, t.draw_fb)
+        if t.read_fb != t.draw_fb:  # resolve the samples (averaged in linear light)
+            GL.glBindFramebuffer(GL.GL_DRAW_FRAMEBUFFER, t.read_fb)
+            GL.glBlitFramebuffer(0, 0, width, height, 0, 0, width, height, GL.GL_COLOR_BUFFER_BIT, GL.GL_NEAREST)
+            GL.glBindFramebuffer(GL.GL_READ_FRAMEBUFFER, t.read_fb)
+        GL.glReadBuffer(GL.GL_COLOR_ATTACHMENT0)
         buf = GL.glReadPixels(0, 0, width, height, GL.GL_RGBA, GL.GL_UNSIGNED_BYTE)
+        GL.glBindFramebuffer(GL.GL_FRAMEBUFFER, 0)
         return np.frombuffer(buf, dtype=np.uint8).reshape(height, width, 4)[::-1]
 
 
+_SRGB_TO_LINEAR = srgb_to_linear(np.arange(256) / 255.0)
+_LINEAR_TO_SRGB = np.round(linear_to_srgb(np.arange(4096) / 4095.0) * 255.0).astype(np.uint8)
+
+
+def downsample(rgba: np.ndarray, k: int) -> np.ndarray:
+    """Area (box) filter of a ``(k H, k W, 4)`` sRGB render to ``(H, W, 4)``, averaged in linear
+    light (alpha linearly)."""
+    h, w = rgba.shape[0] // k, rgba.shape[1] // k
+    lin = _SRGB_TO_LINEAR[rgba[..., :3]].reshape(h, k, w, k, 3).mean(axis=(1, 3))
+    out = np.empty((h, w, 4), np.uint8)
+    out[..., :3] = _LINEAR_TO_SRGB[np.round(lin * 4095).astype(np.int64)]
+    out[..., 3] = np.round(rgba[..., 3].reshape(h, k, w, k).mean(axis=(1, 3))).astype(np.uint8)
+    return out
+
+
+def ssaa_factor(samples: int) -> int:
+    """Per-axis supersampling factor for ``samples`` per pixel (4 -> 2 x 2, 16 -> 4 x 4)."""
+    return max(1, int(round(np.sqrt(samples))))
+
+
+def supersample(gl: OffscreenContext, scene: pyrender.Scene, width: int, height: int, k: int) -> np.ndarray:
+    """``(height, width, 4)`` render of ``scene`` at ``k x k`` samples per pixel (supersampled)."""
+    return downsample(gl.render(scene, k * width, k * height, samples=1), k) if k > 1 else gl.render(scene, width, height)
+
+
+class SrgbTexture(pyrender.Texture):
+    """A base-colour texture stored as sRGB (``GL_SRGB8_ALPHA8``): sampling returns linear light."""
+
+    def _add_to_context(self) -> None:
+        super()._add_to_context()
+        data = np.ascontiguousarray(np.flip(self.source, axis=0))
+        GL.glBindTexture(GL.GL_TEXTURE_2D, self._texid)
+        GL.glTexImage2D(GL.GL_TEXTURE_2D, 0, GL.GL_SRGB8_ALPHA8, data.shape[1], data.shape[0], 0,
+                        GL.GL_RGBA, GL.GL_UNSIGNED_BYTE, data)
+        GL.glGenerateMipmap(GL.GL_TEXTURE_2D)
+        GL.glBindTexture(GL.GL_TEXTURE_2D, 0)
+
+
+def texture(image: np.ndarray) -> SrgbTexture:
+    """A repeating, mipmapped sRGB texture of an ``(H, W, 3|4)`` uint8 image."""
+    image = np.asarray(image)
+    if image.shape[-1] == 3:
+        image = np.concatenate([image, np.full(image.shape[:2] + (1,), 255, np.uint8)], axis=-1)
+    sampler = pyrender.Sampler(magFilter=GL.GL_LINEAR, minFilter=GL.GL_LINEAR_MIPMAP_LINEAR,
+                               wrapS=GL.GL_REPEAT, wrapT=GL.GL_REPEAT)
+    return SrgbTexture(source=np.ascontiguousarray(image, dtype=np.uint8), source_channels="RGBA", sampler=sampler)
+
+
 class DynamicMesh:
-    """A single-primitive mesh of fixed topology whose vertices and normals change per frame.
+    """A mesh of fixed topology whose vertices, normals and colours change per frame, one
+    pyrender primitive per :class:`MeshPart` (each with its own vertex buffer).
 
     Parameters
     ----------
-    faces : ``(M, 3)`` int32.
+    faces : ``(M, 3)`` int32 (used when ``parts`` is ``None``: one opaque part).
     colors : ``(N, 4)`` float32 vertex colours.
     vertices, normals : initial ``(N, 3)`` arrays.
+    parts : the materials (:class:`MeshPart`), covering the vertices in order.
     """
 
     def __init__(self, faces: np.ndarray, colors: np.ndarray, vertices: np.ndarray, normals: np.ndarray,
-                 double_sided: bool = False) -> None:
-        material = pyrender.MetallicRoughnessMaterial(baseColorFactor=(1.0, 1.0, 1.0, 1.0), doubleSided=double_sided)
-        self.primitive = pyrender.Primitive(
-            positions=vertices, normals=normals, color_0=colors, indices=faces, material=material
-        )
-        self.mesh = pyrender.Mesh([self.primitive])
+                 double_sided: bool = False, parts: list[MeshPart] | None = None) -> None:
+        self.parts = parts if parts is not None else single_part(len(vertices), faces, double_sided)
         self.albedo = np.asarray(colors, dtype=np.float32)
-        # interleaved [position 3, normal 3, colour 4] exactly as pyrender lays out its buffer
-        self._interleaved = np.empty((len(vertices), 10), dtype=np.float32)
-        self._interleaved[:, 6:] = self.primitive.color_0
+        self.primitives: list[pyrender.Primitive] = []
+        self._interleaved: list[np.ndarray] = []
+        self._alpha = np.ones(len(vertices), np.float32)  # the shader's alpha code per vertex
+        for p in self.parts:
+            sl = p.vertices
+            material = pyrender.MetallicRoughnessMaterial(
+                baseColorFactor=(1.0, 1.0, 1.0, 1.0), doubleSided=p.double_sided,
+                alphaMode="BLEND" if p.alpha_mode == "BLEND" else "OPAQUE",
+                baseColorTexture=None if p.image is None or p.uv is None else texture(p.image),
+            )
+            uv = None
+            if p.uv is not None and p.image is not None:
+                uv = np.asarray(p.uv, np.float32).copy()
+                uv[:, 1] = 1.0 - uv[:, 1]  # glTF's origin is top-left, GL's bottom-left
+            self._alpha[sl] = -float(p.alpha_cutoff) if p.alpha_mode == "MASK" else 1.0
+            col = np.asarray(colors[sl], np.float32).copy()
+            col[:, 3] = self._alpha[sl] * (col[:, 3] if p.alpha_mode == "BLEND" else 1.0)
+            faces_local = (p.faces - sl.start).astype(np.int32)
+            prim = pyrender.Primitive(positions=vertices[sl], normals=normals[sl], texcoord_0=uv, color_0=col,
+                                      indices=faces_local, material=material)
+            self.primitives.append(prim)
+            width = 10 + (2 if uv is not None else 0)
+            buf = np.empty((sl.stop - sl.start, width), dtype=np.float32)
+            if uv is not None:
+                buf[:, 6:8] = uv
+            self._interleaved.append(buf)
+        self.mesh = pyrender.Mesh(self.primitives)
+        self.primitive = self.primitives[0]
+
+    def alpha_coded(self, colors: np.ndarray) -> np.ndarray:
+        """``colors (N, 4)`` with the shader's alpha code (MASK cutoffs) in the alpha channel."""
+        out = colors.copy()
+        out[:, 3] = np.where(self._alpha < 0, self._alpha, colors[:, 3])
+        return out
 
     def update(self, gl: OffscreenContext, vertices: np.ndarray, normals: np.ndarray, colors: np.ndarray) -> None:
-        """Replace the vertices, normals (``(N, 3)``) and vertex colours (``(N, 4)``)."""
-        prim = self.primitive
-        if prim._vaid is None:  # not uploaded yet: pyrender uploads these on the first draw
-            prim.positions = vertices
-            prim.normals = normals
-            prim.color_0 = colors
-            return
-        buf = self._interleaved
-        buf[:, 0:3] = vertices
-        buf[:, 3:6] = normals
-        buf[:, 6:10] = colors
-        gl.make_current()
-        GL.glBindBuffer(GL.GL_ARRAY_BUFFER, prim._buffers[0])
-        GL.glBufferSubData(GL.GL_ARRAY_BUFFER, 0, buf.nbytes, buf)
+        """Replace the vertices, normals (``(N, 3)``) and vertex colours (``(N, 4)``, linear light)."""
+        colors = self.alpha_coded(colors)
+        for p, prim, buf in zip(self.parts, self.primitives, self._interleaved, strict=True):
+            sl = p.vertices
+            if prim._vaid is None:  # not uploaded yet: pyrender uploads these on the first draw
+                prim.positions = vertices[sl]
+                prim.normals = normals[sl]
+                prim.color_0 = colors[sl]
+                continue
+            buf[:, 0:3] = vertices[sl]
+            buf[:, 3:6] = normals[sl]
+            buf[:, -4:] = colors[sl]
+            gl.make_current()
+            GL.glBindBuffer(GL.GL_ARRAY_BUFFER, prim._buffers[0])
+            GL.glBufferSubData(GL.GL_ARRAY_BUFFER, 0, buf.nbytes, buf)
         GL.glBindBuffer(GL.GL_ARRAY_BUFFER, 0)
 
 
@@ -154,68 +344,172 @@ def look_at(eye: np.ndarray, target: np.ndarray, up=(0.0, 1.0, 0.0)) -> np.ndarr
 
 
 class Lighting:
-    """Per-vertex (Gouraud) lighting computed on the CPU: a sky/ground hemisphere ambient, a warm
-    key light from above camera-left and a cool fill from camera-right.
+    """Per-vertex (Gouraud) three-point lighting in linear light, computed on the CPU: a warm key
+    from above camera-left, a cool fill from camera-right, a rim light from behind and above that
+    separates the silhouette from the backdrop, and a sky/ground hemisphere ambient.
 
-    pyrender then draws with ``RenderFlags.FLAT`` (vertex colour only): under llvmpipe its PBR
-    fragment shader costs several times more than the whole CPU lighting of a 7k-vertex mesh.
+    pyrender then draws with ``RenderFlags.FLAT`` (vertex colour x texture): under llvmpipe its
+    PBR fragment shader costs several times more than the whole CPU lighting of the mesh.
     """
 
+    KEY_TINT = np.array([1.0, 0.96, 0.90], np.float32)
+    FILL_TINT = np.array([0.88, 0.93, 1.0], np.float32)
+
     def __init__(self, config: RenderConfig, heading: np.ndarray) -> None:
-        fwd = np.array([heading[0], 0.0, heading[1]])
+        fwd = np.array([heading[0], 0.0, heading[1]])  # towards the camera
         right = np.cross([0.0, 1.0, 0.0], fwd)  # the character's left = the camera's right
-        key = fwd + np.array([0.0, 1.0, 0.0]) * 0.9 - 0.7 * right
-        fill = fwd + np.array([0.0, 0.2, 0.0]) + 0.9 * right
-        self.key = key / np.linalg.norm(key)
-        self.fill = fill / np.linalg.norm(fill)
+        up = np.array([0.0, 1.0, 0.0])
+        key = fwd + 0.9 * up - 0.7 * right
+        fill = fwd + 0.2 * up + 0.9 * right
+        rim = -fwd + 1.0 * up + 0.4 * right
+        self.key, self.fill, self.rim = (v / np.linalg.norm(v) for v in (key, fill, rim))
         self.config = config
 
-    def shade(self, albedo: np.ndarray, normals: np.ndarray) -> np.ndarray:
-        """``(N, 4)`` lit colours from ``albedo (N, 4)`` and unit ``normals (N, 3)``."""
+    def light(self, normals: np.ndarray) -> np.ndarray:
+        """``(N, 3)`` linear irradiance for unit ``normals (N, 3)``."""
         c = self.config
         n = normals.astype(np.float32, copy=False)
-        up = n[:, 1]
-        light = (c.ambient * (0.78 + 0.22 * up)
-                 + c.key_light * np.maximum(n @ self.key.astype(np.float32), 0.0)
-                 + c.fill_light * np.maximum(n @ self.fill.astype(np.float32), 0.0))  # fmt: skip
+        amb = c.ambient * (0.75 + 0.25 * n[:, 1])
+        key = c.key_light * np.maximum(n @ self.key.astype(np.float32), 0.0)
+        fill = c.fill_light * np.maximum(n @ self.fill.astype(np.float32), 0.0)
+        rim = c.rim_light * np.maximum(n @ self.rim.astype(np.float32), 0.0) ** 2
+        return amb[:, None] + key[:, None] * self.KEY_TINT + fill[:, None] * self.FILL_TINT + rim[:, None]
+
+    def shade(self, albedo: np.ndarray, normals: np.ndarray) -> np.ndarray:
+        """``(N, 4)`` lit linear colours from linear ``albedo (N, 4)`` and unit ``normals (N, 3)``."""
         out = albedo.copy()
-        out[:, :3] = np.minimum(albedo[:, :3] * light[:, None], 1.0)
+        out[:, :3] = np.minimum(albedo[:, :3] * self.light(normals), 1.0)
+        return out
+
+
+@dataclass
+class _Side:
+    body: DynamicMesh
+    body_node: pyrender.Node
+    head: DynamicMesh | None
+    head_node: pyrender.Node | None
+    head_vertices: np.ndarray | None
+    main_camera: pyrender.Node
+    inset_camera: pyrender.Node
+    shadow_points: np.ndarray | None = None  # (3, 3) pelvis, left foot, right foot (world)
+
+
+class Floor:
+    """The floor: a polar grid centred under the followed root (dense near it, out to 12 m) whose
+    vertex colours carry the radial fall-off towards the horizon and a soft contact shadow: one
+    blob under the pelvis and one under each foot, fading as the foot lifts (Gouraud-interpolated,
+    no blending pass: on llvmpipe a blended shadow quad over the floor cost more than the figure).
+    """
+
+    #: contact-shadow blobs: body (under the pelvis) and one per foot; radius in metres
+    BODY_BLOB_RADIUS = 0.45
+    FOOT_BLOB_RADIUS = 0.16
+    #: a foot this high above the floor casts no contact shadow
+    FOOT_SHADOW_HEIGHT = 0.30
+
+    def __init__(self, color, strength: float, n_angles: int = 96) -> None:
+        radii = np.concatenate([np.linspace(0.0, 1.2, 31), [1.6, 2.2, 3.2, 5.0, 8.0, 12.0]])
+        ang = np.linspace(0, 2 * np.pi, n_angles, endpoint=False)
+        rr, aa = np.meshgrid(radii, ang, indexing="ij")  # (R, A)
+        self.xz = np.stack([rr * np.cos(aa), rr * np.sin(aa)], -1).reshape(-1, 2).astype(np.float32)
+        n_r = len(radii)
+        faces = []
+        for i in range(n_r - 1):
+            for k in range(n_angles):
+                a, b = i * n_angles + k, i * n_angles + (k + 1) % n_angles
+                c, d = a + n_angles, b + n_angles
+                faces += [[a, d, b], [a, c, d]]
+        self.faces = np.array(faces, np.int32)
+        self.vertices = np.zeros((len(self.xz), 3), np.float32)
+        self.vertices[:, [0, 2]] = self.xz
+        self.normals = np.tile(np.array([0.0, 1.0, 0.0], np.float32), (len(self.xz), 1))
+        fall = np.interp(np.hypot(*self.xz.T), [0.0, 12.0], [1.0, 0.8])  # soft fall-off towards the horizon
+        self.base = np.ones((len(self.xz), 4), np.float32)
+        self.base[:, :3] = srgb_to_linear(np.asarray(color)) * fall[:, None]
+        self.strength = strength
+        self.mesh = DynamicMesh(self.faces, self.base, self.vertices, self.normals, double_sided=True)
+
+    def shade(self, origin_xz: np.ndarray, floor_y: float, points: np.ndarray | None) -> np.ndarray:
+        """``(N, 4)`` floor colours with the contact shadow of ``points`` (``(3, 3)`` world pelvis,
+        left and right foot; ``None``: no shadow) for a floor centred at ``origin_xz``."""
+        if points is None or self.strength <= 0:
+            return self.base
+        light = np.ones(len(self.xz), np.float32)
+        for k, p in enumerate(points):
+            if k == 0:
+                radius, alpha = self.BODY_BLOB_RADIUS, 0.6 * self.strength
+            else:
+                radius = self.FOOT_BLOB_RADIUS
+                alpha = self.strength * max(0.0, 1.0 - (float(p[1]) - floor_y) / self.FOOT_SHADOW_HEIGHT)
+            if alpha <= 0:
+                continue
+            d2 = ((self.xz - (p[[0, 2]] - origin_xz)) ** 2).sum(1) / radius**2
+            light *= 1.0 - alpha * np.clip(1.0 - d2, 0.0, 1.0) ** 2
+        out = self.base.copy()
+        out[:, :3] *= light[:, None]
         return out
 
 
 class StageScene:
     """One pyrender scene for all sides of a pair (pyrender re-uploads every mesh when one
-    renderer alternates between scenes): per side an avatar mesh and two cameras; a shared
-    floor disc and lights. Only the rendered side's avatar is visible in a render.
+    renderer alternates between scenes): per side an avatar mesh, its head-only copy and two
+    cameras; a shared floor (:class:`Floor`) re-shaded per view with that side's contact shadow.
+    Only the rendered side's meshes are visible in a render; the close-up sees the head-only copy
+    alone.
     """
 
     def __init__(self, config: RenderConfig) -> None:
         self.config = c = config
         self.scene = pyrender.Scene(bg_color=(*c.background, 1.0), ambient_light=(c.ambient,) * 3)
-        self.floor_node = self.scene.add(_disc(radius=12.0, color=c.floor))
-        self.floor_node.mesh.is_visible = False  # drawn once into the backdrop
+        self.floor = Floor(c.floor, c.contact_shadow)
+        self.floor_node = self.scene.add(self.floor.mesh.mesh)
         self.lighting = Lighting(c, np.array([0.0, 1.0]))
-        self.avatars: list[DynamicMesh] = []
-        self.main_cameras: list[pyrender.Node] = []
-        self.inset_cameras: list[pyrender.Node] = []
+        self.sides: list[_Side] = []
         self._floor_y = 0.0
-        self._inset_bg: np.ndarray | None = None
+        self._floor_xz = np.zeros(2)
+
+    # backwards-compatible views of the sides
+    @property
+    def avatars(self) -> list[DynamicMesh]:
+        return [s.body for s in self.sides]
+
+    @property
+    def main_cameras(self) -> list[pyrender.Node]:
+        return [s.main_camera for s in self.sides]
+
+    @property
+    def inset_cameras(self) -> list[pyrender.Node]:
+        return [s.inset_camera for s in self.sides]
 
     def add_side(self, faces: np.ndarray, colors: np.ndarray, vertices: np.ndarray, normals: np.ndarray,
-                 double_sided: bool = False) -> int:
-        """Add one side's avatar mesh and cameras; returns the side index (``double_sided``: no
-        back-face culling, for characters with single-sheet hair or clothes)."""
+                 double_sided: bool = False, parts: list[MeshPart] | None = None,
+                 head_mask: np.ndarray | None = None) -> int:
+        """Add one side's avatar mesh and cameras; returns the side index.
+
+        ``colors`` are display (sRGB) albedo; ``parts`` the materials (default: one opaque part,
+        ``double_sided``: no back-face culling); ``head_mask (V,)`` bool marks the head's vertices,
+        which the close-up camera sees alone (``None``: it sees the whole mesh).
+        """
         c = self.config
-        mesh = DynamicMesh(faces, colors, vertices, normals, double_sided)
-        self.scene.add(mesh.mesh)
-        self.avatars.append(mesh)
-        self.main_cameras.append(self.scene.add(
-            pyrender.PerspectiveCamera(yfov=np.radians(c.camera_yfov_deg), aspectRatio=c.width / c.height, znear=0.3, zfar=40.0)
-        ))
-        self.inset_cameras.append(self.scene.add(
-            pyrender.PerspectiveCamera(yfov=np.radians(c.inset_yfov_deg), aspectRatio=1.0, znear=0.05, zfar=10.0)
-        ))
-        return len(self.avatars) - 1
+        albedo = np.asarray(colors, np.float32).copy()
+        albedo[:, :3] = srgb_to_linear(albedo[:, :3])
+        parts = parts if parts is not None else single_part(len(vertices), faces, double_sided)
+        body = DynamicMesh(faces, albedo, vertices, normals, parts=parts)
+        body_node = self.scene.add(body.mesh)
+        head = head_node = head_index = None
+        if head_mask is not None and c.inset_head_only:
+            hparts, head_index = subset_parts(parts, np.asarray(head_mask, bool))
+            if hparts:
+                head = DynamicMesh(faces, albedo[head_index], vertices[head_index], normals[head_index], parts=hparts)
+                head_node = self.scene.add(head.mesh)
+            else:
+                head_index = None
+        main = self.scene.add(pyrender.PerspectiveCamera(
+            yfov=np.radians(c.camera_yfov_deg), aspectRatio=c.width / c.height, znear=0.3, zfar=40.0))
+        inset = self.scene.add(pyrender.PerspectiveCamera(
+            yfov=np.radians(c.inset_yfov_deg), aspectRatio=1.0, znear=0.05, zfar=10.0))
+        self.sides.append(_Side(body, body_node, head, head_node, head_index, main, inset))
+        return len(self.sides) - 1
 
     def set_stage(self, heading: np.ndarray, floor_y: float) -> None:
         """Orient the lights for a camera looking along ``-heading`` (unit xz vector)."""
@@ -223,68 +517,77 @@ class StageScene:
         self._floor_y = floor_y
 
     def set_frame(self, gl: OffscreenContext, side: int, vertices: np.ndarray, normals: np.ndarray,
-                  main_pose: np.ndarray, inset_pose: np.ndarray) -> None:
-        """Upload one frame of ``side``'s avatar (lit on the CPU) and place its cameras."""
-        mesh = self.avatars[side]
-        mesh.update(gl, vertices, normals, self.lighting.shade(mesh.albedo, normals))
-        self.scene.set_pose(self.main_cameras[side], main_pose)
-        self.scene.set_pose(self.inset_cameras[side], inset_pose)
+                  main_pose: np.ndarray, inset_pose: np.ndarray, shadow_points: np.ndarray | None = None) -> None:
+        """Upload one frame of ``side``'s avatar (lit on the CPU) and place its cameras.
 
-    def _show(self, side: int | None) -> None:
-        for k, mesh in enumerate(self.avatars):
-            mesh.mesh.is_visible = k == side
+        ``shadow_points``: ``(3, 3)`` world pelvis, left and right foot, where the contact shadow
+        blobs go (``None``: no contact shadow)."""
+        s = self.sides[side]
+        lit = self.lighting.shade(s.body.albedo, normals)
+        s.body.update(gl, vertices, normals, lit)
+        if s.head is not None:
+            h = s.head_vertices
+            s.head.update(gl, vertices[h], normals[h], lit[h])
+        self.scene.set_pose(s.main_camera, main_pose)
+        self.scene.set_pose(s.inset_camera, inset_pose)
+        s.shadow_points = shadow_points
+
+    def _show(self, side: int | None, view: str) -> None:
+        for k, s in enumerate(self.sides):
+            mine = k == side
+            head_only = view == "inset" and s.head is not None
+            s.body.mesh.is_visible = mine and not head_only
+            if s.head is not None:
+                s.head.mesh.is_visible = mine and head_only
+        self.floor_node.mesh.is_visible = view == "main"
 
     def background(self, gl: OffscreenContext, main_pose: np.ndarray, root_xz: np.ndarray) -> np.ndarray:
-        """``(height, width, 4)`` RGBA backdrop of the main view: sky colour and the floor.
+        """``(height, width, 4)`` the main view without avatars (sky and floor under ``main_pose``);
+        the floor stays where this puts it (centred under ``root_xz``) until :meth:`set_floor`."""
+        self.set_floor(root_xz)
+        self._shade_floor(gl, None)
+        self._show(None, "main")
+        self.scene.main_camera_node = self.sides[0].main_camera if self.sides else self.scene.add(
+            pyrender.PerspectiveCamera(yfov=np.radians(self.config.camera_yfov_deg)))
+        self.scene.set_pose(self.scene.main_camera_node, main_pose)
+        self.scene.bg_color = np.array((*self.config.background, 1.0))
+        return self._render(gl, (self.config.width, self.config.height)).copy()
 
-        The main camera keeps a fixed height and pitch above the (uniform) floor, so the backdrop
-        is the same in every frame; it is rendered once and the avatar is composited over it.
-        """
-        self._show(None)
+    def set_floor(self, root_xz: np.ndarray) -> None:
+        """Centre the floor (with its radial fall-off) under ``root_xz``: with a camera that
+        follows the root, the floor looks the same in every frame but for the contact shadow."""
+        self._floor_xz = np.asarray(root_xz, np.float64)
         floor = np.eye(4)
         floor[:3, 3] = (root_xz[0], self._floor_y, root_xz[1])
         self.scene.set_pose(self.floor_node, floor)
-        self.floor_node.mesh.is_visible = True
-        self.scene.set_pose(self.main_cameras[0], main_pose)
-        self.scene.main_camera_node = self.main_cameras[0]
+
+    def _shade_floor(self, gl: OffscreenContext, side: int | None) -> None:
+        points = None if side is None else self.sides[side].shadow_points
+        f = self.floor
+        f.mesh.update(gl, f.vertices, f.normals, f.shade(self._floor_xz, self._floor_y, points))
+
+    def _render(self, gl: OffscreenContext, size: tuple[int, int]) -> np.ndarray:
+        c = self.config
+        if c.antialias == "ssaa":
+            return supersample(gl, self.scene, *size, ssaa_factor(c.aa_samples))
+        return gl.render(self.scene, *size, samples=c.aa_samples if c.antialias == "msaa" else 1)
+
+    def render_main(self, gl: OffscreenContext, side: int, backdrop: np.ndarray | None = None,
+                    root_xz: np.ndarray | None = None) -> np.ndarray:
+        """``(height, width, 4)`` RGBA full-body view of ``side``: floor, contact shadow, avatar
+        (``backdrop`` is accepted for older callers and not used; ``root_xz`` moves the floor)."""
+        if root_xz is not None:
+            self.set_floor(root_xz)
+        self._shade_floor(gl, side)
+        self._show(side, "main")
+        self.scene.main_camera_node = self.sides[side].main_camera
         self.scene.bg_color = np.array((*self.config.background, 1.0))
-        img = np.ascontiguousarray(gl.render(self.scene, self.config.width, self.config.height))
-        img[..., 3] = 255
-        self.floor_node.mesh.is_visible = False
-        return img
-
-    def _render_over(self, gl: OffscreenContext, camera: pyrender.Node, backdrop: np.ndarray, size: tuple[int, int]) -> np.ndarray:
-        """The visible avatar rendered over ``backdrop`` (``(h, w, 4)`` uint8, alpha 255):
-        a per-pixel select on 32-bit RGBA words."""
-        self.scene.main_camera_node = camera
-        self.scene.bg_color = np.zeros(4)
-        rgba = np.ascontiguousarray(gl.render(self.scene, *size, flat=True))
-        fg = rgba.view(np.uint32)[..., 0]
-        out = np.where(rgba[..., 3] > 0, fg, backdrop.view(np.uint32)[..., 0])
-        return out.view(np.uint8).reshape(size[1], size[0], 4)
-
-    def render_main(self, gl: OffscreenContext, side: int, backdrop: np.ndarray) -> np.ndarray:
-        """``(height, width, 4)`` RGBA full-body view of ``side`` over ``backdrop``."""
-        self._show(side)
-        return self._render_over(gl, self.main_cameras[side], backdrop, (self.config.width, self.config.height))
+        return self._render(gl, (self.config.width, self.config.height))
 
     def render_inset(self, gl: OffscreenContext, side: int, size: int) -> np.ndarray:
-        """``(size, size, 4)`` RGBA face close-up of ``side`` on the inset background colour."""
-        self._show(side)
-        if self._inset_bg is None or self._inset_bg.shape[0] != size:
-            self._inset_bg = np.full((size, size, 4), 255, dtype=np.uint8)
-            self._inset_bg[..., :3] = (np.asarray(self.config.inset_background) * 255 + 0.5).astype(np.uint8)
-        return self._render_over(gl, self.inset_cameras[side], self._inset_bg, (size, size))
-
-
-def _disc(radius: float, color, n: int = 48) -> pyrender.Mesh:
-    ang = np.linspace(0, 2 * np.pi, n, endpoint=False)
-    verts = np.concatenate([[[0.0, 0.0, 0.0]], np.stack([radius * np.cos(ang), np.zeros(n), radius * np.sin(ang)], 1)])
-    faces = np.array([[0, 1 + (i + 1) % n, 1 + i] for i in range(n)], dtype=np.int32)
-    normals = np.tile([0.0, 1.0, 0.0], (n + 1, 1))
-    colors = np.ones((n + 1, 4))
-    colors[0, :3] = color
-    colors[1:, :3] = 0.8 * np.asarray(color)  # a soft radial fall-off towards the horizon
-    material = pyrender.MetallicRoughnessMaterial(baseColorFactor=(1.0, 1.0, 1.0, 1.0))
-    prim = pyrender.Primitive(positions=verts, normals=normals, color_0=colors, indices=faces, material=material)
-    return pyrender.Mesh([prim])
+        """``(size, size, 4)`` RGBA face close-up of ``side`` (the head alone) on the inset
+        background colour, rendered at its own pixel size."""
+        self._show(side, "inset")
+        self.scene.main_camera_node = self.sides[side].inset_camera
+        self.scene.bg_color = np.array((*self.config.inset_background, 1.0))
+        return self._render(gl, (size, size))

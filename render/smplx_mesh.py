@@ -205,6 +205,12 @@ class SmplxMotion:
         rest = self.skeleton.rest_joints
         centre = rest[eyes].mean(axis=0) - (0.0, 0.0, 0.09) if len(eyes) == 2 else rest[self._head] + (0.0, 0.09, 0.0)
         self._head_offset = centre - rest[self._head]
+        # the head for the close-up: vertices weighted over half to the head and its children (jaw, eyes)
+        below = {self._head}
+        for j in range(len(model.parents)):
+            if int(model.parents[j]) in below:
+                below.add(j)
+        self.head_mask = np.asarray(model.weights[:, sorted(below)].sum(axis=1)).ravel() > 0.5
 
     @property
     def n_frames(self) -> int:

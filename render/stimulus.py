@@ -30,7 +30,7 @@ from render.avatar.expressions import EXPRESSIONS, expression_weights
 from render.character.motion import CharacterMotion
 from render.character.rig import load_rig, rig_key
 from render.closeup import inset_poses
-from render.compose import Compositor, Stage, head_box, main_camera_pose
+from render.compose import Compositor, Stage, fit_camera, fit_points, head_box, main_camera_pose
 from render.config import RenderConfig
 from render.gl import configure, require_configured
 from render.motion import BodyMotion, SideSpec
@@ -136,10 +136,22 @@ class PairRenderer:
         self.stage = Stage.from_motion(m0.positions, m0.rotations, m0.skeleton.names)
         self.compositor = Compositor(config)
         self.n_frames = left.n_frames
+        self.fit = None
+        if config.camera_fit == "motion":  # both sides' whole motion, each around its own root
+            pts = [fit_points(m.positions, m.skeleton.names, self.stage.floor_y) for m in self.motions]
+            self.fit = fit_camera(self.stage, np.concatenate([p for p, _ in pts]), np.concatenate([r for _, r in pts]), config)
 
     def main_pose(self, side: int, i: int) -> np.ndarray:
         """``(4, 4)`` main camera of ``side`` (0 left, 1 right) at frame ``i``."""
-        return main_camera_pose(self.stage, self.motions[side].positions[i, 0], self.config)
+        return main_camera_pose(self.stage, self.motions[side].positions[i, 0], self.config, self.fit)
+
+    def shadow_points(self, side: int, i: int) -> np.ndarray | None:
+        """``(3, 3)`` world pelvis, left and right foot of ``side`` at frame ``i`` (contact shadows)."""
+        m = self.motions[side]
+        names = m.skeleton.names
+        if not all(n in names for n in _SHADOW_JOINTS):
+            return None
+        return m.positions[i, [names.index(n) for n in _SHADOW_JOINTS]]
 
     def head_center(self, side: int, i: int) -> np.ndarray:
         """World head centre ``(3,)`` of ``side`` at frame ``i``."""
@@ -166,17 +178,17 @@ class PairRenderer:
         stage = StageScene(c)
         for m in self.motions:
             v, n = m.frame(0)
-            stage.add_side(m.faces, m.colors, v, n, getattr(m, "double_sided", False))
+            stage.add_side(m.faces, m.colors, v, n, getattr(m, "double_sided", False),
+                           parts=getattr(m, "parts", None), head_mask=getattr(m, "head_mask", None))
         stage.set_stage(self.stage.heading, self.stage.floor_y)
-        m0 = self.motions[0]
-        backdrop = stage.background(gl, self.main_pose(0, 0), m0.positions[0, 0, [0, 2]])
         insets = [self.inset_poses(k) for k in range(len(self.motions))]
         for i in range(self.n_frames):
             images = []
             for k, m in enumerate(self.motions):
                 v, n = m.frame(i)
-                stage.set_frame(gl, k, v, n, self.main_pose(k, i), insets[k][i])
-                images.append((stage.render_main(gl, k, backdrop), stage.render_inset(gl, k, c.inset_size)))
+                stage.set_frame(gl, k, v, n, self.main_pose(k, i), insets[k][i], self.shadow_points(k, i))
+                images.append((stage.render_main(gl, k, root_xz=m.positions[i, 0, [0, 2]]),
+                               stage.render_inset(gl, k, c.inset_size)))
             yield self.compositor.compose(images[0], images[1])
 
 
@@ -184,9 +196,11 @@ def gl_context(config: RenderConfig):
     """An ``OffscreenContext`` large enough for ``config`` (needs a configured GL platform)."""
     require_configured()
     # pyrender: only after the entry point's render.gl.configure()
-    from render.scene import OffscreenContext
+    from render.scene import OffscreenContext, ssaa_factor
 
-    return OffscreenContext(max(config.width, config.inset_size), max(config.height, config.inset_size))
+    k = ssaa_factor(config.aa_samples) if config.antialias == "ssaa" else 1
+    samples = config.aa_samples if config.antialias == "msaa" else 1
+    return OffscreenContext(k * max(config.width, config.inset_size), k * max(config.height, config.inset_size), samples=samples)
 
 
 def render_pair_frames(left: SideSpec, right: SideSpec, config: RenderConfig | None = None) -> np.ndarray:
@@ -331,7 +345,8 @@ def render_expression_sheet(
     with gl_context(config) as gl:
         v, n = m.frame(0)
         scene = StageScene(config)
-        scene.add_side(m.faces, m.colors, v, n, getattr(m, "double_sided", False))
+        scene.add_side(m.faces, m.colors, v, n, getattr(m, "double_sided", False),
+                       parts=getattr(m, "parts", None), head_mask=getattr(m, "head_mask", None))
         scene.set_stage(pair.stage.heading, pair.stage.floor_y)
         for i in range(t):
             v, n = m.frame(i)
@@ -345,6 +360,10 @@ def render_expression_sheet(
         sheet.paste(Image.fromarray(img), (k * tile, 0))
         draw.text((k * tile + tile / 2, tile + label_h / 2), name, fill=(20, 20, 20), font=font, anchor="mm")
     return write_png(np.asarray(sheet), out_png)
+
+
+#: joints under which the contact shadow blobs go
+_SHADOW_JOINTS = ("pelvis", "left_foot", "right_foot")
 
 
 def _relaxed_arms(n_frames: int) -> np.ndarray:

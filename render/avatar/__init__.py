@@ -45,6 +45,8 @@ class Avatar:
         self.faces = np.concatenate([self.body.part.faces, self.face.faces + nb]).astype(np.int32)
         self.colors = np.concatenate([self.body.part.colors, self.face.colors]).astype(np.float32)
         self.n_vertices = nb + self.face.n_vertices
+        #: ``(N,)`` the head's vertices (head piece and face rig): what the close-up camera sees
+        self.head_mask = np.concatenate([self.body.joint_of_vertex == self.head_joint, np.ones(self.face.n_vertices, bool)])
         # rigid body pieces: rest normals rotate with their joint; the face's are recomputed
         # only when its weights change
         self._body_normals = NormalSolver(self.body.part.faces, nb)(self.body.part.vertices).astype(np.float64)
@@ -146,6 +148,10 @@ class AvatarMotion:
     @property
     def colors(self) -> np.ndarray:
         return self.avatar.colors
+
+    @property
+    def head_mask(self) -> np.ndarray:
+        return self.avatar.head_mask
 
     @property
     def skeleton(self):

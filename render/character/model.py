@@ -4,9 +4,12 @@ Every primitive of every mesh node becomes part of one vertex array: skinned pri
 put into the world rest pose with their own skin (``sum_k w_k J_k^world IBM_k``, so armature
 scales such as FBX's 0.01 disappear), primitives without a skin are bound rigidly to their
 nearest ancestor joint. Morph targets are kept by name as world-space deltas of the vertices
-they move. Base-colour factors, textures (sampled at each vertex's UV) and vertex colours
-become per-vertex colours; faces of MASK / BLEND materials whose alpha is below the cutoff are
-dropped. The skeleton is the union of the skins' joints, parents before children.
+they move. Each primitive becomes a material part (:class:`render.parts.MeshPart`: its UVs,
+base-colour texture, alpha mode and double-sided flag), which the renderer draws with its
+texture; base-colour factors and vertex colours are per-vertex colours (``base_colors``), and
+``colors`` also bakes the texture at each vertex (for previews without textures). Untextured
+MASK / BLEND faces whose alpha is below the cutoff are dropped (textured ones are cut per pixel
+by the renderer). The skeleton is the union of the skins' joints, parents before children.
 """
 
 from __future__ import annotations
@@ -21,6 +24,7 @@ import scipy.sparse as sp
 from contracts.files import sha256_file
 from render.character.gltf_io import GltfFile
 from render.character.vrm import VrmTables, read_vrm
+from render.parts import MeshPart
 
 logger = logging.getLogger(__name__)
 
@@ -34,7 +38,9 @@ class Character:
     path, sha256 : the file and its content hash.
     vertices, normals : ``(V, 3)`` float64 world rest pose (metres, y up).
     faces : ``(F, 3)`` int32.
-    colors : ``(V, 4)`` float32 albedo.
+    colors : ``(V, 4)`` float32 albedo (texture baked at the vertices).
+    base_colors : ``(V, 4)`` float32 albedo without the texture (the textured parts' vertex colour).
+    parts : the material parts (UVs, texture, alpha mode), covering the vertices in order.
     weights : ``(V, J)`` sparse skin weights (rows sum to 1).
     joint_names, joint_parents, joint_rest : the skeleton (``-1`` for roots), rest positions ``(J, 3)``.
     morph_names : ``(M,)`` morph target names (one entry per mesh and target).
@@ -66,6 +72,8 @@ class Character:
     mesh_ranges: dict[str, slice] = field(default_factory=dict)
     double_sided: bool = False
     has_texture: bool = False
+    base_colors: np.ndarray | None = None
+    parts: list[MeshPart] = field(default_factory=list)
 
     @property
     def n_vertices(self) -> int:
@@ -176,6 +184,8 @@ class _MeshBuilder:
         self.verts: list[np.ndarray] = []
         self.normals: list[np.ndarray] = []
         self.colors: list[np.ndarray] = []
+        self.base_colors: list[np.ndarray] = []
+        self.parts: list[MeshPart] = []
         self.faces: list[np.ndarray] = []
         self.w_rows: list[np.ndarray] = []
         self.w_cols: list[np.ndarray] = []
@@ -188,6 +198,7 @@ class _MeshBuilder:
         self.double_sided = False
         self.has_texture = False
         self._images: dict[int, np.ndarray | None] = {}
+        self._images_u8: dict[int, np.ndarray | None] = {}
 
     def add_node(self, node_index: int) -> None:
         doc = self.gf.doc
@@ -254,12 +265,23 @@ class _MeshBuilder:
         lin = bind[:, :3, :3]
         v0 = np.einsum("vab,vb->va", lin, pos) + bind[:, :3, 3]
         n0 = _unit(np.einsum("vab,vb->va", lin, nrm))
-        col = self._colors(prim, n_v)
-        keep = self._alpha_keep(prim, col, tri)
+        col, base, uv, image = self._colors(prim, n_v)
+        mat = self._material(prim)
+        mode = (mat.alphaMode or "OPAQUE") if mat is not None else "OPAQUE"
+        cutoff = float(mat.alphaCutoff) if mat is not None and mat.alphaCutoff is not None else 0.5
+        keep = self._alpha_keep(prim, col, tri) if image is None else np.ones(len(tri), bool)
+        if image is None:  # untextured: alpha already applied by dropping faces
+            base[:, 3] = 1.0
+        col[:, 3] = 1.0
         self.verts.append(v0)
         self.normals.append(n0)
         self.colors.append(col)
+        self.base_colors.append(base)
         self.faces.append(tri[keep] + self.offset)
+        self.parts.append(MeshPart(slice(self.offset, self.offset + n_v), (tri[keep] + self.offset).astype(np.int32),
+                                   uv=uv, image=image, alpha_mode=mode if image is not None else "OPAQUE",
+                                   alpha_cutoff=cutoff, double_sided=bool(mat is not None and mat.doubleSided),
+                                   name=(mat.name or "") if mat is not None else ""))
         rows = np.repeat(np.arange(n_v) + self.offset, gj.shape[1])
         self.w_rows.append(rows)
         self.w_cols.append(gj.ravel())
@@ -286,8 +308,10 @@ class _MeshBuilder:
         doc = self.gf.doc
         return doc.materials[prim.material] if prim.material is not None and doc.materials else None
 
-    def _colors(self, prim, n_v: int) -> np.ndarray:
+    def _colors(self, prim, n_v: int) -> tuple[np.ndarray, np.ndarray, np.ndarray | None, np.ndarray | None]:
+        """``(baked (V, 4), base (V, 4), uv (V, 2) or None, texture (H, W, 4) uint8 or None)``."""
         col = np.ones((n_v, 4), np.float64)
+        uv = image_u8 = texel = None
         mat = self._material(prim)
         if mat is not None:
             pbr = mat.pbrMetallicRoughness
@@ -299,13 +323,17 @@ class _MeshBuilder:
                     uv_acc = getattr(prim.attributes, f"TEXCOORD_{tex.texCoord or 0}", None)
                     image = self._texture(tex.index)
                     if uv_acc is not None and image is not None:
-                        col *= _sample(image, self.gf.accessor(uv_acc).astype(np.float64))
+                        uv = self.gf.accessor(uv_acc).astype(np.float64)
+                        texel = _sample(image, uv)
+                        image_u8 = self._images_u8[self.gf.doc.textures[tex.index].source]
                         self.has_texture = True
             self.double_sided |= bool(mat.doubleSided)
         if prim.attributes.COLOR_0 is not None:
             vc = self.gf.accessor(prim.attributes.COLOR_0).astype(np.float64)
             col[:, : vc.shape[1]] *= vc
-        return col.astype(np.float32)
+        base = col.astype(np.float32)
+        baked = (col * texel if texel is not None else col).astype(np.float32)
+        return baked, base, None if uv is None else uv.astype(np.float32), image_u8
 
     def _texture(self, index: int) -> np.ndarray | None:
         doc = self.gf.doc
@@ -318,7 +346,8 @@ class _MeshBuilder:
         if source not in self._images:
             img = self.gf.image(source)
             # texels as display colours, as the renderer's own colours are (no linearisation)
-            self._images[source] = None if img is None else np.asarray(img, np.float32) / 255.0
+            self._images_u8[source] = None if img is None else np.asarray(img, np.uint8)
+            self._images[source] = None if img is None else self._images_u8[source].astype(np.float32) / 255.0
         return self._images[source]
 
     def _alpha_keep(self, prim, col: np.ndarray, tri: np.ndarray) -> np.ndarray:
@@ -353,6 +382,7 @@ class _MeshBuilder:
             joint_nodes=joint_nodes, morph_names=tuple(self.morph_names), morph_vertices=moved,
             morph_deltas=dv, morph_normal_deltas=dn, mesh_ranges=self.mesh_ranges,
             double_sided=self.double_sided, has_texture=self.has_texture,
+            base_colors=np.concatenate(self.base_colors), parts=self.parts,
         )  # fmt: skip
 
 

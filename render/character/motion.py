@@ -34,8 +34,12 @@ class CharacterMotion:
         self.rotations = self.pose.smplx_rotations
         self.skeleton = _Names()
         self.faces = rig.character.faces
-        self.colors = rig.character.colors
-        self.double_sided = rig.character.double_sided
+        ch = rig.character
+        # textured parts: the texture is drawn per pixel, the vertex colour is the rest
+        self.colors = ch.base_colors if ch.base_colors is not None and ch.parts else ch.colors
+        self.parts = ch.parts or None
+        self.double_sided = ch.double_sided
+        self.head_mask = rig.head_mask
         self.morph_weights = np.clip(arkit @ rig.face.matrix, 0.0, 1.0)  # (T, M)
         self.inset_scale = max(0.5, min(3.0, rig.head_height / REFERENCE_HEAD_HEIGHT))
         self._rest = rig.character.joint_rest

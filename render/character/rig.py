@@ -47,6 +47,7 @@ class CharacterRig:
     head_offset: np.ndarray
     head_height: float
     skinner: Skinner
+    head_mask: np.ndarray | None = None  # (V,) vertices weighted over half to the head and its children
 
     @property
     def head_joint(self) -> int:
@@ -73,19 +74,25 @@ def load_rig(path: str | Path, mapping: str | Path | None = None) -> CharacterRi
     offset, height = _head_geometry(character, skel)
     return CharacterRig(character=character, skeleton=skel, face=face, mapping=mfile,
                         key=rig_key(character.path, m_path if mfile else None),
-                        head_offset=offset, head_height=height, skinner=Skinner(character))
+                        head_offset=offset, head_height=height, skinner=Skinner(character),
+                        head_mask=_head_weight(character, skel) > 0.5)
 
 
-def _head_geometry(character: Character, skel: SkeletonMap) -> tuple[np.ndarray, float]:
-    """Face centre offset from the head joint (rest world frame) and the head's height."""
+def _head_weight(character: Character, skel: SkeletonMap) -> np.ndarray:
+    """``(V,)`` skin weight of each vertex on the head joint and its descendants."""
     head = skel.joints[BODY_JOINT_NAMES.index("head")]
     parents = character.joint_parents
     below = {head}
     for j in range(len(parents)):
         if parents[j] in below:
             below.add(j)
-    w = np.asarray(character.weights[:, sorted(below)].sum(axis=1)).ravel()
-    verts = character.vertices[w > 0.5]
+    return np.asarray(character.weights[:, sorted(below)].sum(axis=1)).ravel()
+
+
+def _head_geometry(character: Character, skel: SkeletonMap) -> tuple[np.ndarray, float]:
+    """Face centre offset from the head joint (rest world frame) and the head's height."""
+    head = skel.joints[BODY_JOINT_NAMES.index("head")]
+    verts = character.vertices[_head_weight(character, skel) > 0.5]
     rest = character.joint_rest[head]
     if len(verts) < 8:
         return np.array([0.0, 0.09, 0.0]), REFERENCE_HEAD_HEIGHT
