@@ -78,3 +78,15 @@ def test_option_is_off_for_old_configs_and_refused_for_faithful():
     assert config_from_dict(d).style_rest_face is False
     with pytest.raises(ValueError, match="style_rest_face"):
         make_config("tiny", "faithful", style_rest_face=True)
+
+
+def test_perturbation_keeps_the_resting_face():
+    from b2f.inference.style_codes import perturb
+
+    m = _model()
+    with torch.no_grad():
+        code = m.encode_style(torch.randn(1, 30, 53)).embedding[0].numpy()
+    new, changed = perturb(code, 3, m.cfg.style_groups, m.cfg.style_classes, rng=0)
+    assert new.shape == code.shape and len(changed) == 3
+    np.testing.assert_array_equal(new[m.cfg.style_dim:], code[m.cfg.style_dim:])
+    assert (new[: m.cfg.style_dim] != code[: m.cfg.style_dim]).sum() == 6

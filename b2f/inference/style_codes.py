@@ -77,11 +77,14 @@ def perturb(code: np.ndarray, k: int, groups: int = 12, classes: int = 16,
     """The paper's perturbation test: in ``k`` randomly chosen groups of the one-hot code move
     the active entry to another random index. Returns ``(new code, changed groups)``.
 
-    Soft codes are first made one-hot by their argmax per group.
+    Soft codes are first made one-hot by their argmax per group. Entries after the
+    ``groups * classes`` one-hots (the resting face of a ``style_rest_face`` model, F20) are kept.
     """
     code = np.asarray(code, np.float32)
-    if code.shape != (groups * classes,):
-        raise ValueError(f"code must be ({groups * classes},), got {code.shape}")
+    n = groups * classes
+    if code.ndim != 1 or code.size < n:
+        raise ValueError(f"code must be ({n},) or longer, got {code.shape}")
+    code, rest = code[:n], code[n:]
     if not 0 <= k <= groups:
         raise ValueError(f"k must be in [0, {groups}], got {k}")
     rng = rng if isinstance(rng, np.random.Generator) else np.random.default_rng(rng)
@@ -92,4 +95,4 @@ def perturb(code: np.ndarray, k: int, groups: int = 12, classes: int = 16,
         active[g] = rng.choice(others)
     out = np.zeros((groups, classes), np.float32)
     out[np.arange(groups), active] = 1.0
-    return out.reshape(-1), chosen
+    return np.concatenate([out.reshape(-1), rest]), chosen
