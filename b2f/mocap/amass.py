@@ -1,10 +1,18 @@
-"""AMASS ``.npz`` (SMPL-H or SMPL-X poses, z up) -> Motion-X body motion (y up, 30 fps).
+"""AMASS-layout ``.npz`` (SMPL-H or SMPL-X poses; AMASS, BEAT2) -> Motion-X motion (y up, 30 fps).
 
 Keys read: ``poses (T, 156)`` (SMPL-H: root 3, body 63, hands 90) or ``(T, 165)`` (SMPL-X: root
 3, body 63, jaw 3, eyes 6, hands 90), ``trans (T, 3)`` metres, ``mocap_frame_rate`` or
-``mocap_framerate``, optionally ``betas`` and ``gender``. The jaw and eyes are dropped (B2F owns the
-face); the hands are kept; ``betas`` are kept only for SMPL-X poses (SMPL-H shape coefficients
-mean something else in SMPL-X) and cut to Motion-X's 10.
+``mocap_framerate``, optionally ``betas`` and ``gender``. The hands are kept; ``betas`` are kept
+only for SMPL-X poses (SMPL-H shape coefficients mean something else in SMPL-X) and cut to
+Motion-X's 10.
+
+**The face** (:func:`read_face`): a SMPL-X file's jaw (joint 22, ``poses[:, 66:69]``) and eyes
+(joints 23-24) and its FLAME expression coefficients (``expressions (T, E)``, BEAT2's
+``smplxflame_30`` key, or ``expression``, the SMPL-X model's / SHOW's; ``jaw_pose (T, 3)``
+overrides the joint) are imported too. A SMPL-X parameter file (``global_orient``,
+``body_pose``, ``transl``, optional ``left_hand_pose``/``right_hand_pose`` (45 each),
+``jaw_pose``, ``leye_pose``, ``reye_pose``, ``expression``, ``betas``) is read as the same
+SMPL-X layout (:func:`smplx_params_to_poses`).
 """
 
 from __future__ import annotations
@@ -19,12 +27,16 @@ from scipy.spatial.transform import Rotation
 
 from b2f.mocap.axes import UP_ROTATIONS
 from b2f.mocap.resample import lerp, output_times, same_rate, slerp
+from b2f.motion.captured_face import MIN_EXPRESSIONS, CapturedFace
 from b2f.motion.skeleton import Skeleton, default_skeleton
 
 logger = logging.getLogger(__name__)
 
 AMASS_KEYS = ("poses", "trans")
-_FPS_KEYS = ("mocap_frame_rate", "mocap_framerate")
+#: a SMPL-X parameter file (the model's forward() arguments, as SHOW / TalkSHOW-style fits save them)
+SMPLX_PARAM_KEYS = ("global_orient", "body_pose", "transl")
+_EXPRESSION_KEYS = ("expressions", "expression")
+_FPS_KEYS = ("mocap_frame_rate", "mocap_framerate", "fps")
 #: pose width -> (model, slice of the 90 hand columns)
 _LAYOUTS = {156: ("SMPL-H", slice(66, 156)), 165: ("SMPL-X", slice(75, 165))}
 
@@ -50,11 +62,38 @@ class AmassMotion:
     src_fps: float
     src_frames: int
     up: str
+    face: CapturedFace | None = None
 
 
 def is_amass(keys) -> bool:
-    """Whether an ``.npz``'s keys look like AMASS (``poses`` and ``trans``)."""
-    return all(k in keys for k in AMASS_KEYS)
+    """Whether an ``.npz``'s keys look like AMASS (``poses`` and ``trans``) or a SMPL-X parameter
+    file (``global_orient``, ``body_pose``, ``transl``)."""
+    return all(k in keys for k in AMASS_KEYS) or all(k in keys for k in SMPLX_PARAM_KEYS)
+
+
+def smplx_params_to_poses(path: Path, data: dict[str, np.ndarray]) -> dict[str, np.ndarray]:
+    """A SMPL-X parameter file's arrays as the AMASS SMPL-X layout (``poses (T, 165)``, ``trans``).
+
+    Missing hands, jaw and eyes are zero; PCA hand poses (not 45 wide) are refused.
+    """
+    go = np.asarray(data["global_orient"], np.float64).reshape(len(data["global_orient"]), -1)
+    n = go.shape[0]
+    parts = {"global_orient": 3, "body_pose": 63, "jaw_pose": 3, "leye_pose": 3, "reye_pose": 3,
+             "left_hand_pose": 45, "right_hand_pose": 45}
+    cols = []
+    for key, width in parts.items():
+        if key not in data:
+            cols.append(np.zeros((n, width)))
+            continue
+        arr = np.asarray(data[key], np.float64).reshape(np.asarray(data[key]).shape[0], -1)
+        if arr.shape != (n, width):
+            pca = " (PCA hand poses are not supported: save full 45-value hand poses)" if "hand" in key else ""
+            raise ValueError(f"{path}: {key!r} must be ({n}, {width}), got {arr.shape}{pca}")
+        cols.append(arr)
+    out = dict(data)
+    out["poses"] = np.concatenate(cols, axis=1)  # (T, 165) root, body, jaw, eyes, hands
+    out["trans"] = np.asarray(data["transl"], np.float64).reshape(n, 3)
+    return out
 
 
 def _load(path: Path) -> dict[str, np.ndarray]:
@@ -70,6 +109,8 @@ def _checked_arrays(path: Path) -> tuple[dict[str, np.ndarray], np.ndarray, np.n
     if not path.is_file():
         raise FileNotFoundError(f"{path}: no such AMASS file")
     data = _load(path)
+    if "poses" not in data and all(k in data for k in SMPLX_PARAM_KEYS):
+        data = smplx_params_to_poses(path, data)
     missing = [k for k in AMASS_KEYS if k not in data]
     if missing:
         raise ValueError(f"{path}: not an AMASS .npz (no {', '.join(missing)})")
@@ -87,11 +128,59 @@ def _checked_arrays(path: Path) -> tuple[dict[str, np.ndarray], np.ndarray, np.n
             raise ValueError(f"{path}: {key!r} contains NaN/inf (first at frame {int(np.argwhere(bad)[0][0])})")
     fps_key = next((k for k in _FPS_KEYS if k in data), None)
     if fps_key is None:
-        raise ValueError(f"{path}: no frame rate (key mocap_frame_rate or mocap_framerate)")
+        raise ValueError(f"{path}: no frame rate (key mocap_frame_rate, mocap_framerate or fps)")
     src_fps = float(np.asarray(data[fps_key]).item())
     if not (np.isfinite(src_fps) and src_fps > 0):
         raise ValueError(f"{path}: {fps_key} = {src_fps} is not a positive frame rate")
     return data, poses, trans, src_fps
+
+
+def read_face(path: Path, data: dict[str, np.ndarray], poses: np.ndarray) -> CapturedFace | None:
+    """The captured face of an AMASS-layout file's arrays, at the source rate (None: no face).
+
+    The jaw is ``jaw_pose`` if present, else SMPL-X joint 22 (``poses[:, 66:69]``); the eyes are
+    joints 23-24; the expressions ``expressions`` or ``expression`` ``(T, E >= 50)``. A SMPL-H file
+    without expression keys has no face. Raises ``ValueError`` for a face of the wrong width or
+    length, or NaN/inf; warns when the file has a face whose every value is zero.
+    """
+    n = poses.shape[0]
+    smplx = poses.shape[1] == 165
+    key = next((k for k in _EXPRESSION_KEYS if k in data), None)
+    if not smplx and key is None and "jaw_pose" not in data:
+        return None
+    if key is not None:
+        expr = np.asarray(data[key], np.float64)
+        if expr.ndim != 2 or expr.shape[0] != n or expr.shape[1] < MIN_EXPRESSIONS:
+            raise ValueError(f"{path}: {key!r} must be ({n}, E >= {MIN_EXPRESSIONS}) FLAME expression "
+                             f"coefficients, got {expr.shape}")
+    else:
+        expr = np.zeros((n, MIN_EXPRESSIONS))
+    if "jaw_pose" in data:
+        jaw = np.asarray(data["jaw_pose"], np.float64)
+        if jaw.shape != (n, 3):
+            raise ValueError(f"{path}: 'jaw_pose' must be ({n}, 3), got {jaw.shape}")
+    else:
+        jaw = poses[:, 66:69] if smplx else np.zeros((n, 3))
+    eyes = poses[:, 69:75] if smplx else np.zeros((n, 6))
+    for name, arr in ((key or "expressions", expr), ("jaw", jaw)):
+        if not np.all(np.isfinite(arr)):
+            raise ValueError(f"{path}: {name!r} contains NaN/inf (first at frame "
+                             f"{int(np.argwhere(~np.isfinite(arr))[0][0])})")
+    face = CapturedFace(expr, jaw, eyes, has_eyes=smplx, source=f"{path.name} ({'beat2' if key == 'expressions' else 'smplx'})")
+    if face.is_still():
+        logger.warning("%s: the file has a body but an all-zero face (jaw%s); imported without a face", path,
+                       f" and {key!r}" if key else ", no expression key")
+        return None
+    return face
+
+
+def _resample_face(face: CapturedFace, times: np.ndarray, src_fps: float) -> CapturedFace:
+    """The face at ``times`` (seconds): linear for expressions, SLERP for the jaw and eyes."""
+    n = face.n_frames
+    rot = np.concatenate([face.jaw, face.eyes], axis=1).reshape(n, 3, 3)  # (T, 3 joints, 3)
+    q = slerp(Rotation.from_rotvec(rot.reshape(-1, 3)).as_quat().reshape(n, 3, 4), times, src_fps)
+    rot = Rotation.from_quat(q.reshape(-1, 4)).as_rotvec().reshape(len(times), 9)
+    return CapturedFace(lerp(face.expressions, times, src_fps), rot[:, :3], rot[:, 3:], face.has_eyes, face.source)
 
 
 def _up_axis(path: Path, root_r: np.ndarray, up: str) -> str:
@@ -131,6 +220,7 @@ def read_amass(
     elif "betas" in data:
         logger.info("%s: SMPL-H betas not carried over to SMPL-X (shape set to zero)", path)
     gender = str(np.asarray(data["gender"]).item()) if "gender" in data else "neutral"
+    face = read_face(path, data, poses)
 
     aa = np.concatenate([poses[:, :66], poses[:, hands]], axis=1).reshape(n, -1, 3)  # (T, 52, 3)
     root_r = Rotation.from_rotvec(aa[:, 0]).as_matrix()  # (T, 3, 3)
@@ -147,9 +237,10 @@ def read_amass(
         q = slerp(Rotation.from_rotvec(aa.reshape(-1, 3)).as_quat().reshape(n, -1, 4), times, src_fps)
         aa = Rotation.from_quat(q.reshape(-1, 4)).as_rotvec().reshape(len(times), -1, 3)
         trans = lerp(trans, times, src_fps)
+        face = None if face is None else _resample_face(face, times, src_fps)
     m = aa.shape[0]
     logger.info("%s: AMASS %s, %d frames at %g fps -> %d frames at %g fps, up %s", path, model, n, src_fps, m, fps, up)
     return AmassMotion(
         root_orient=aa[:, 0], pose_body=aa[:, 1:22].reshape(m, 63), pose_hand=aa[:, 22:].reshape(m, 90),
-        trans=trans, betas=betas, model=model, gender=gender, src_fps=src_fps, src_frames=n, up=up,
+        trans=trans, betas=betas, model=model, gender=gender, src_fps=src_fps, src_frames=n, up=up, face=face,
     )  # fmt: skip

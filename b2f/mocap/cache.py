@@ -18,13 +18,15 @@ import numpy as np
 
 from b2f.mocap.amass import is_amass
 from b2f.mocap.importer import import_motion_info
+from b2f.motion.captured_face import is_capture_file
 from b2f.motion.motionx import DirectoryLoad, MotionXClip, load_clip, save_clip
 from contracts.files import atomic_write_text, sha256_file
 
 logger = logging.getLogger(__name__)
 
 #: bump when the importer's output changes, so old cache entries are not reused
-IMPORTER_VERSION = 2  # 2: twist carried from the parent (Bandai heads), cgspeed units, leg-length fallback
+IMPORTER_VERSION = 3  # 2: twist carried from the parent (Bandai heads), cgspeed units, leg-length fallback;
+# 3: a paired capture's face (jaw, expressions, eyes; BEAT2) imported with the body
 CACHE_ENV = "B2F_CACHE_DIR"
 #: file suffixes a clip folder is scanned for: Motion-X ``.npy``/``.npz``, AMASS ``.npz``, ``.bvh``
 MOTION_SUFFIXES = (".npy", ".npz", ".bvh")
@@ -164,6 +166,7 @@ def load_any_clip(path: str | Path, cache_dir: str | Path | None = None,
             cached = load_clip(entry)
             logger.info("%s: imported clip from cache %s", path, entry)
             clip = MotionXClip.from_array(cached.to_array(), name=path.stem, path=path)
+            clip.capture = cached.capture
         except ValueError as exc:
             logger.warning("ignoring a bad cache entry: %s", exc)
     if clip is None:
@@ -180,6 +183,20 @@ def load_any_clip(path: str | Path, cache_dir: str | Path | None = None,
     return clip
 
 
+def load_face_clip(path: str | Path, cache_dir: str | Path | None = None) -> MotionXClip:
+    """A clip whose face is its own, for a style reference: a Motion-X clip as it is, or a paired
+    body + face capture (BEAT2, SMPL-X with expressions) imported with its face.
+
+    Raises ``ValueError`` naming the file for a BVH or body-only file (no face to take a style from).
+    """
+    path = Path(path)
+    clip = load_any_clip(path, cache_dir)
+    if needs_import(path) and clip.capture is None:
+        raise ValueError(f"{path}: a BVH / body-only motion file carries no face to take a style from; give a "
+                         "Motion-X clip with a face, a paired capture with its face (BEAT2 .npz) or an embedding")
+    return clip
+
+
 def find_motion_files(root: str | Path) -> list[Path]:
     """All clip files below ``root`` (:data:`MOTION_SUFFIXES`, any case; sorted; hidden files and
     folders skipped)."""
@@ -188,7 +205,7 @@ def find_motion_files(root: str | Path) -> list[Path]:
         raise NotADirectoryError(f"{root}: not a directory")
     return sorted(
         p for p in root.rglob("*")
-        if p.suffix.lower() in MOTION_SUFFIXES and p.is_file()
+        if p.suffix.lower() in MOTION_SUFFIXES and p.is_file() and not is_capture_file(p)
         and not any(part.startswith(".") for part in p.relative_to(root).parts)
     )
 

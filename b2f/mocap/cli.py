@@ -8,6 +8,7 @@ from pathlib import Path
 from b2f.mocap.axes import UNITS
 from b2f.mocap.conventions import CONVENTIONS
 from b2f.mocap.importer import import_motion_info, write_motion_clip
+from b2f.motion.captured_face import capture_path
 from b2f.motion.motionx import FPS
 
 SKELETON_CHOICES = ("auto",) + tuple(c for c in CONVENTIONS if c != "smplx")
@@ -49,5 +50,6 @@ def main(argv: list[str] | None = None) -> int:
     out = write_motion_clip(clip, args.out)
     dropped = (f", {info.dropped_frames} leading calibration frame(s) dropped (--keep-first-frame keeps them)"
                if info.dropped_rest_frame else "")
-    print(f"{out}: {clip.n_frames} frames at {args.fps:g} fps from {info.kind} ({info.convention}){dropped}")
+    face = f"; captured face ({info.face}) kept, all of it in {capture_path(out)}" if clip.capture is not None else ""
+    print(f"{out}: {clip.n_frames} frames at {args.fps:g} fps from {info.kind} ({info.convention}){dropped}{face}")
     return 0

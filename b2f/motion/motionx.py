@@ -6,6 +6,8 @@ A Motion-X clip is a ``(T, 322)`` array at 30 fps laid out as::
     | trans 3 | betas 10
 
 The same content is accepted as ``.npz`` with one named key per field (``betas`` may be ``(10,)``).
+A clip imported from a paired body + face capture carries its whole captured face in a side-car
+``<stem>.capture.npz`` (:mod:`b2f.motion.captured_face`), read and written with the clip.
 Bad files raise a one-line ``ValueError`` naming the file; :func:`load_directory` skips and reports
 them instead.
 """
@@ -19,6 +21,13 @@ from pathlib import Path
 
 import numpy as np
 
+from b2f.motion.captured_face import (
+    CapturedFace,
+    capture_path,
+    is_capture_file,
+    load_capture,
+    save_capture,
+)
 from contracts.face import FPS as CONTRACT_FPS
 from contracts.files import atomic_open
 
@@ -58,6 +67,8 @@ class MotionXClip:
     root_orient (T, 3), pose_body (T, 63), pose_hand (T, 90), pose_jaw (T, 3),
     face_expr (T, 50), face_shape (T, 100), trans (T, 3), betas (T, 10) : the fields.
     name : clip name (file stem). path : source file, if any. fps : frame rate.
+    capture : the whole captured face of a paired capture (all its expression coefficients, jaw,
+        eyes; :class:`b2f.motion.captured_face.CapturedFace`), or None.
     """
 
     root_orient: np.ndarray
@@ -71,6 +82,7 @@ class MotionXClip:
     name: str = "clip"
     path: Path | None = None
     fps: float = FPS
+    capture: CapturedFace | None = None
 
     @property
     def n_frames(self) -> int:
@@ -88,7 +100,8 @@ class MotionXClip:
     def slice(self, start: int, stop: int) -> MotionXClip:
         """Frames ``[start, stop)`` as a new clip (same name, path, fps)."""
         arrays = {n: getattr(self, n)[start:stop].copy() for n, _ in LAYOUT}
-        return MotionXClip(**arrays, name=self.name, path=self.path, fps=self.fps)
+        capture = None if self.capture is None else self.capture.slice(start, stop)
+        return MotionXClip(**arrays, name=self.name, path=self.path, fps=self.fps, capture=capture)
 
     @classmethod
     def from_array(
@@ -162,11 +175,16 @@ def load_clip(path: str | Path, min_frames: int = 1) -> MotionXClip:
     arr = _validate_2d(np.asarray(arr), FRAME_DIM, str(path), "clip")
     if arr.shape[0] < min_frames:
         raise ValueError(f"{path}: clip has {arr.shape[0]} frames, at least {min_frames} needed")
-    return MotionXClip.from_array(arr, name=path.stem, path=path)
+    clip = MotionXClip.from_array(arr, name=path.stem, path=path)
+    side = capture_path(path)
+    if side.is_file():
+        clip.capture = load_capture(side, clip.n_frames)
+    return clip
 
 
 def save_clip(clip: MotionXClip, path: str | Path) -> Path:
-    """Write ``clip`` atomically: ``.npy`` as (T, 322) float32, ``.npz`` with named keys."""
+    """Write ``clip`` atomically: ``.npy`` as (T, 322) float32, ``.npz`` with named keys; its
+    captured face (if any) as the side-car ``<stem>.capture.npz`` (a stale side-car is removed)."""
     path = Path(path)
     path.parent.mkdir(parents=True, exist_ok=True)
     suffix = path.suffix.lower()
@@ -177,6 +195,11 @@ def save_clip(clip: MotionXClip, path: str | Path) -> Path:
             np.save(fh, clip.to_array())
         else:
             np.savez(fh, **{n: getattr(clip, n).astype(np.float32) for n, _ in LAYOUT})
+    side = capture_path(path)
+    if clip.capture is not None:
+        save_capture(clip.capture, side)
+    else:
+        side.unlink(missing_ok=True)
     return path
 
 
@@ -197,6 +220,7 @@ def find_clip_files(root: str | Path) -> list[Path]:
         p
         for p in root.rglob("*")
         if p.suffix.lower() in CLIP_SUFFIXES and p.is_file() and not p.name.startswith(".")
+        and not is_capture_file(p)
     )
 
 
