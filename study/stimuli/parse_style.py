@@ -1,17 +1,19 @@
 """``[style]`` and an experiment's ``[experiments.style]``: which face a study's style comes from
-(a clip, a pool clip id, an embedding file, or an interpolation of two such references)."""
+(a clip, a pool clip id, a shipped reference by name, an embedding file, or an interpolation of
+two such references)."""
 
 from __future__ import annotations
 
+from b2f.inference.style_references import STYLE_REFERENCES, style_reference_path
 from study.manifest.fields import Table
 from study.stimuli.config import StyleRef
 from study.stimuli.toml_values import ident, resolve_path
 
 
 def parse_style(table: Table) -> StyleRef:
-    kinds = [k for k in ("clip", "clip_id", "embedding", "interpolate") if table.has(k)]
+    kinds = [k for k in ("clip", "clip_id", "reference", "embedding", "interpolate") if table.has(k)]
     if len(kinds) != 1:
-        raise table.error("give exactly one of clip = PATH, clip_id = ID, embedding = PATH or "
+        raise table.error("give exactly one of clip = PATH, clip_id = ID, reference = NAME, embedding = PATH or "
                           f"[{table.name}.interpolate] (got {kinds or 'none'})")
     kind = kinds[0]
     if kind == "interpolate":
@@ -34,6 +36,11 @@ def parse_style(table: Table) -> StyleRef:
         raise table.error("frames apply to a clip, not to an embedding", "frames")
     if kind == "clip_id":
         ref = StyleRef("clip", clip_id=ident(table, "clip_id", table.get("clip_id", str)), frames=frames)
+    elif kind == "reference":  # a shipped style reference (b2f.inference.style_references)
+        name = table.get("reference", str)
+        if name not in STYLE_REFERENCES:
+            raise table.error(f"unknown reference {name!r}; shipped: {', '.join(STYLE_REFERENCES)}", "reference")
+        ref = StyleRef("clip", path=style_reference_path(name), frames=frames)
     else:
         ref = StyleRef(kind, path=resolve_path(table, kind, table.get(kind, str)), frames=frames)
     table.done()
