@@ -36,6 +36,17 @@ def _serve_parser() -> argparse.ArgumentParser:
     return parser
 
 
+def serve_links(base: str, allow_local: bool) -> list[str]:
+    """The lines ``serve`` prints after its address: the links that open the study (the bare
+    address answers 400 ``missing_id``: a participant arrives with the ids of a platform)."""
+    lines = []
+    if allow_local:
+        lines.append(f"open {base}/local in a browser to take part (a new local participant each time)")
+    lines.append(f"platform links carry their ids, e.g. {base}/?PROLIFIC_PID=...&STUDY_ID=...&SESSION_ID=... "
+                 "(docs/participant_api.md)")
+    return lines
+
+
 def serve_main(argv: Sequence[str] | None = None) -> int:
     """``b2f study serve DIR``: refuses what ``create_app`` refuses (an incomplete consent of a
     package not built as a pilot), with the same message."""
@@ -53,8 +64,11 @@ def serve_main(argv: Sequence[str] | None = None) -> int:
     if args.turk_submit_host:
         config["TURK_SUBMIT_HOSTS"] = [*DEFAULTS["TURK_SUBMIT_HOSTS"], *args.turk_submit_host]
     app = create_app(config)
-    print(f"serving {app.extensions['b2f_package'].study_id} on http://{args.host}:{args.port}/ "
+    base = f"http://{args.host}:{args.port}"
+    print(f"serving {app.extensions['b2f_package'].study_id} on {base}/ "
           f"(database {app.config['DATABASE_URL']})", flush=True)
+    for line in serve_links(base, bool(app.config["ALLOW_LOCAL"])):
+        print(line, flush=True)
     app.run(host=args.host, port=args.port, threaded=True, use_reloader=False)
     return 0
 

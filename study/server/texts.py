@@ -39,7 +39,8 @@ Watch **{trials} short videos** of two animated characters side by side and answ
 
 DEFAULT_INSTRUCTIONS = """\
 Each video shows two characters side by side, **A** on the left and **B** on the right, doing the
-same movements at the same time. Only their **faces** differ. In the top corner of each side a
+same movements at the same time; they differ in their **faces**. (In a few videos, which check
+that you are paying attention, one character also moves differently.) In the top corner of each side a
 **face inset** shows a close-up of that same character's face, so that you can see its
 expressions; it is not a third character.
 
