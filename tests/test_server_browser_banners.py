@@ -16,7 +16,7 @@ DOCS = Path(__file__).resolve().parents[1] / "docs" / "img" / "participant"
 NOTICE = ("Some answers did not reach the server (perhaps they were given in another tab). "
           "Please answer the current video again. (Click to close.)")
 #: the visible banners' boxes, top to bottom
-BOXES_JS = """() => [...document.querySelectorAll('#banners .banner')].filter(b => !b.hidden)
+BOXES_JS = """() => [...document.querySelectorAll('.banner')].filter(b => !b.hidden)
   .map(b => { const r = b.getBoundingClientRect(); return {id: b.id, top: r.top, bottom: r.bottom,
               left: r.left, right: r.right}; })"""
 
