@@ -90,7 +90,8 @@ def preview_sheet(rig: CharacterRig, out_png: str | Path, config: RenderConfig |
     with gl_context(cfg) as gl:
         # bind pose: the rest mesh as stored, seen from its own front
         scene = StageScene(cfg)
-        scene.add_side(c.faces, c.colors, c.vertices.astype(np.float32), c.normals.astype(np.float32), c.double_sided)
+        scene.add_side(c.faces, c.base_colors if c.parts else c.colors, c.vertices.astype(np.float32),
+                       c.normals.astype(np.float32), c.double_sided, parts=c.parts or None)
         heading = _rest_heading(rig)
         stage = Stage(heading=heading, floor_y=float(c.vertices[:, 1].min()))
         scene.set_stage(stage.heading, stage.floor_y)
@@ -105,7 +106,7 @@ def preview_sheet(rig: CharacterRig, out_png: str | Path, config: RenderConfig |
         i = 12
         scene = StageScene(cfg)
         v, n = m.frame(i)
-        scene.add_side(m.faces, m.colors, v, n, m.double_sided)
+        scene.add_side(m.faces, m.colors, v, n, m.double_sided, parts=m.parts)
         scene.set_stage(walk_pair.stage.heading, walk_pair.stage.floor_y)
         pose = _centred(main_camera_pose(walk_pair.stage, m.positions[i, 0], cfg), walk_pair.stage, m.positions[i, 0], cfg)
         bg = scene.background(gl, pose, m.positions[i, 0, [0, 2]])
@@ -117,7 +118,7 @@ def preview_sheet(rig: CharacterRig, out_png: str | Path, config: RenderConfig |
         insets = face_pair.inset_poses(0)
         scene = StageScene(cfg)
         v, n = m.frame(0)
-        scene.add_side(m.faces, m.colors, v, n, m.double_sided)
+        scene.add_side(m.faces, m.colors, v, n, m.double_sided, parts=m.parts, head_mask=m.head_mask)
         scene.set_stage(face_pair.stage.heading, face_pair.stage.floor_y)
         for k, name in enumerate(PREVIEW_EXPRESSIONS):
             v, n = m.frame(k)
