@@ -147,6 +147,18 @@ def test_audit_flags_the_body_ignoring_generators_misaligned_pairs(packages) -> 
     assert all((r["step_not_jerky"] == "true") == (float(r["jerk_ratio"]) < 3.0) for r in catch)
 
 
+def test_stored_faces_are_in_unit_range_and_static_pairs_differ_in_the_face(packages) -> None:
+    for pkg in packages.values():
+        stored = sorted((pkg / "faces").glob("*.npz"))
+        assert stored
+        for path in stored:
+            with np.load(path) as z:
+                if "arkit" in z:
+                    assert 0.0 <= z["arkit"].min() and z["arkit"].max() <= 1.0, path
+        static = [r for r in _audit_rows(pkg) if r["experiment"] == "static"]
+        assert static and all(float(r["face_distance"]) > 0.02 for r in static)  # a face vs the neutral one
+
+
 def test_observer_prediction_follows_the_stimuli(packages, predictions) -> None:
     ignoring = predictions["body_ignoring"]
     mis = ignoring[ignoring["experiment"] == "misaligned"]

@@ -64,8 +64,44 @@ def test_flags_follow_the_thresholds() -> None:
     row.update(coupling_difference=0.2, screen_energy_baseline=1.0)
     assert flag_row(row, cfg)["flags"] == ""
     static = {**row, "baseline": "static", "face_std_baseline": 0.01, "face_std_difference": 0.02,
-              "screen_difference": 0.5}
+              "face_distance": 0.05, "screen_difference": 0.5}
     assert flag_row(static, cfg)["flags"] == "static_moves"
+
+
+def _static_row(method: np.ndarray, baseline: np.ndarray, screen: dict[str, float]) -> dict[str, object]:
+    from study.audit.motion import face_distance, face_std
+
+    row = {"baseline": "static", "face_std_method": face_std(method), "face_std_baseline": face_std(baseline),
+           "face_distance": face_distance(method, baseline), "coupling_difference": 0.0,
+           "jerk_ratio": float("nan"), **screen}
+    row["face_std_difference"] = row["face_std_method"] - row["face_std_baseline"]
+    return row
+
+
+def test_held_smile_is_told_from_the_neutral_face_with_arms_crossing_the_inset() -> None:
+    from b2f.arkit.names import ARKIT_NAMES
+
+    cfg = AuditConfig()
+    n, idx = 90, {name: ARKIT_NAMES.index(name) for name in ARKIT_NAMES}
+    neutral = np.zeros((n, len(ARKIT_NAMES)))
+    smile = neutral.copy()
+    smile[:, [idx["mouthSmileLeft"], idx["mouthSmileRight"]]] = 0.6
+    smile[:, [idx["cheekSquintLeft"], idx["cheekSquintRight"]]] = 0.3
+    # hands crossing both insets: the same large pixel energy on both sides, no difference on
+    # screen (what made the old pixel rule call the pair indistinguishable)
+    arms = {"screen_energy_method": 2.5, "screen_energy_baseline": 2.5, "screen_difference": 0.0}
+    held = _static_row(smile, neutral, arms)
+    assert held["face_std_difference"] < cfg.min_face_std_difference  # neither face moves
+    assert held["face_distance"] > 4 * cfg.min_face_distance
+    assert not flag_row(held, cfg)["indistinguishable"]
+    assert flag_row(_static_row(neutral, neutral, arms), cfg)["indistinguishable"]
+    faint = neutral.copy()
+    faint[:, idx["mouthSmileLeft"]] = 0.05  # one weight barely on: no visible difference
+    assert flag_row(_static_row(faint, neutral, arms), cfg)["indistinguishable"]
+    # a face that moves in the data but is frozen on screen still cannot show its contrast
+    moving = smile + 0.2 * np.sin(np.linspace(0, 12, n))[:, None] * (smile > 0)
+    frozen = _static_row(moving, neutral, {**arms, "screen_energy_method": 0.0})
+    assert flag_row(frozen, cfg)["indistinguishable"] and flag_row(frozen, cfg)["screen_frozen"]
 
 
 def test_audit_table_in_the_study_file(tmp_path: Path) -> None:

@@ -43,7 +43,7 @@ log = logging.getLogger(__name__)
 COLUMNS: tuple[str, ...] = (
     "pair", "experiment", "kind", "clip", "indistinguishable", "method", "baseline",
     "face_clip_method", "face_clip_baseline",
-    "face_std_method", "face_std_baseline", "face_std_difference",
+    "face_std_method", "face_std_baseline", "face_std_difference", "face_distance",
     "mouth_std_method", "mouth_std_baseline",
     "coupling_method", "coupling_baseline", "coupling_difference",
     "coupling_pctl_method", "coupling_pctl_baseline", "coupling_null_median", "coupling_null_p95",
@@ -147,9 +147,10 @@ def audit_package(package: str | Path, *, screen: bool = True, seed: int = 0) ->
         row: dict[str, Any] = {"pair": pair, "experiment": stim.experiment or "", "kind": stim.kind,
                                "clip": stim.clip, "method": sides["method"]["condition"],
                                "baseline": sides["baseline"]["condition"]}
+        faces = {}
         for name, side in sides.items():
             kin = _kinematics(inp, side)
-            arkit = _arkit(inp, side)
+            arkit = faces[name] = _arkit(inp, side)
             row[f"face_clip_{name}"] = side.get("face_clip") or ""
             row[f"face_std_{name}"] = motion.face_std(arkit)
             row[f"mouth_std_{name}"] = motion.mouth_std(arkit)
@@ -158,6 +159,7 @@ def audit_package(package: str | Path, *, screen: bool = True, seed: int = 0) ->
             row[f"jerk_{name}"] = motion.pose_jerk(kin)
         row["coupling_null_median"], row["coupling_null_p95"] = median, p95
         row["face_std_difference"] = row["face_std_method"] - row["face_std_baseline"]
+        row["face_distance"] = motion.face_distance(faces["method"], faces["baseline"])
         row["coupling_difference"] = row["coupling_method"] - row["coupling_baseline"]
         row["jerk_ratio"] = (row["jerk_baseline"] / row["jerk_method"] if row["jerk_method"] > 0
                              else float("inf")) if row["baseline"] == "step" else float("nan")

@@ -17,14 +17,26 @@ def _gt(value: Any) -> bool:
     return value is not None and value == value  # not None, not NaN
 
 
+def frozen_on_screen(row: dict[str, Any], cfg: AuditConfig, side: str) -> bool:
+    """Whether ``side``'s face moves in the data but its inset hardly changes on screen (only
+    when the video was decoded)."""
+    energy = row.get(f"screen_energy_{side}")
+    return bool(_gt(energy) and row[f"face_std_{side}"] > cfg.static_max_face_std
+                and energy < cfg.min_screen_energy)
+
+
 def indistinguishable(row: dict[str, Any], cfg: AuditConfig) -> bool:
-    """Whether the pair's sides do not differ on the measure of its experiment."""
+    """Whether the pair's sides do not differ on the measure of its experiment.
+
+    A static pair differs when the method's face moves more than the still one *or* looks
+    different from it (``face_distance``: a held smile beside the neutral face), both measured on
+    the face parameters, so arms crossing the inset cannot hide the difference; it is
+    indistinguishable after all when the method's moving face is frozen on screen."""
     base = row["baseline"]
     if base in ("static", "instructed"):
-        still = row["face_std_difference"] < cfg.min_face_std_difference
-        if _gt(row.get("screen_difference")):
-            still = still or row["screen_difference"] < cfg.min_screen_difference
-        return bool(still)
+        same = (row["face_std_difference"] < cfg.min_face_std_difference
+                and row["face_distance"] < cfg.min_face_distance)
+        return bool(same or frozen_on_screen(row, cfg, "method"))
     if base == "misaligned":
         return bool(row["coupling_difference"] < cfg.min_coupling_difference)
     if base == "step":
@@ -42,11 +54,6 @@ def flag_row(row: dict[str, Any], cfg: AuditConfig) -> dict[str, Any]:
                                and row["face_std_baseline"] > cfg.static_max_face_std)
     out["step_not_jerky"] = bool(row["baseline"] == "step" and (
         not _gt(row.get("jerk_ratio")) or row["jerk_ratio"] < cfg.min_step_jerk_ratio))
-    frozen = False
-    for side in ("method", "baseline"):
-        energy = row.get(f"screen_energy_{side}")
-        if _gt(energy) and row[f"face_std_{side}"] > cfg.static_max_face_std:
-            frozen = frozen or energy < cfg.min_screen_energy
-    out["screen_frozen"] = bool(frozen)
+    out["screen_frozen"] = any(frozen_on_screen(row, cfg, side) for side in ("method", "baseline"))
     out["flags"] = ";".join(k for k, v in out.items() if v)
     return out

@@ -41,6 +41,16 @@ def face_std(arkit: np.ndarray) -> float:
     return float(np.asarray(arkit, dtype=np.float64).std(axis=0).mean())
 
 
+def face_distance(a: np.ndarray, b: np.ndarray) -> float:
+    """How far two faces shown side by side differ: the mean over frames of the RMS over the ARKit
+    channels of ``a - b`` (both ``(T, ARKIT_DIM)``, weights 0..1). A held smile beside the neutral
+    face (zeros) scores high though neither moves; arms crossing the inset do not enter it."""
+    d = np.asarray(a, dtype=np.float64) - np.asarray(b, dtype=np.float64)
+    if d.ndim != 2 or d.shape[0] == 0:
+        raise ValueError(f"faces must be (T, K) with T > 0, got {d.shape}")
+    return float(np.sqrt((d**2).mean(axis=1)).mean())
+
+
 def mouth_std(arkit: np.ndarray) -> float:
     """Mouth/jaw motion amplitude: the mean temporal std of the ``mouth*`` and ``jaw*`` channels."""
     a = np.asarray(arkit, dtype=np.float64)[:, _channels(MOUTH_PREFIXES)]

@@ -6,8 +6,8 @@ import pandas as pd
 
 from study.audit.ood import ood_line
 
-_SHOWN = ("pair", "face_std_method", "face_std_baseline", "coupling_method", "coupling_baseline",
-          "screen_energy_method", "screen_energy_baseline", "jerk_ratio", "flags")
+_SHOWN = ("pair", "face_std_method", "face_std_baseline", "face_distance", "coupling_method",
+          "coupling_baseline", "screen_energy_method", "screen_energy_baseline", "jerk_ratio", "flags")
 
 
 def _cell(v) -> str:
