@@ -30,6 +30,7 @@ COMMANDS: CommandTable = {
     "train-arkit": ("b2f.arkit.cli", "train a FLAME->ARKit converter"),
     "export-faces": ("b2f.export.cli", "export generated faces (ARKit CSV/JSON/NPZ, Motion-X .npy, BVH)"),
     "import-motion": ("b2f.mocap.cli", "import BVH or AMASS motion as a Motion-X clip (SMPL-X, 30 fps)"),
+    "beat2": ("b2f.mocap.beat2_cli", "BEAT2 data sets: cut a recording into windows with a train/test split"),
     "render": ("render.cli", "render a side-by-side stimulus video from files"),
     "character": ("render.character.cli", "check a glTF/GLB/VRM character, pose it with a body clip"),
     "study": ("study.cli", "build, check, serve and export perceptual studies"),
@@ -43,8 +44,10 @@ GROUP_COMMANDS: dict[str, CommandTable] = {
     "study": {"predict": ("toolkit.predict", "predict the study's result with the model observer, and N for 80 % power")},
 }
 
-#: exceptions that mean "bad input": reported in one line, no traceback
-USER_ERRORS = (ValueError, FileNotFoundError, FileExistsError, NotADirectoryError, IsADirectoryError, PermissionError)
+#: exceptions that mean "bad input" (or a service named on the command line that cannot be
+#: reached, such as a Dask scheduler): reported in one line, no traceback
+USER_ERRORS = (ValueError, FileNotFoundError, FileExistsError, NotADirectoryError, IsADirectoryError, PermissionError,
+               ConnectionError)
 
 
 def _usage() -> str:

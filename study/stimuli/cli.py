@@ -1,4 +1,5 @@
-"""``b2f study build STUDY.toml --out DIR [--workers N]``: build a study package."""
+"""``b2f study build STUDY.toml --out DIR [--workers N] [--scheduler ADDR] [--cache URL]``: build a
+study package (docs/cluster.md for a build on a Dask cluster)."""
 
 from __future__ import annotations
 
@@ -20,7 +21,13 @@ def build_main(argv: Sequence[str] | None = None) -> int:
     parser.add_argument("study", type=Path, help="the study file (see docs/study_toml.md)")
     parser.add_argument("--out", type=Path, required=True, help="the package folder to write")
     parser.add_argument("--workers", type=int, default=max(1, (os.cpu_count() or 2)),
-                        help="render processes (default: one per CPU core)")
+                        help="local render processes (default: one per CPU core; unused with a scheduler)")
+    parser.add_argument("--scheduler", default=None, metavar="ADDR",
+                        help="render on the Dask cluster of this scheduler (tcp://HOST:8786); default "
+                             "$B2F_DASK_SCHEDULER, else [build] scheduler, else a local pool")
+    parser.add_argument("--cache", default=None, metavar="URL",
+                        help="shared video cache, an fsspec URL or a folder (file:///srv/cache, "
+                             "s3://bucket/prefix); default $B2F_BUILD_CACHE, else [build] cache")
     parser.add_argument("--no-verify", action="store_true",
                         help="trust cached videos by size, without re-hashing them")
     parser.add_argument("--keep-stale", action="store_true",
@@ -33,7 +40,8 @@ def build_main(argv: Sequence[str] | None = None) -> int:
     from study.stimuli.builder import build_study  # lazy: torch and the renderer, only for a build
 
     result = build_study(args.study, args.out, workers=args.workers, progress=not args.quiet,
-                         verify=not args.no_verify, prune=not args.keep_stale)
+                         verify=not args.no_verify, prune=not args.keep_stale, scheduler=args.scheduler,
+                         cache=args.cache)
     m = result.manifest
     print(f"study {m.study.id}: {len(m.stimuli)} stimuli + practice in {len(m.experiments)} experiment(s)")
     print(f"rendered {result.rendered}, up to date {result.reused}, faces generated "

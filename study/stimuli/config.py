@@ -18,6 +18,7 @@ from typing import Any
 from contracts.responses import SCALE_VALUES
 from study.manifest.model import Presentation, Question, ScaleOption, StudyTexts
 from study.manifest.platform_settings import PlatformSettings
+from study.stimuli.parse_build import BuildSettings
 
 #: conditions a side of a stimulus can show
 CONDITIONS: tuple[str, ...] = ("aligned", "static", "misaligned", "step")
@@ -206,8 +207,9 @@ class AuditConfig:
     #: a static-baseline pair is indistinguishable when the method side's face std exceeds the
     #: baseline's by less than this
     min_face_std_difference: float = 0.005
-    #: ... or when the method side's face inset moves on screen by less than this much more
-    min_screen_difference: float = 0.05
+    #: ... and the two faces differ by less than this (``face_distance``: mean per-frame RMS of
+    #: the ARKit difference; one weight of 51 held at 0.14 gives 0.02, a held smile 0.13)
+    min_face_distance: float = 0.02
     #: a misaligned-baseline pair is indistinguishable when the method side's body-face coupling
     #: exceeds the baseline side's by less than this
     min_coupling_difference: float = 0.05
@@ -221,11 +223,14 @@ class AuditConfig:
 
 @dataclass(frozen=True)
 class ModelConfig:
-    """B2F and converter checkpoints (``None`` = the embedded default) and the device."""
+    """B2F and converter checkpoints (``None`` = the embedded default), the device, and the
+    captured faces' ARKit -> FLAME map (``arkit_map``: BEAT2's ``mat_final.npy``; a ``truth``
+    side's ARKit weights are then its exact inverse, ``b2f.arkit.inverse``)."""
 
     checkpoint: Path | None = None
     converter: Path | None = None
     device: str = "cpu"
+    arkit_map: Path | None = None
 
 
 @dataclass(frozen=True)
@@ -257,6 +262,8 @@ class StudyConfig:
     texts: StudyTexts = field(default_factory=StudyTexts)
     #: ``[systems.NAME]`` face sources by name, plus the ``misaligned:<system>`` ones experiments use
     systems: dict[str, SystemConfig] = field(default_factory=dict)
+    #: ``[build]``: the Dask scheduler and the shared video cache (``study.stimuli.parse_build``)
+    build: BuildSettings = field(default_factory=BuildSettings)
 
     @property
     def base_dir(self) -> Path:

@@ -1,9 +1,9 @@
 """Stage 4a of a build: each stimulus's arrays and render key, the videos found up to date in
-the build cache, and the render jobs left to do."""
+the build cache (the package's own, then the shared one), and the render jobs left to do."""
 
 from __future__ import annotations
 
-from dataclasses import dataclass
+from dataclasses import asdict, dataclass
 from pathlib import Path
 
 import numpy as np
@@ -17,6 +17,7 @@ from study.stimuli.hashing import BUILD_VERSION, BuildCache, file_matches, input
 from study.stimuli.inputs import BuildInputs
 from study.stimuli.render_settings import character_key
 from study.stimuli.render_worker import RenderJob, SideArrays
+from study.stimuli.shared_cache import SharedCache
 from study.stimuli.stimulus_jobs import SidePlan, StimulusJob
 
 
@@ -66,11 +67,29 @@ def cached_product(key: str, out_dir: Path, cache: BuildCache, verify: bool) -> 
     return product
 
 
+def shared_product(key: str, out_dir: Path, cache: BuildCache, shared: SharedCache) -> Product | None:
+    """``key``'s video and poster copied from the shared cache into the package (and recorded in
+    its own cache), or ``None`` when the shared cache lacks them."""
+    rec = shared.record(key)
+    try:
+        product = None if rec is None else Product(**rec)
+    except TypeError:
+        return None
+    if product is None or product.key != key:
+        return None
+    video = out_dir / "videos" / f"{product.sha256}.mp4"
+    poster = out_dir / "posters" / f"{product.sha256}.png"
+    if shared.fetch(key, video, poster) is None:
+        return None
+    cache.put("videos", key, asdict(product))
+    return product
+
+
 def plan_renders(jobs: list[StimulusJob], inputs: BuildInputs, faces: Faces, out_dir: Path,
-                 cache: BuildCache, verify: bool) -> tuple[list[str], dict[str, RenderJob], dict[str, Product]]:
+                 cache: BuildCache, verify: bool, shared: SharedCache | None = None,
+                 ) -> tuple[list[str], dict[str, RenderJob], dict[str, Product]]:
     """The render key of every stimulus (in ``jobs`` order), the jobs still to render and the
-    products found up to date (each key once)."""
-    tmp_dir = out_dir / ".cache" / "tmp"
+    products found up to date (each key once), in the package or else in ``shared``."""
     render_key_base = dict(render=inputs.render_config, toolkit=__version__, build=BUILD_VERSION)
     character = character_key(inputs.render_config)
     if character is not None:  # the file's content, not only its path, decides the videos
@@ -86,10 +105,11 @@ def plan_renders(jobs: list[StimulusJob], inputs: BuildInputs, faces: Faces, out
         if key in products or key in pending:
             continue
         hit = cached_product(key, out_dir, cache, verify)
+        if hit is None and shared is not None:
+            hit = shared_product(key, out_dir, cache, shared)
         if hit is not None:
             products[key] = hit
             continue
-        pending[key] = RenderJob(key=key, left=arr_a, right=arr_b, video_tmp=tmp_dir / f"{key}.mp4",
-                                 poster_tmp=tmp_dir / f"{key}.png",
-                                 render_config=inputs.render_config, instruction=job.instruction)
+        pending[key] = RenderJob(key=key, left=arr_a, right=arr_b, render_config=inputs.render_config,
+                                 instruction=job.instruction)
     return keys, pending, products

@@ -1,59 +1,148 @@
-"""Stage 4b of a build: the render jobs in a process pool (one video per worker at a time) with a
-progress bar; each video and poster is moved into place under its content hash when complete."""
+"""Stage 4b of a build: the render jobs fanned out to an engine (a local process pool, or a Dask
+cluster through ``study.stimuli.dask_engine``) with a progress bar; each result is written into the
+package (record first, then poster and video, each atomic) and to the shared cache as it arrives.
+
+An engine is a context manager with ``submit(job) -> future``, ``completed(futures)`` (futures as
+they finish), ``result(future) -> RenderedVideo`` and ``workers()`` (how many render now).
+"""
 
 from __future__ import annotations
 
-import os
-from concurrent.futures import ProcessPoolExecutor, as_completed
-from dataclasses import asdict
+import logging
+import time
+from collections import Counter
+from collections.abc import Iterator
+from concurrent.futures import Future, ProcessPoolExecutor, as_completed
+from dataclasses import asdict, dataclass, field
 from multiprocessing import get_context
 from pathlib import Path
-from typing import Any
+from typing import Any, Protocol
 
 from tqdm.auto import tqdm
 
+from contracts.files import atomic_write_bytes
 from render.stimulus import init_worker
 from study.stimuli.hashing import BuildCache
 from study.stimuli.render_plan import Product
-from study.stimuli.render_worker import RenderJob, render_job
+from study.stimuli.render_worker import RenderedVideo, RenderJob, render_job
+from study.stimuli.shared_cache import SharedCache
+
+logger = logging.getLogger(__name__)
 
 
-def finish(job_info: dict[str, Any], video_tmp: Path, poster_tmp: Path, out_dir: Path,
-           cache: BuildCache) -> Product:
-    """Record a rendered video and poster, then move them into place under their content hash (the
-    worker's, computed once)."""
-    sha, size = job_info["sha256"], job_info["bytes"]
-    video = out_dir / "videos" / f"{sha}.mp4"
-    poster = out_dir / "posters" / f"{sha}.png"
-    video.parent.mkdir(parents=True, exist_ok=True)
-    poster.parent.mkdir(parents=True, exist_ok=True)
-    product = Product(key=job_info["key"], sha256=sha, bytes=size, frames=job_info["frames"],
-                      width=job_info["width"], height=job_info["height"], fps=job_info["fps"],
-                      duration_s=job_info["duration_s"])
-    # the record first: a build killed between the two steps leaves a record whose video is
-    # missing (re-rendered, ``cached_product`` checks the files), never a finished video without a record
+class Engine(Protocol):
+    """Where render jobs run."""
+
+    def __enter__(self) -> Engine: ...
+    def __exit__(self, *exc: object) -> None: ...
+    def submit(self, job: RenderJob) -> Any: ...
+    def completed(self, futures: list[Any]) -> Iterator[Any]: ...
+    def result(self, future: Any) -> RenderedVideo: ...
+    def workers(self) -> int: ...
+
+
+class LocalPool:
+    """``workers`` spawned processes on this machine (they share its filesystem: no assets)."""
+
+    def __init__(self, workers: int) -> None:
+        self.n = max(1, workers)
+        self.pool: ProcessPoolExecutor | None = None
+
+    def __enter__(self) -> LocalPool:
+        self.pool = ProcessPoolExecutor(max_workers=self.n, mp_context=get_context("spawn"),
+                                        initializer=init_worker)
+        return self
+
+    def __exit__(self, *exc: object) -> None:
+        assert self.pool is not None
+        self.pool.shutdown(wait=True, cancel_futures=True)
+
+    def submit(self, job: RenderJob) -> Future:
+        assert self.pool is not None
+        return self.pool.submit(render_job, job, None)
+
+    def completed(self, futures: list[Future]) -> Iterator[Future]:
+        return as_completed(futures)
+
+    def result(self, future: Future) -> RenderedVideo:
+        return future.result()
+
+    def workers(self) -> int:
+        return self.n
+
+
+def finish(result: RenderedVideo, out_dir: Path, cache: BuildCache,
+           shared: SharedCache | None = None) -> Product:
+    """Record a rendered video, then write its poster and video under their content hash."""
+    product = Product(key=result.key, sha256=result.sha256, bytes=len(result.video), frames=result.frames,
+                      width=result.width, height=result.height, fps=result.fps, duration_s=result.duration_s)
+    # the record first: a build killed between the steps leaves a record whose video is missing
+    # (re-rendered, ``cached_product`` checks the files), never a finished video without a record
     cache.put("videos", product.key, asdict(product))
-    os.replace(poster_tmp, poster)
-    os.replace(video_tmp, video)
+    atomic_write_bytes(out_dir / "posters" / f"{product.sha256}.png", result.poster)
+    atomic_write_bytes(out_dir / "videos" / f"{product.sha256}.mp4", result.video)
+    if shared is not None:
+        shared.put(product, result.video, result.poster)
     return product
 
 
-def render_all(jobs: list[RenderJob], workers: int, out_dir: Path, cache: BuildCache,
-               progress: bool) -> dict[str, Product]:
-    """Render ``jobs`` with ``workers`` spawned processes; ``key -> product``."""
-    done: dict[str, Product] = {}
+@dataclass
+class RenderReport:
+    """What :func:`render_all` did.
+
+    products : ``key -> product`` of every video received.
+    arrivals : the keys in the order their results arrived (each once unless a result came twice).
+    arrived_s : when each arrived, seconds after the first submit.
+    per_worker : videos received from each worker (``host:pid``).
+    wall_s : from the first submit to the last result written.
+    client_s : time the client spent submitting, receiving and writing (its per-job overhead).
+    work_s : the workers' own time on the jobs, summed.
+    received_bytes : video and poster bytes received.
+    """
+
+    products: dict[str, Product] = field(default_factory=dict)
+    arrivals: list[str] = field(default_factory=list)
+    arrived_s: list[float] = field(default_factory=list)
+    per_worker: Counter = field(default_factory=Counter)
+    wall_s: float = 0.0
+    client_s: float = 0.0
+    work_s: float = 0.0
+    received_bytes: int = 0
+
+
+def _throughput(per_worker: Counter, started: float, workers: int) -> str:
+    minutes = max(time.perf_counter() - started, 1e-9) / 60
+    rates = [n / minutes for n in per_worker.values()]
+    return f"{workers} workers, {min(rates):.1f}-{max(rates):.1f} videos/min each"
+
+
+def render_all(jobs: list[RenderJob], engine: Engine, out_dir: Path, cache: BuildCache,
+               progress: bool, shared: SharedCache | None = None) -> RenderReport:
+    """Render ``jobs`` on ``engine`` (entered here) and write each result as it arrives.
+
+    Each job is submitted once; a result is written the moment it arrives, so a build that
+    stops part-way keeps every video it received (the cache resumes it). The bar shows videos
+    done of the total, the ETA and each worker's videos per minute."""
+    report = RenderReport()
     if not jobs:
-        return done
-    workers = max(1, min(workers, len(jobs)))
+        return report
     bar = tqdm(total=len(jobs), desc="rendering stimuli", unit="video", disable=not progress)
-    with ProcessPoolExecutor(max_workers=workers, mp_context=get_context("spawn"),
-                             initializer=init_worker) as pool:
-        futures = {pool.submit(render_job, job): job for job in jobs}
+    started = time.perf_counter()
+    with engine:
+        futures = [engine.submit(job) for job in jobs]
+        report.client_s += time.perf_counter() - started
         try:
-            for fut in as_completed(futures):
-                job = futures[fut]
-                info = fut.result()
-                done[job.key] = finish(info, job.video_tmp, job.poster_tmp, out_dir, cache)
+            for fut in engine.completed(futures):
+                t0 = time.perf_counter()
+                result = engine.result(fut)
+                report.products[result.key] = finish(result, out_dir, cache, shared)
+                report.client_s += time.perf_counter() - t0
+                report.arrivals.append(result.key)
+                report.arrived_s.append(time.perf_counter() - started)
+                report.per_worker[result.worker] += 1
+                report.work_s += result.work_s
+                report.received_bytes += len(result.video) + len(result.poster)
+                bar.set_postfix_str(_throughput(report.per_worker, started, engine.workers()), refresh=False)
                 bar.update(1)
         except BaseException:
             for f in futures:
@@ -61,4 +150,7 @@ def render_all(jobs: list[RenderJob], workers: int, out_dir: Path, cache: BuildC
             raise
         finally:
             bar.close()
-    return done
+    report.wall_s = time.perf_counter() - started
+    logger.info("rendered %d videos on %d workers in %.1f s (client %.2f s per video)", len(report.arrivals),
+                len(report.per_worker), report.wall_s, report.client_s / len(report.arrivals))
+    return report

@@ -1,27 +1,46 @@
-"""Rendering one stimulus in a worker process (the builder's process pool runs these).
+"""Rendering one stimulus in a worker (a local pool process or a Dask worker).
 
-The pool is the renderer's own (:func:`render.stimulus.init_worker` as the initializer): the
-worker is an entry point that chooses the headless GL platform before pyrender is imported, and
-keeps one avatar / SMPL-X model cache for all the videos it renders. A job writes its video and
-poster to temporary paths and returns their facts with the video's SHA-256 (computed once); the
-builder moves them into place under that hash, so a killed build never leaves a half-written file
-in the package.
+A :class:`RenderJob` is plain data: the two sides' arrays, the render settings and the
+instruction. It names no file of the client's: files the settings name (an SMPL-X model, a
+character) travel as an :class:`~study.stimuli.render_assets.AssetBundle` that a Dask worker
+fetches once and keeps; the local pool shares the client's filesystem and passes none. The worker
+renders into a temporary folder of its own and returns the video and poster bytes with the video's
+SHA-256 (:class:`RenderedVideo`); the client writes them into the package (``render_pool``).
+
+Workers start through :func:`render.stimulus.init_worker` (the local pool's initializer, the Dask
+worker plugin): the worker is an entry point that chooses the headless GL platform before pyrender
+is imported, and keeps one avatar / SMPL-X model cache for all the videos it renders.
 """
 
 from __future__ import annotations
 
+import hashlib
+import os
+import socket
+import tempfile
+import threading
+import time
 from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
 
 import numpy as np
 
-from contracts.files import sha256_file
+from b2f import __version__
 from render.conditions import step_body
 from render.config import RenderConfig
 from render.motion import BodyMotion, SideSpec
 from render.stimulus import render_pair_in_worker
+from study.stimuli.hashing import BUILD_VERSION
 from study.stimuli.instruction import burn_in_instruction
+from study.stimuli.render_assets import AssetBundle, materialise
+
+#: what a worker must run to render a job: the toolkit version and the build cache's version
+WORKER_VERSION = f"b2f-study {__version__} (build {BUILD_VERSION})"
+
+#: one video at a time per process: a Dask worker with several threads must not share its GL and
+#: model cache between two renders
+_RENDER_LOCK = threading.Lock()
 
 
 @dataclass
@@ -40,34 +59,69 @@ class SideArrays:
 
 @dataclass
 class RenderJob:
-    """Everything a worker needs for one video."""
+    """Everything a worker needs for one video (``key``: its render input key)."""
 
     key: str
     left: SideArrays
     right: SideArrays
-    video_tmp: Path
-    poster_tmp: Path
     render_config: dict[str, Any]
     instruction: str | None = None
+    version: str = WORKER_VERSION
 
 
-def _side_spec(side: SideArrays):
+@dataclass
+class RenderedVideo:
+    """A worker's result: the stimulus facts, the MP4 and PNG bytes, who rendered it and how long
+    the worker spent on it (``work_s``, inside the worker)."""
+
+    key: str
+    frames: int
+    width: int
+    height: int
+    fps: int
+    duration_s: float
+    sha256: str
+    video: bytes
+    poster: bytes
+    worker: str
+    work_s: float
+
+
+def _side_spec(side: SideArrays) -> SideSpec:
     body = BodyMotion(root_orient=side.root_orient, body_pose=side.body_pose, trans=side.trans)
     if side.step_hold:
         body = step_body(body, hold=side.step_hold)
     return SideSpec(body=body, arkit=side.arkit, flame=side.flame)
 
 
-def render_job(job: RenderJob) -> dict[str, Any]:
-    """Render ``job`` to its temporary paths; return the stimulus facts (frames, size, fps,
-    ``sha256`` and ``bytes`` of the final video)."""
-    config = RenderConfig(**job.render_config)
-    info = render_pair_in_worker(_side_spec(job.left), _side_spec(job.right), job.video_tmp, config,
-                                 poster=job.poster_tmp)
-    sha, size = info.sha256, info.bytes
-    if job.instruction:
-        burn_in_instruction(job.video_tmp, job.poster_tmp, job.instruction, config)
-        sha, size = sha256_file(job.video_tmp), job.video_tmp.stat().st_size  # the burnt-in video
-    return {"key": job.key, "frames": int(info.frames), "width": int(info.width),
-            "height": int(info.height), "fps": int(round(info.fps)), "duration_s": float(info.duration_s),
-            "sha256": sha, "bytes": int(size)}
+def render_job(job: RenderJob, assets: AssetBundle | None = None) -> RenderedVideo:
+    """Render ``job`` in this worker and return the video and poster bytes.
+
+    ``assets``: the files the render settings name, materialised once per worker machine and
+    substituted for the client's paths (``None``: the client's paths are readable here).
+    Raises ``ValueError`` when this worker runs another toolkit version than the client.
+    """
+    if job.version != WORKER_VERSION:
+        raise ValueError(f"worker {socket.gethostname()} runs {WORKER_VERSION}, the client {job.version}: "
+                         "install the client's version on every worker")
+    with _RENDER_LOCK:
+        return _render(job, assets)
+
+
+def _render(job: RenderJob, assets: AssetBundle | None) -> RenderedVideo:
+    t0 = time.perf_counter()
+    settings = dict(job.render_config)
+    if assets is not None:
+        settings.update(materialise(assets, Path(tempfile.gettempdir()) / "b2f-assets"))
+    config = RenderConfig(**settings)
+    with tempfile.TemporaryDirectory(prefix="b2f-render-") as tmp:
+        video, poster = Path(tmp) / "video.mp4", Path(tmp) / "poster.png"
+        info = render_pair_in_worker(_side_spec(job.left), _side_spec(job.right), video, config, poster=poster)
+        if job.instruction:
+            burn_in_instruction(video, poster, job.instruction, config)
+        video_bytes, poster_bytes = video.read_bytes(), poster.read_bytes()
+    return RenderedVideo(key=job.key, frames=int(info.frames), width=int(info.width), height=int(info.height),
+                         fps=int(round(info.fps)), duration_s=float(info.duration_s),
+                         sha256=hashlib.sha256(video_bytes).hexdigest(), video=video_bytes,
+                         poster=poster_bytes, worker=f"{socket.gethostname()}:{os.getpid()}",
+                         work_s=time.perf_counter() - t0)

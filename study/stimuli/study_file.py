@@ -16,6 +16,7 @@ from study.manifest.fields import Table
 from study.manifest.model import Presentation
 from study.manifest.platform_settings import PlatformSettings
 from study.stimuli.config import CatchConfig, InstructedConfig, StudyConfig
+from study.stimuli.parse_build import parse_build
 from study.stimuli.parse_clips import parse_catch, parse_clips, parse_instructed, parse_practice
 from study.stimuli.parse_experiment import parse_experiments
 from study.stimuli.parse_platforms import parse_platforms
@@ -81,13 +82,14 @@ def load_study_config(path: str | Path) -> StudyConfig:
     audit = parse_audit(top.sub("audit"))
     texts = parse_texts(top.sub("texts"))
     systems = parse_systems(top.sub("systems"))
+    build = parse_build(top.sub("build"), path.parent)
     experiments, systems = resolve_experiment_systems(experiments, systems, path)
     top.done()
     return StudyConfig(
         **study, source_path=path, source_text=text, model=model, style=style, clips=clips,
         experiments=experiments, catch=catch, instructed=instructed, practice=practice,
         questions=questions, scale=scale, presentation=presentation, platforms=platforms, render=render, audit=audit,
-        texts=texts, systems=systems,
+        texts=texts, systems=systems, build=build,
     )
 
 
