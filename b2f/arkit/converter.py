@@ -28,6 +28,7 @@ from torch import nn
 
 from b2f.arkit.names import N_ARKIT
 from b2f.model.checkpoint import load_checkpoint
+from b2f.model.embedded import resolve_converter
 from b2f.official.unpickler import is_module_pickle, read_module_state_dict
 from contracts.face import EXPR_DIM, FACE_DIM, expression_of, jaw_of
 
@@ -325,7 +326,7 @@ class ArkitConverter:
             written by ``b2f train-arkit``; or the authors' weights in any form accepted by
             :func:`load_official_state_dict`.
         """
-        path = default_checkpoint_path() if path is None else Path(path)
+        path = resolve_converter(path)  # None / "default": the embedded converter
         if not path.is_file():
             raise FileNotFoundError(f"{path}: converter checkpoint not found")
         if not is_module_pickle(path):

@@ -62,7 +62,7 @@ def style_main(argv: list[str] | None = None) -> int:
     if a.cmd == "perturb":
         code, meta = load_embedding(a.src)
         groups = meta.get("groups", 12)
-        new, changed = perturb(code, a.k, groups, code.size // groups, a.seed)
+        new, changed = perturb(code, a.k, groups, meta.get("classes", code.size // groups), a.seed)
         print(save_embedding(a.out, new, {**meta, "perturbed_groups": changed, "perturb_seed": a.seed,
                                           "source": str(a.src)}))
         return 0

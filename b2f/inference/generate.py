@@ -17,10 +17,9 @@ from b2f import __version__
 from b2f.inference.face_generator import DEFAULT_OVERLAP, DEFAULT_WINDOW, FaceGenerator
 from b2f.inference.ood import describe
 from b2f.inference.style_codes import is_embedding_file, load_embedding
-from b2f.mocap.cache import load_any_clip, needs_import
+from b2f.mocap.cache import load_any_clip, load_face_clip
 from b2f.motion.face import split_face
 from b2f.motion.features import face_features
-from b2f.motion.motionx import load_clip
 from contracts.face import FPS
 from contracts.files import atomic_open
 
@@ -45,10 +44,7 @@ def load_style(gen: FaceGenerator, source: str | Path) -> tuple[np.ndarray, str]
         if emb.shape != (gen.config.style_code_dim,):
             raise ValueError(f"{source}: embedding has {emb.shape[0]} values, the model expects {gen.config.style_code_dim}")
         return emb, "embedding"
-    if needs_import(source):
-        raise ValueError(f"{source}: a BVH / AMASS file carries no face to take a style from; give a "
-                         "Motion-X clip with a face or a style embedding (.npz)")
-    return gen.style_embedding(face_features(load_clip(source))), "clip"
+    return gen.style_embedding(face_features(load_face_clip(source))), "clip"
 
 
 def generate_file(ckpt: str | Path | None, body: str | Path, style: str | Path, out: str | Path,

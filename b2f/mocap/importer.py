@@ -1,7 +1,10 @@
 """``import_motion``: a BVH or AMASS file -> a Motion-X clip (30 fps, SMPL-X body, y up, metres).
 
 The clip has SMPL-X body rotations, root orientation and translation; hands at rest (AMASS: the
-source's hands); jaw, expression and face shape zero (B2F fills the face).
+source's hands); jaw, expression and face shape zero (B2F fills the face) -- except for a paired
+body + face capture (BEAT2, SMPL-X files with expressions), whose jaw and first 50 expression
+coefficients fill ``pose_jaw`` / ``face_expr`` and whose whole face rides in ``clip.capture``
+(saved as the ``<stem>.capture.npz`` side-car, :mod:`b2f.motion.captured_face`).
 """
 
 from __future__ import annotations
@@ -21,6 +24,7 @@ from b2f.mocap.conventions import JointMap, resolve_joint_map
 from b2f.mocap.resample import output_times, same_rate
 from b2f.mocap.retarget import retarget, smplx_leg_length
 from b2f.mocap.source import SourceMotion, from_bvh, rest_frame_first
+from b2f.motion.captured_face import CapturedFace
 from b2f.motion.motionx import FPS, LAYOUT, MotionXClip, save_clip
 from b2f.motion.skeleton import BODY_JOINT_NAMES
 
@@ -47,12 +51,14 @@ class ImportInfo:
     root_scale: float = 1.0
     head_yaw_deg: float = 0.0  # median |head yaw from the pelvis| of the imported clip (b2f.mocap.checks)
     unmapped: list[str] = field(default_factory=list)
+    face: str = ""  # the captured face imported with the body ("" = none), e.g. "100 expressions, jaw, eyes"
 
     def to_dict(self) -> dict:
         return asdict(self)
 
 
-def _clip(root_orient, pose_body, trans, path: Path, pose_hand=None, betas=None) -> MotionXClip:
+def _clip(root_orient, pose_body, trans, path: Path, pose_hand=None, betas=None,
+          face: CapturedFace | None = None) -> MotionXClip:
     n = root_orient.shape[0]
     widths = dict(LAYOUT)
     fields = {name: np.zeros((n, w), np.float32) for name, w in LAYOUT}
@@ -63,7 +69,10 @@ def _clip(root_orient, pose_body, trans, path: Path, pose_hand=None, betas=None)
         fields["pose_hand"] = np.asarray(pose_hand, np.float32)
     if betas is not None:
         fields["betas"] = np.broadcast_to(np.asarray(betas, np.float32), (n, widths["betas"])).copy()
-    clip = MotionXClip(**fields, name=path.stem, path=path, fps=FPS)
+    if face is not None:
+        fields["pose_jaw"] = face.jaw.copy()
+        fields["face_expr"] = face.expressions[:, : widths["face_expr"]].copy()
+    clip = MotionXClip(**fields, name=path.stem, path=path, fps=FPS, capture=face)
     bad = ~np.isfinite(clip.to_array())
     if bad.any():  # internal invariant: a finite source gives a finite clip
         raise ValueError(f"{path}: import produced NaN/inf (frame {int(np.argwhere(bad)[0][0])})")
@@ -144,7 +153,10 @@ def import_amass(path: Path, fps: float = FPS, up: str = "auto", start: float | 
     a = read_amass(path, fps=fps, up=up, start=start, end=end)
     info = ImportInfo(source=str(path), kind="amass", convention=a.model, up=a.up, src_fps=a.src_fps,
                       src_frames=a.src_frames, frames=a.root_orient.shape[0])
-    return _clip(a.root_orient, a.pose_body, a.trans, path, a.pose_hand, a.betas), info
+    if a.face is not None:
+        info.face = f"{a.face.n_expressions} expressions, jaw" + (", eyes" if a.face.has_eyes else "")
+        logger.info("%s: captured face imported (%s)", path, info.face)
+    return _clip(a.root_orient, a.pose_body, a.trans, path, a.pose_hand, a.betas, a.face), info
 
 
 def import_motion_info(
@@ -199,8 +211,9 @@ def import_motion(
     Returns
     -------
     MotionXClip with ``T`` frames at ``fps``: ``root_orient (T, 3)``, ``pose_body (T, 63)``,
-    ``trans (T, 3)`` metres, y up; hands at rest (AMASS: the source's); face zero;
-    ``path`` = ``src``.
+    ``trans (T, 3)`` metres, y up; hands at rest (AMASS: the source's); face zero, or a paired
+    capture's face (``pose_jaw``, ``face_expr`` = its first 50 coefficients, ``capture`` = all of
+    it); ``path`` = ``src``.
 
     Raises
     ------

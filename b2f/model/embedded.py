@@ -47,3 +47,8 @@ def embedded_name(path: str | Path | None) -> str | None:
         return "default"
     p = Path(path).resolve()
     return next((n for n, f in EMBEDDED_B2F.items() if (_DATA / f).resolve() == p), None)
+
+
+def embedded_file(filename: str) -> Path:
+    """The path of a file shipped in ``b2f/data`` (one of the tables' values)."""
+    return _DATA / filename

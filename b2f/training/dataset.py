@@ -17,6 +17,8 @@ from pathlib import Path
 import numpy as np
 import torch
 
+from b2f.mocap.beat2 import MOTION_DIR as BEAT2_MOTION_DIR
+from b2f.mocap.beat2 import is_beat2_root
 from b2f.mocap.cache import load_any_directory
 from b2f.motion.features import face_features, model_body
 from b2f.motion.motionx import MotionXClip
@@ -61,7 +63,8 @@ def load_clip_set(data_dir: str | Path | list[str | Path], body_kind: str = "fea
     Motion-X ``.npy``/``.npz`` clips are read as they are; ``.bvh`` and AMASS ``.npz`` files are
     imported with the default options (``b2f.mocap.load_any_clip``, cached by content hash in
     ``import_cache``, default ``b2f.mocap.cache.default_cache_dir()``). An imported clip's face is
-    zero (BVH carries none).
+    zero (BVH carries none) except a paired capture's (BEAT2, SMPL-X with expressions). A BEAT2 root
+    (:mod:`b2f.mocap.beat2`) is read from its ``smplxflame_30/``.
     """
     roots = [Path(d) for d in data_dir] if isinstance(data_dir, list | tuple) else [Path(data_dir)]
     names, bodies, faces, paths, sources = [], [], [], [], []
@@ -69,6 +72,8 @@ def load_clip_set(data_dir: str | Path | list[str | Path], body_kind: str = "fea
         if not root.is_dir():
             raise NotADirectoryError(f"{root}: data directory not found")
         motion = root / "motion_data" if (root / "motion_data").is_dir() else root
+        if is_beat2_root(root):  # BEAT2: the SMPL-X + FLAME recordings, read with their faces
+            motion = root / BEAT2_MOTION_DIR
         loaded = load_any_directory(motion, min_frames=min_frames, cache_dir=import_cache)
         if not loaded.clips:
             raise ValueError(f"{root}: no readable clips (Motion-X, BVH or AMASS; {len(loaded.errors)} bad files)")

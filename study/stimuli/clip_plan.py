@@ -6,6 +6,7 @@ import random
 from dataclasses import dataclass
 from pathlib import Path
 
+from b2f.motion.captured_face import is_capture_file
 from study.stimuli.config import CLIP_SUFFIXES, ClipRef, ExperimentConfig, StudyConfig, StyleRef
 from study.stimuli.systems import pairs_per_clip
 
@@ -28,10 +29,14 @@ class ClipPlan:
 
 
 def list_clip_dir(directory: Path) -> tuple[ClipRef, ...]:
-    """Every clip file under ``directory``, sorted by relative path; ids are the file stems."""
+    """Every clip file under ``directory``, sorted by relative path; ids are the file stems.
+
+    A clip's captured-face side-car (``<stem>.capture.npz``) rides with its clip, not as a clip;
+    a BEAT2 root's recordings are found in its ``smplxflame_30/``."""
     if not directory.is_dir():
         raise FileNotFoundError(f"{directory}: clip folder not found")
     files = sorted(p for p in directory.rglob("*") if p.suffix.lower() in CLIP_SUFFIXES and p.is_file()
+                   and not is_capture_file(p)
                    and not any(part.startswith(".") for part in p.relative_to(directory).parts))
     if not files:
         raise ValueError(f"{directory}: no clip files ({', '.join(CLIP_SUFFIXES)}) in this folder")

@@ -10,9 +10,8 @@ import numpy as np
 from b2f.arkit.converter import ArkitConverter, default_checkpoint_path
 from b2f.inference.face_generator import FaceGenerator
 from b2f.inference.style_codes import interpolate, load_embedding
-from b2f.mocap.cache import needs_import
+from b2f.mocap.cache import load_face_clip
 from b2f.motion.features import face_features
-from b2f.motion.motionx import load_clip
 from contracts.files import sha256_file
 from study.stimuli.config import StudyConfig, StyleRef
 from study.stimuli.hashing import input_key, sha256_array
@@ -83,10 +82,10 @@ def _style_face(ref: StyleRef, where: str, config: StudyConfig, clip_paths: dict
         path = ref.path
         if not path.is_file():
             raise FileNotFoundError(f"{src}: {where} clip: {path} not found")
-    if needs_import(path):
-        raise ValueError(f"{src}: {where}: {path} is a BVH / AMASS body clip and carries no face to take "
-                         "a style from; give a Motion-X clip with a face or an embedding")
-    face = face_features(load_clip(path))  # (U, FACE_DIM)
+    try:
+        face = face_features(load_face_clip(path))  # (U, FACE_DIM)
+    except ValueError as exc:
+        raise ValueError(f"{src}: {where}: {exc}") from None
     if ref.frames is not None:
         start, stop = ref.frames
         if stop > face.shape[0]:

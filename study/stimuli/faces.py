@@ -10,6 +10,7 @@ import numpy as np
 from tqdm.auto import tqdm
 
 from b2f import __version__
+from b2f.arkit.captured import captured_arkit
 from contracts.face import FPS, expression_of, jaw_of
 from contracts.files import atomic_open
 from study.stimuli.hashing import BUILD_VERSION, input_key, sha256_array
@@ -53,7 +54,10 @@ class Faces:
         if (clip_id, style, system) in self._arkit:
             return self._arkit[(clip_id, style, system)]
         face_key, style_sha = self._face_key(clip_id, style, system)
-        key = input_key(product="arkit", face=face_key, converter=self.inputs.converter_sha)
+        truth = system is not None and self.inputs.systems[system].kind == "truth"
+        mapping = self.inputs.arkit_map_sha if truth and self.inputs.arkit_map is not None else ""
+        key = input_key(product="arkit", face=face_key, converter=self.inputs.converter_sha,
+                        **({"arkit_map": mapping} if mapping else {}))
         path = self.dir / f"{key}.npz"
         cached = self._read(path) if path.is_file() else None
         if cached is not None:
@@ -83,8 +87,17 @@ class Faces:
             face = np.asarray(inp.generator.generate(body, inp.styles[style]), dtype=np.float32)  # (T, FACE_DIM)
         else:
             face = source.generate(clip, style)
-        arkit = np.asarray(inp.converter.convert(face), dtype=np.float32)  # (T, ARKIT_DIM)
         provenance = {} if source is None else {"system": np.str_(system), "source": np.str_(source.kind)}
+        if source is not None and source.kind == "truth":
+            captured = captured_arkit(face, clip.clip.capture, inp.converter, inp.arkit_map,
+                                      where=f"clip {clip_id} ({clip.path})")
+            arkit = captured.arkit  # (T, ARKIT_DIM)
+            provenance.update(arkit_method=np.str_(captured.method), arkit_note=np.str_(captured.note))
+            if clip.clip.capture is not None:  # the whole captured face, unchanged
+                provenance.update(captured_expressions=clip.clip.capture.expressions,
+                                  captured_eyes=clip.clip.capture.eyes)
+        else:
+            arkit = np.asarray(inp.converter.convert(face), dtype=np.float32)  # (T, ARKIT_DIM)
         save_npz_atomic(path, expression=expression_of(face), jaw=jaw_of(face), arkit=arkit,
                         fps=np.int64(FPS), clip=np.str_(clip_id), style_sha256=np.str_(style_sha),
                         checkpoint_sha256=np.str_(inp.checkpoint_sha if source is None else source.identity),

@@ -15,7 +15,9 @@ from typing import Any
 import numpy as np
 
 from b2f.arkit.converter import ArkitConverter
+from b2f.arkit.flame_map import load_arkit_to_flame
 from b2f.inference.face_generator import FaceGenerator
+from contracts.files import sha256_file
 from study.stimuli.clip_plan import ClipPlan, experiment_clips, plan_clips
 from study.stimuli.clips import LoadedClip, load_body_clip, synthetic_pool
 from study.stimuli.config import StudyConfig
@@ -45,6 +47,9 @@ class BuildInputs:
     derangement_seeds: dict[str, int]
     #: the ``[systems]`` face sources the multi-system experiments use (``study.stimuli.system_faces``)
     systems: dict[str, SystemSource] = field(default_factory=dict)
+    #: ``[model] arkit_map`` (51, 103) and its sha256: truth sides' ARKit weights are its exact inverse
+    arkit_map: np.ndarray | None = None
+    arkit_map_sha: str = ""
 
 
 def validate_inputs(study_toml_path: str | Path, out_dir: str | Path,
@@ -77,10 +82,22 @@ def validate_inputs(study_toml_path: str | Path, out_dir: str | Path,
             config, clips, clip_paths, main_clips=tuple(c.id for c in plan.main), generator=generator,
             checkpoint_sha=ckpt_sha, styles=styles,
             embed=lambda ref, where, gen: style_embedding(ref, where, config, clip_paths, gen))
+    arkit_map, map_sha = _arkit_map(config)
     return BuildInputs(config=config, plan=plan, clips=clips, render_config=render_config,
                        generator=generator, converter=converter, checkpoint_sha=ckpt_sha,
                        converter_sha=conv_sha, styles=styles, derangements=derangements,
-                       derangement_seeds=seeds, systems=systems)
+                       derangement_seeds=seeds, systems=systems, arkit_map=arkit_map, arkit_map_sha=map_sha)
+
+
+def _arkit_map(config: StudyConfig) -> tuple[np.ndarray | None, str]:
+    """``[model] arkit_map`` loaded and checked (``(None, "")`` when not given)."""
+    path = config.model.arkit_map
+    if path is None:
+        return None, ""
+    try:
+        return load_arkit_to_flame(path), sha256_file(path)
+    except (FileNotFoundError, ValueError) as exc:
+        raise type(exc)(f"{config.source_path}: [model] arkit_map: {exc}") from None
 
 
 def _derangements(config: StudyConfig, plan: ClipPlan, clips: dict[str, LoadedClip]

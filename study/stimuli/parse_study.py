@@ -7,6 +7,7 @@ import re
 from dataclasses import fields
 from typing import Any
 
+from b2f.model.embedded import EMBEDDED_B2F
 from contracts.responses import SCALE_VALUES
 from study.manifest.fields import Table
 from study.manifest.model import (
@@ -43,12 +44,14 @@ def parse_study_table(st: Table) -> dict[str, Any]:
 
 
 def parse_model(mt: Table | None) -> ModelConfig:
-    """``[model]``: checkpoint and converter paths (``"default"`` = embedded) and the device."""
+    """``[model]``: checkpoint and converter paths (``"default"`` = embedded), the device and the
+    captured faces' ARKit -> FLAME map ``arkit_map`` (a ``mat_final.npy``; ``"default"`` = none)."""
     if mt is None:
         return ModelConfig()
-    model = ModelConfig(checkpoint=default_or_path(mt, "checkpoint"),
+    model = ModelConfig(checkpoint=default_or_path(mt, "checkpoint", EMBEDDED_B2F),
                         converter=default_or_path(mt, "converter"),
-                        device=mt.get("device", str, default="cpu"))
+                        device=mt.get("device", str, default="cpu"),
+                        arkit_map=default_or_path(mt, "arkit_map"))
     mt.done()
     return model
 

@@ -4,7 +4,8 @@
 anything is generated or rendered: one ``FaceGenerator`` per checkpoint (the ``[model]`` one is
 reused when it is the same file) with the study's style references embedded by *its* style
 encoder, one ridge anchor per world (``b2f.evaluation.ridge``, fit on every clip of the world, as
-``b2f evaluate`` fits it), and for ``truth`` a check that every clip it shows has a face of its own.
+``b2f evaluate`` fits it), and for ``truth`` a check that every clip it shows has a face of its own (a Motion-X clip's face,
+or a paired capture's imported with its body: BEAT2, SMPL-X files with expressions).
 The builder's face cache (``DIR/faces/<key>.npz``) stores what :meth:`SystemSource.generate`
 makes under :meth:`SystemSource.face_key`; a checkpoint system's key is the one the builder uses
 for the ``[model]`` faces, so the same checkpoint never generates a face twice.
@@ -21,8 +22,8 @@ import numpy as np
 
 from b2f.evaluation.evaluate import RidgeGenerator, ridge_generator
 from b2f.inference.face_generator import FaceGenerator
+from b2f.mocap.cache import load_face_clip
 from b2f.motion.features import face_features, model_body
-from b2f.motion.motionx import load_clip
 from b2f.training.dataset import load_clip_set
 from contracts.files import sha256_file
 from study.manifest.model import MISALIGNED_PREFIX
@@ -98,7 +99,7 @@ def style_face(ref: StyleRef, where: str, config: StudyConfig, clip_paths: dict[
         raise ValueError(f"{src}: {where} embedding: a ridge system needs a style reference with a face "
                          "(clip = PATH or clip_id = ID), not a B2F style embedding")
     path = clip_paths[ref.clip_id] if ref.clip_id is not None else ref.path
-    face = face_features(load_clip(path))
+    face = face_features(load_face_clip(path))
     if ref.frames is not None:
         face = face[ref.frames[0]:ref.frames[1]]
     return face.mean(0, keepdims=True).astype(np.float32)
@@ -141,9 +142,11 @@ def prepare_systems(config: StudyConfig, clips: dict[str, LoadedClip], clip_path
         elif system.kind == "truth":
             for cid in used_clips:
                 clip = clips[cid]
-                if clip.source.format != "motionx" or not np.any(face_features(clip.clip)):
+                if clip.clip.capture is None and (clip.source.format != "motionx"
+                                                  or not np.any(face_features(clip.clip))):
                     raise ValueError(f"{src}: {table} kind: clip {cid!r} ({clip.path}) has no face of its own "
-                                     f"({clip.source.format}); kind = \"truth\" needs Motion-X clips with faces")
+                                     f"({clip.source.format}); kind = \"truth\" needs clips with captured faces "
+                                     "(Motion-X clips with faces, or paired captures such as BEAT2 .npz)")
             sources[name] = SystemSource(name, "truth", "truth")
         else:  # pragma: no cover - _uses maps misaligned to its source and skips static
             raise AssertionError(system.kind)

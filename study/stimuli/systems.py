@@ -18,6 +18,7 @@ from dataclasses import replace
 from pathlib import Path
 from typing import Any
 
+from b2f.model.embedded import EMBEDDED_B2F
 from study.manifest.fields import Table
 from study.manifest.model import MISALIGNED_PREFIX
 from study.stimuli.config import ExperimentConfig, SystemConfig
@@ -45,7 +46,7 @@ def parse_system(t: Table, name: str) -> SystemConfig:
     for key in sorted(set(t.data) - {"kind"} - allowed):
         raise t.error(f"not a key of a {kind!r} system (its keys: {', '.join(['kind', *sorted(allowed)])})", key)
     if kind == "checkpoint":
-        system = SystemConfig(name, kind, checkpoint=default_or_path(t, "checkpoint"))
+        system = SystemConfig(name, kind, checkpoint=default_or_path(t, "checkpoint", EMBEDDED_B2F))
     elif kind == "ridge":
         system = SystemConfig(name, kind, world=resolve_path(t, "world", t.get("world", str)))
     elif kind == "misaligned":

@@ -9,6 +9,7 @@ from __future__ import annotations
 import re
 from pathlib import Path
 
+from b2f.model.embedded import embedded_file
 from study.manifest.fields import Table
 from study.stimuli.config import ClipRef
 
@@ -28,9 +29,15 @@ def resolve_path(table: Table, key: str, value: str) -> Path:
     return p if p.is_absolute() else (table.source.parent / p)
 
 
-def default_or_path(table: Table, key: str) -> Path | None:
+def default_or_path(table: Table, key: str, named: dict[str, str] | None = None) -> Path | None:
+    """``"default"`` -> ``None`` (the embedded file); a name of ``named`` (an embedded file, such as
+    the ``captured`` B2F checkpoint) -> that file; anything else a path."""
     value = table.get(key, str, default="default")
-    return None if value == "default" else resolve_path(table, key, value)
+    if value == "default":
+        return None
+    if named is not None and value in named:
+        return embedded_file(named[value])
+    return resolve_path(table, key, value)
 
 
 def clip_list(table: Table, key: str) -> tuple[ClipRef, ...]:
