@@ -85,5 +85,12 @@ def test_train_and_evaluate_on_the_beat2_root_and_ckpt_default(root, tmp_path, m
     assert any(r["checkpoint"] == str(run / "final.pt") and r["clips"] == "2" for r in rows)
     assert b2f(["generate", "--ckpt", "default", "--body", str(root / "smplxflame_30" / "2_scott_0_1_1_w07.npz"),
                 "--style", str(root / "smplxflame_30" / "2_scott_0_1_1_w00.npz"), "--out", str(tmp_path / "f.npz")]) == 0
+    # the shipped captured checkpoint: its anchor is fit on its own 7 training windows, found in the root
+    assert b2f(["evaluate", "--ckpt", "captured", "--data", str(root), "--split", "heldout", "--csv", str(table)]) == 0
+    with table.open(newline="") as fh:
+        rows = list(csv.DictReader(fh))
+    assert [r["clips"] for r in rows] == ["2", "2"]
+    assert "7 training recordings" in rows[1]["checkpoint"]
+    assert float(rows[0]["l2_aligned"]) < float(rows[1]["l2_aligned"])  # B2F beats the ridge (docs/model.md)
     assert b2f(["evaluate", "--ckpt", "nonesuch.pt", "--data", str(root)]) == 2
     assert "nonesuch.pt" in capsys.readouterr().err

@@ -36,6 +36,7 @@ from b2f.evaluation.metrics import (
 from b2f.evaluation.noise_floor import is_synthetic_world, noise_floor
 from b2f.evaluation.ridge import RidgeAnchor, fit_ridge
 from b2f.inference.face_generator import FaceGenerator
+from b2f.mocap.beat2 import is_beat2_root
 from b2f.training.dataset import ClipSet, load_clip_set
 from contracts.face import EXPR_DIM
 from contracts.files import atomic_open
@@ -127,11 +128,13 @@ def ridge_generator(fit: ClipSet) -> RidgeGenerator:
     return RidgeGenerator(fit_ridge(fit.bodies, fit.faces), np.concatenate(fit.faces).mean(0))
 
 
-def anchor_fit_clips(ckpt_extra: dict, fit_data: str | Path | None) -> tuple[ClipSet, str]:
+def anchor_fit_clips(ckpt_extra: dict, fit_data: str | Path | None,
+                     data_dir: str | Path | list[str | Path] | None = None) -> tuple[ClipSet, str]:
     """The clips the anchor is fit on and a description: ``fit_data`` (all its clips) or the
-    checkpoint's own training clips in its recorded data folder.
+    checkpoint's own training clips in its recorded data folder, or else in ``data_dir`` when that
+    is a BEAT2 root holding every one of them (recording ids name the same recording anywhere).
 
-    Raises ``ValueError`` when neither is available.
+    Raises ``ValueError`` when none is available.
     """
     if fit_data is not None:
         shown = " + ".join(map(str, fit_data)) if isinstance(fit_data, list | tuple) else fit_data
@@ -143,6 +146,11 @@ def anchor_fit_clips(ckpt_extra: dict, fit_data: str | Path | None) -> tuple[Cli
         keep = [i for i, nm in enumerate(clips.names) if nm in names]
         if keep:
             return clips.subset(keep), f"ridge (fit on the checkpoint's {len(keep)} training clips)"
+    if names and isinstance(data_dir, str | Path) and is_beat2_root(data_dir):
+        clips = load_clip_set(data_dir, "features")
+        keep = [i for i, nm in enumerate(clips.names) if nm in names]
+        if len(keep) == len(names):
+            return clips.subset(keep), f"ridge (fit on the checkpoint's {len(keep)} training recordings in {data_dir})"
     raise ValueError(f"the checkpoint's training data ({data or 'not recorded'}) is not here: "
                      "pass --fit-data DIR for the ridge anchor (or --no-anchor)")
 
@@ -245,7 +253,7 @@ def evaluate(ckpts: list[str | Path | None], data_dir: str | Path, split: str = 
             source = (str(fit_data),) if fit_data is not None else (
                 str(extra.get("data")), tuple(sorted(extra.get("train_clips") or [])))
             if source not in fits:
-                fit, desc = anchor_fit_clips(extra, fit_data)
+                fit, desc = anchor_fit_clips(extra, fit_data, data_dir)
                 fits[source] = ridge_generator(fit), desc
             ridge, desc = fits[source]
             key = (source, tuple(sub.names))
