@@ -2,15 +2,17 @@
 loopback builds a tiny study with a shared cache, and the package equals the local pool's (the
 manifest's video hashes: libx264 here is deterministic); a worker killed with SIGKILL mid-build
 loses nothing; a second build against the shared cache renders nothing, and one changed clip
-renders only its videos; the dashboard link is printed; a scheduler that does not answer is one
-line naming it; workers of another version are refused.
+renders only its videos; the dashboard link is printed; a scheduler that does not answer, or goes
+away mid-build, is one line naming it (and the shared cache keeps every video received); workers
+of another version are refused.
 
 One module fixture makes the world, the local build, the cluster and the first cluster build;
-sides are 64 px, clips 1 s, no anti-aliasing or shadow, so a video renders in about a second.
+sides are 64 px, clips 0.5 s, no anti-aliasing or shadow, so a video renders in about a second.
 """
 
 from __future__ import annotations
 
+import json
 import logging
 import os
 import shutil
@@ -43,7 +45,7 @@ converter = "default"
 [clips]
 paths = ["{w}/clip_00000.npy", "{w}/clip_00001.npy", "{w}/clip_00002.npy", "{w}/clip_00003.npy"]
 main = 2
-duration_s = 1.0
+duration_s = 0.5
 [style]
 clip = "{style}/clip_00003.npy"
 [[experiments]]
@@ -141,7 +143,8 @@ def built(tmp_path_factory):
     assert not thread.is_alive() and "result" in box
     yield SimpleNamespace(tmp=tmp, clips=clips, toml=toml, local=local, cache=cache, client=client,
                           address=cluster.scheduler_address, out=out, result=box["result"], killed=killed,
-                          pids_before=pids_before, logs=logs.messages, dashboard=client.dashboard_link)
+                          pids_before=pids_before, logs=logs.messages, dashboard=client.dashboard_link,
+                          cluster=cluster)
     client.close()
     cluster.close()
 
@@ -220,3 +223,31 @@ def test_workers_of_another_version_are_refused(built):
     versions = {"tcp://10.0.0.5:4000": WORKER_VERSION, "tcp://10.0.0.6:4000": "b2f-study 0.0.9 (build 1)"}
     with pytest.raises(ValueError, match=r"workers tcp://10\.0\.0\.6:4000 run b2f-study 0\.0\.9 \(build 1\), this client"):
         check_versions(built.address, versions)
+
+
+def test_a_scheduler_gone_mid_build_is_one_error_and_the_cache_keeps_what_arrived(built, monkeypatch):
+    """The module's last test: it closes the module's cluster once the first video is in."""
+    from study.stimuli import dask_engine
+
+    monkeypatch.setattr(dask_engine, "CONNECT_TIMEOUT_S", 1.0)  # how long the client tries to reconnect
+    out, cache = _with_faces(built, "gone"), (built.tmp / "gone-cache").as_uri()
+
+    def stop_the_scheduler() -> None:
+        deadline = time.monotonic() + 180
+        while not list((out / "videos").glob("*.mp4")) and time.monotonic() < deadline:
+            time.sleep(0.01)
+        built.cluster.close()  # workers, then the scheduler
+
+    stopper = threading.Thread(target=stop_the_scheduler)
+    stopper.start()
+    with pytest.raises(ConnectionError, match=f"^Dask scheduler {built.address}: lost during the build") as err:
+        build_study(built.toml, out, progress=False, scheduler=built.address, cache=cache)
+    stopper.join()
+    assert "\n" not in str(err.value)
+    received = sorted(p.stem for p in (out / "videos").glob("*.mp4"))
+    assert 0 < len(received) < built.local.rendered
+    # what a rerun takes from the shared cache (test_the_shared_cache_renders_only_what_changed):
+    # every video received, each with its record
+    records = [json.loads(p.read_text()) for p in (built.tmp / "gone-cache" / "videos").glob("*.json")]
+    assert sorted(r["sha256"] for r in records) == received
+    assert sorted(p.stem for p in (built.tmp / "gone-cache" / "blobs").glob("*.mp4")) == received

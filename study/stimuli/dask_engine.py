@@ -12,6 +12,7 @@ is retried ``RETRIES`` times. A scheduler that cannot be reached, or goes away, 
 
 from __future__ import annotations
 
+import asyncio
 import logging
 from collections.abc import Iterator, Mapping
 from concurrent.futures import CancelledError
@@ -50,7 +51,7 @@ class _QuietReconnect(logging.Filter):
 
     def filter(self, record: logging.LogRecord) -> bool:
         exc = record.exc_info[1] if record.exc_info else None
-        return not isinstance(exc, (CancelledError, OSError, TimeoutError))
+        return not isinstance(exc, (CancelledError, asyncio.CancelledError, OSError, TimeoutError))
 
 
 def _worker_version() -> str:
@@ -118,6 +119,7 @@ class DaskEngine:
         self._assets_future: Future | None = None
         self.dashboard: str | None = None
         self._quiet = _QuietReconnect()
+        self._results: dict[str, Any] = {}
 
     def __enter__(self) -> DaskEngine:
         self.client = connect(self.address, self.connect_timeout_s)
@@ -142,17 +144,30 @@ class DaskEngine:
                                   retries=RETRIES)
 
     def completed(self, futures: list[Future]) -> Iterator[Future]:
+        """``futures`` as they finish, their results gathered in the client's background loop
+        (so receiving one video overlaps the renders, not the client's writing)."""
         assert self.client is not None  # its own loop: the process's default client may be another
-        return iter(as_completed(futures, loop=self.client.loop))
+        for future, value in as_completed(futures, with_results=True, raise_errors=False,
+                                          loop=self.client.loop):
+            self._results[future.key] = value
+            yield future
 
     def result(self, future: Future) -> RenderedVideo:
+        """The video of a finished ``future``; a job's own error is raised as it is, a lost
+        scheduler as one ``ConnectionError`` naming it."""
         try:
-            return future.result()
+            value = self._results.pop(future.key) if future.key in self._results else future.result()
         except (CancelledError, OSError, TimeoutError) as exc:
-            reason = str(exc).splitlines()[0] if str(exc) else type(exc).__name__
+            value = exc
+        if isinstance(value, CancelledError) or (isinstance(value, (OSError, TimeoutError))
+                                                 and self.client is not None and self.client.status != "running"):
+            reason = str(value).splitlines()[0] if str(value) else type(value).__name__
             raise ConnectionError(f"Dask scheduler {self.address}: lost during the build ({reason}); "
                                   "the videos received so far are cached, run the build again to "
                                   "render the rest") from None
+        if isinstance(value, BaseException):
+            raise value
+        return value
 
     def workers(self) -> int:
         if self.client is None:
