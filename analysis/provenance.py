@@ -67,7 +67,7 @@ def format_provenance(table: pd.DataFrame) -> str:
         return "systems compared: the manifest records no provenance (a package built before it did)"
     lines = ["systems compared (checkpoint / converter sha256, ridge world hash; full values in systems.csv):"]
     for r in table.itertuples(index=False):
-        extra = "".join(f" {key} {_short(getattr(r, key))}" for key in ("face_source", "of")
+        extra = "".join(f", {key} {getattr(r, key)}" for key in ("face_source", "of")  # text, not hashes: whole
                         if _short(getattr(r, key)) != "-")
         lines.append(f"  {r.experiment} / {r.system}: {_short(r.kind)}, checkpoint {_short(r.checkpoint_sha256)}, "
                      f"converter {_short(r.converter_sha256)}, ridge world {_short(r.ridge_world_hash)}{extra}")

@@ -111,9 +111,13 @@ def truth_strip(package: Path, out: Path, instants: int = 8) -> Path:
                           "-pix_fmt", "rgb24", "-"], check=True, capture_output=True).stdout
     frames = np.frombuffer(raw, np.uint8).reshape(-1, h, w2, 3)
     side = 0 if stim["side_a"] == "truth" else 1
-    render = manifest.get("render") or {}
-    rc = RenderConfig(**{k: render[k] for k in ("width", "height", "inset_size", "inset_margin", "inset_border",
-                                                "label_size") if k in render})
+    try:
+        import tomllib
+    except ModuleNotFoundError:  # Python 3.10
+        import tomli as tomllib
+    render = tomllib.loads(manifest["study_file"]).get("render", {})  # the package's [render] table
+    rc = RenderConfig(width=w2 // 2, height=h, **{k: render[k] for k in ("inset_size", "inset_margin", "inset_border",
+                                                                         "label_size") if k in render})
     x0, y0, x1, y1 = rc.inset_box()
     ox = side * (w2 // 2)
     picks = np.linspace(0, len(frames) - 1, instants).round().astype(int)

@@ -21,6 +21,7 @@ from study.manifest.reader import load_manifest
 from study.stimuli.builder import build_study
 from study.stimuli.faces import Faces
 from study.stimuli.inputs import validate_inputs
+from study.stimuli.system_provenance import system_records
 
 RECORDING = REPO_ROOT / "b2f" / "data" / "captured" / "2_scott_0_1_1.npz"
 
@@ -101,7 +102,7 @@ def test_each_truth_side_is_the_captured_window_unchanged_and_it_moves_on_screen
     m = load_manifest(pkg)
     main = [s for s in m.stimuli if s.kind == "main"]
     assert len(main) == 2 * 2  # 2 clips x 1 pair x both side orders
-    assert m.systems["truth"]["face_source"] is not None
+    assert m.systems["truth"]["face_source"].startswith("clip; ARKit = the converter")  # no map: a stand-in
     for s in main:
         role = "method" if s.side_a == "truth" and s.method_side == "A" or s.side_b == "truth" and s.method_side == "B" \
             else "baseline"
@@ -142,6 +143,9 @@ def test_with_the_captures_map_the_truth_weights_are_its_exact_inverse(tmp_path)
     (tmp_path / "study.toml").write_text(text)
     inputs = validate_inputs(tmp_path / "study.toml", tmp_path / "pkg")
     assert inputs.checkpoint_sha == sha256_file(resolve_b2f_checkpoint("captured"))
+    truth = system_records(inputs.config, inputs.systems, inputs.converter_sha, inputs.arkit_map_sha)["truth"]
+    assert truth["face_source"].endswith(sha256_file(tmp_path / "mat_final.npy"))
+    assert truth["converter_sha256"] is None  # the map, not the converter, made its weights
     faces = Faces(inputs, tmp_path / "pkg")
     for clip_id in ("7_sophie_0_0_0", "7_sophie_0_1_1"):
         _, arkit, _ = faces.arkit(clip_id, "study", "truth")

@@ -16,8 +16,17 @@ from study.stimuli.config import StudyConfig
 from study.stimuli.system_faces import SystemSource
 
 #: ``face_source`` of a ``truth`` system: the clip file's own face (a Motion-X face, or a paired
-#: capture's imported with its body); hashed per clip in ``Manifest.clips``
+#: capture's imported with its body); hashed per clip in ``Manifest.clips``; followed by how its
+#: ARKit weights were made (:func:`truth_face_source`)
 TRUTH_FROM_CLIP = "clip"
+
+
+def truth_face_source(arkit_map_sha256: str = "") -> str:
+    """A truth system's ``face_source``: the clip's face, and the exact inverse of ``[model]
+    arkit_map`` (its sha256) or the converter (a stand-in for a captured FLAME face)."""
+    if arkit_map_sha256:
+        return f"{TRUTH_FROM_CLIP}; ARKit = exact inverse of [model] arkit_map sha256 {arkit_map_sha256}"
+    return f"{TRUTH_FROM_CLIP}; ARKit = the converter (a stand-in for a captured FLAME face)"
 
 
 def compared_systems(config: StudyConfig) -> list[str]:
@@ -35,8 +44,9 @@ def compared_systems(config: StudyConfig) -> list[str]:
 
 
 def system_record(name: str, config: StudyConfig, sources: dict[str, SystemSource],
-                  converter_sha256: str) -> dict[str, Any]:
-    """The provenance record of one system (every key of ``SYSTEM_RECORD_KEYS``)."""
+                  converter_sha256: str, arkit_map_sha256: str = "") -> dict[str, Any]:
+    """The provenance record of one system (every key of ``SYSTEM_RECORD_KEYS``); a truth system
+    made with ``arkit_map_sha256``'s map uses no converter."""
     system = config.systems[name]
     record: dict[str, Any] = dict.fromkeys(SYSTEM_RECORD_KEYS)
     record["kind"] = system.kind
@@ -50,15 +60,17 @@ def system_record(name: str, config: StudyConfig, sources: dict[str, SystemSourc
     elif origin == "ridge":
         record["ridge_world_hash"] = sources[source].identity
     elif origin == "truth":
-        record["face_source"] = TRUTH_FROM_CLIP
+        record["face_source"] = truth_face_source(arkit_map_sha256)
+        if arkit_map_sha256:
+            record["converter_sha256"] = None
     return record
 
 
 def system_records(config: StudyConfig, sources: dict[str, SystemSource],
-                   converter_sha256: str) -> dict[str, dict[str, Any]] | None:
+                   converter_sha256: str, arkit_map_sha256: str = "") -> dict[str, dict[str, Any]] | None:
     """``Manifest.systems``: a record per compared system (``None`` for a study without
     multi-system experiments)."""
     names = compared_systems(config)
     if not names:
         return None
-    return {n: system_record(n, config, sources, converter_sha256) for n in names}
+    return {n: system_record(n, config, sources, converter_sha256, arkit_map_sha256) for n in names}

@@ -104,7 +104,7 @@ def assemble_manifest(inputs: BuildInputs, jobs: list[StimulusJob], practice: St
                     built_at=datetime.now(timezone.utc).isoformat(timespec="seconds"),
                     clips={cid: clip_record(c, config, inputs.generator) for cid, c in sorted(inputs.clips.items())},
                     character=character_record(inputs.render_config, config.base_dir),
-                    systems=system_records(config, inputs.systems, inputs.converter_sha))
+                    systems=system_records(config, inputs.systems, inputs.converter_sha, inputs.arkit_map_sha))
 
 
 def prune(out_dir: Path, manifest: Manifest) -> int:
