@@ -33,7 +33,12 @@ from study.audit.audit import write_audit
 from study.server.served_study import load_package
 from study.simulate.observer import ObserverSettings, observer_evidence, read_audit
 from toolkit.predict_observers import SIZES, TARGET_POWER, observer_responses
-from toolkit.predict_systems import design_experiments, format_systems, predict_systems
+from toolkit.predict_systems import (
+    design_experiments,
+    format_systems,
+    pairwise_experiments,
+    predict_systems,
+)
 
 log = logging.getLogger(__name__)
 
@@ -85,6 +90,8 @@ def predict(package: str | Path, *, participants: int = 40, seed: int = 0, noise
     cfg = ObserverSettings() if noise is None else replace(ObserverSettings(), noise=noise)
     if cfg.noise <= 0:
         raise ValueError(f"--noise must be > 0, got {cfg.noise}")
+    if not pairwise_experiments(package):  # the table is of pairwise experiments only
+        return pd.DataFrame(columns=list(COLUMNS)).astype({"n_for_80_power": "Int64"})
     data = observer_responses(package, participants, seed=seed, settings=cfg)
     result = analyze(data, seed=seed, n_boot=n_boot, manifest=package)  # designs: docs/manifest.md
     pkg = load_package(package)

@@ -8,11 +8,13 @@ analysis of real responses (``analysis.designs``, ``analysis.bradley_terry``,
 
 * the **expected ranking**: Bradley–Terry scores with participant-bootstrap intervals of
   ``participants`` observers per experiment;
-* the **participants needed to separate adjacent systems**: the simulation looped over N
-  (:data:`toolkit.predict_observers.SIZES`, bisection): at each N, ``sims`` fresh sets of observers are
-  analysed and a pair counts as separated when its Holm-adjusted bootstrap p (over the pairs of
-  the experiment × question, as the report computes it) is below 0.05; the smallest N where
-  at least 80 % of the sets separate it;
+* the **participants needed to separate adjacent systems**: ``sims`` simulated studies of
+  N observers per experiment; a pair counts as separated when its Holm-adjusted bootstrap p (over
+  the pairs of the experiment × question, as the report computes it) is below 0.05; the smallest
+  N of :data:`toolkit.predict_observers.SIZES` (bisection) where at least 80 % of the studies
+  separate it. The studies are simulated once, at the largest N, and subsampled
+  (``toolkit.predict_power.SubsampledPower``: the same answers as simulating every N afresh),
+  with enough resamples per study for the first Holm step (``search_resamples``);
 * per appropriateness system, the expected matched share and the N at which 80 % of the sets
   find it different from 50 % (Holm over the systems).
 
@@ -27,14 +29,16 @@ from pathlib import Path
 
 import pandas as pd
 
-from analysis.designs import infer_designs, read_designs
-from analysis.exclude import apply_exclusions
-from analysis.load import load_responses
-from analysis.multisystem import analyze_multisystem
-from analysis.remap import remap_responses
+from analysis.designs import read_designs
 from study.audit.audit import write_audit
 from study.simulate.observer import ObserverSettings
-from toolkit.predict_observers import SIZES, TARGET_POWER, observer_responses
+from toolkit.predict_observers import SIZES, observer_responses
+from toolkit.predict_power import (
+    SubsampledPower,
+    analyse_observers,
+    search_resamples,
+    smallest_size,
+)
 
 #: columns of ``ranking.csv``
 RANKING_COLUMNS: tuple[str, ...] = ("experiment", "question", "rank", "system", "score", "ci_low",
@@ -45,7 +49,6 @@ SEPARATION_COLUMNS: tuple[str, ...] = ("experiment", "question", "system", "othe
 #: columns of ``appropriateness_prediction.csv``
 APPROPRIATENESS_COLUMNS: tuple[str, ...] = ("experiment", "question", "system", "matched_share",
                                             "ci_low", "ci_high", "n_for_80_power", "participants")
-ALPHA = 0.05
 
 
 @dataclass
@@ -63,22 +66,9 @@ def design_experiments(package: str | Path) -> list[str]:
     return [e for e, d in read_designs(package).experiments.items() if d != "pairwise"]
 
 
-def analyse_observers(data: pd.DataFrame, package: str | Path, *, n_boot: int, seed: int):
-    """``analysis.multisystem.MultiSystem`` of observer responses (default exclusions)."""
-    kept = apply_exclusions(remap_responses(load_responses(data))).retained
-    main = kept[kept["kind"] == "main"]
-    designs = infer_designs(main, read_designs(package))
-    return analyze_multisystem(main, designs, n_boot=n_boot, seed=seed, ci=0.95, method_label="B2F")[1]
-
-
-def _separated(ms) -> dict[tuple, bool]:  # noqa: ANN001 - MultiSystem
-    """Which tournament pairs (unordered) and appropriateness systems are significant."""
-    out: dict[tuple, bool] = {}
-    for r in ms.pairwise.itertuples(index=False):
-        out[(r.experiment, r.question, frozenset((r.system, r.other)))] = bool(r.p_holm < ALPHA)
-    for r in ms.appropriateness.itertuples(index=False):
-        out[(r.experiment, r.question, r.system)] = bool(r.p_holm < ALPHA)
-    return out
+def pairwise_experiments(package: str | Path) -> list[str]:
+    """The package's pairwise (method vs baseline) experiments."""
+    return [e for e, d in read_designs(package).experiments.items() if d == "pairwise"]
 
 
 def _separation_rows(ranking: pd.DataFrame, needed: Callable[[tuple], int | None],
@@ -96,10 +86,12 @@ def _separation_rows(ranking: pd.DataFrame, needed: Callable[[tuple], int | None
 
 
 def predict_systems(package: str | Path, *, participants: int = 40, seed: int = 0, settings=None,
-                    sims: int = 20, n_boot: int = 1000, n_boot_search: int = 200,
+                    sims: int = 20, n_boot: int = 1000, n_boot_search: int | None = None,
                     sizes: Sequence[int] | None = None) -> SystemsPrediction:
     """Expected ranking, separation N and appropriateness of the package's multi-system
-    experiments (module doc); ``settings`` are the observer's (``ObserverSettings``)."""
+    experiments (module doc); ``settings`` are the observer's (``ObserverSettings``);
+    ``n_boot_search``: resamples per simulated study of the search (default
+    ``toolkit.predict_power.search_resamples``)."""
     exps = design_experiments(package)
     if not exps:
         return SystemsPrediction()
@@ -110,30 +102,11 @@ def predict_systems(package: str | Path, *, participants: int = 40, seed: int = 
     data = observer_responses(package, participants, seed=seed, settings=cfg, experiments=exps)
     ms = analyse_observers(data, package, n_boot=n_boot, seed=seed)
 
-    cache: dict[int, dict[tuple, float]] = {}
-
-    def power(n: int) -> dict[tuple, float]:
-        if n not in cache:
-            hits: dict[tuple, int] = {}
-            for rep in range(sims):
-                runs = observer_responses(package, n, seed=seed + 7919 * (rep + 1), settings=cfg, experiments=exps)
-                for key, sep in _separated(analyse_observers(runs, package, n_boot=n_boot_search,
-                                                             seed=seed + rep)).items():
-                    hits[key] = hits.get(key, 0) + int(sep)
-            cache[n] = {k: v / sims for k, v in hits.items()}
-        return cache[n]
+    power = SubsampledPower(package, sizes[-1], settings=cfg, experiments=exps, sims=sims, seed=seed,
+                            n_boot=n_boot_search or search_resamples(package, exps))
 
     def needed(key: tuple) -> int | None:
-        if power(sizes[-1]).get(key, 0.0) < TARGET_POWER:
-            return None
-        lo, hi = 0, len(sizes) - 1
-        while lo < hi:
-            mid = (lo + hi) // 2
-            if power(sizes[mid]).get(key, 0.0) >= TARGET_POWER:
-                hi = mid
-            else:
-                lo = mid + 1
-        return sizes[lo]
+        return smallest_size(power, key, sizes)
 
     bt = ms.bradley_terry
     ranking = (bt.assign(_q=pd.factorize(bt["question"])[0])

@@ -24,6 +24,11 @@ def stimulus_index(manifest: Manifest) -> dict[str, dict[str, Any]]:
                                 "expected": s.expected} for s in manifest.stimuli}
 
 
+def observer_id(experiment: str, i: int) -> str:
+    """The participant id of model observer ``i`` (0-based) of ``experiment``."""
+    return f"obs-{experiment}-{i:04d}"
+
+
 def observer_rows(package: str | Path, participants: int, *, seed: int = 0,
                   settings: ObserverSettings | None = None,
                   experiments: Sequence[str] | None = None) -> list[dict[str, Any]]:
@@ -42,7 +47,7 @@ def observer_rows(package: str | Path, participants: int, *, seed: int = 0,
         if experiments is not None and exp.name not in experiments:
             continue
         for i in range(participants):
-            pid = f"obs-{exp.name}-{i:04d}"
+            pid = observer_id(exp.name, i)
             policy = observer(audit, stimuli, cfg, seed=seed * 1_000_003 + e_index * 10_007 + i)
             rng = random.Random(f"{seed}:{pid}")
             plan = make_plan(study.presentation, exp, manifest.stimuli,
