@@ -88,3 +88,32 @@ def test_two_writers_of_one_key_leave_one_whole_copy(tmp_path):
     assert sorted(p.name for p in store.rglob("*") if p.is_file()) == sorted(
         [f"{product.sha256}.mp4", f"{product.sha256}.png", f"{product.key}.json"])
     assert SharedCache(url).fetch(product.key, tmp_path / "v.mp4", tmp_path / "p.png") is not None
+
+
+def test_asset_bundle_carries_a_gltf_with_its_files(tmp_path):
+    """A worker without the client's filesystem gets the character, its buffers and textures and
+    its default mapping, written once under the bundle's hash."""
+    import json as _json
+
+    from study.stimuli.render_assets import collect_assets, materialise
+
+    src = tmp_path / "client" / "avatar"
+    (src / "tex").mkdir(parents=True)
+    (src / "avatar.bin").write_bytes(b"\x00\x01" * 50)
+    (src / "tex" / "skin.png").write_bytes(b"\x89PNG skin")
+    (src / "avatar.gltf").write_text(_json.dumps({"buffers": [{"uri": "avatar.bin"}], "images": [
+        {"uri": "tex/skin.png"}, {"uri": "data:image/png;base64,AAAA"}]}))
+    (src / "avatar.mapping.toml").write_text("[joints]\n")
+    bundle = collect_assets({"character": src / "avatar.gltf", "width": 64})
+    assert bundle is not None and bundle.sha256 == bundle.digest()
+    assert sorted(bundle.files) == ["character/avatar.bin", "character/avatar.gltf",
+                                    "character/avatar.mapping.toml", "character/tex/skin.png"]
+    paths = materialise(bundle, tmp_path / "worker")
+    assert paths == {"character": tmp_path / "worker" / bundle.sha256 / "character" / "avatar.gltf"}
+    for name, data in bundle.files.items():
+        assert (tmp_path / "worker" / bundle.sha256 / name).read_bytes() == data
+    assert collect_assets({"width": 64}) is None
+
+    (src / "avatar.gltf").write_text(_json.dumps({"buffers": [{"uri": "../outside.bin"}]}))
+    with pytest.raises(ValueError, match=r"outside\.bin.*outside the character's folder"):
+        collect_assets({"character": src / "avatar.gltf"})

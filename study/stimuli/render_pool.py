@@ -92,11 +92,12 @@ class RenderReport:
 
     products : ``key -> product`` of every video received.
     arrivals : the keys in the order their results arrived (each once unless a result came twice).
-    arrived_s : when each arrived, seconds after the first submit.
+    arrived_s : when each arrived, seconds after the engine's start.
     per_worker : videos received from each worker (``host:pid``).
-    wall_s : from the first submit to the last result written.
+    start_s : starting the engine (connecting, registering the worker set-up).
+    wall_s : from the engine's start to the last result written.
     client_s : time the client spent submitting, receiving and writing (its per-job overhead).
-    work_s : the workers' own time on the jobs, summed.
+    work_s : the workers' own time on the jobs, summed; cpu_s : their CPU seconds, summed.
     received_bytes : video and poster bytes received.
     """
 
@@ -104,9 +105,11 @@ class RenderReport:
     arrivals: list[str] = field(default_factory=list)
     arrived_s: list[float] = field(default_factory=list)
     per_worker: Counter = field(default_factory=Counter)
+    start_s: float = 0.0
     wall_s: float = 0.0
     client_s: float = 0.0
     work_s: float = 0.0
+    cpu_s: float = 0.0
     received_bytes: int = 0
 
 
@@ -129,8 +132,10 @@ def render_all(jobs: list[RenderJob], engine: Engine, out_dir: Path, cache: Buil
     bar = tqdm(total=len(jobs), desc="rendering stimuli", unit="video", disable=not progress)
     started = time.perf_counter()
     with engine:
+        report.start_s = time.perf_counter() - started
+        t0 = time.perf_counter()
         futures = [engine.submit(job) for job in jobs]
-        report.client_s += time.perf_counter() - started
+        report.client_s += time.perf_counter() - t0
         try:
             for fut in engine.completed(futures):
                 t0 = time.perf_counter()
@@ -141,6 +146,7 @@ def render_all(jobs: list[RenderJob], engine: Engine, out_dir: Path, cache: Buil
                 report.arrived_s.append(time.perf_counter() - started)
                 report.per_worker[result.worker] += 1
                 report.work_s += result.work_s
+                report.cpu_s += result.cpu_s
                 report.received_bytes += len(result.video) + len(result.poster)
                 bar.set_postfix_str(_throughput(report.per_worker, started, engine.workers()), refresh=False)
                 bar.update(1)

@@ -16,6 +16,7 @@ from __future__ import annotations
 
 import hashlib
 import os
+import resource
 import socket
 import tempfile
 import threading
@@ -71,8 +72,9 @@ class RenderJob:
 
 @dataclass
 class RenderedVideo:
-    """A worker's result: the stimulus facts, the MP4 and PNG bytes, who rendered it and how long
-    the worker spent on it (``work_s``, inside the worker)."""
+    """A worker's result: the stimulus facts, the MP4 and PNG bytes, who rendered it, how long the
+    worker spent on it (``work_s``) and the CPU seconds it took (``cpu_s``: the worker process's
+    threads and its ffmpeg)."""
 
     key: str
     frames: int
@@ -85,6 +87,7 @@ class RenderedVideo:
     poster: bytes
     worker: str
     work_s: float
+    cpu_s: float = 0.0
 
 
 def _side_spec(side: SideArrays) -> SideSpec:
@@ -108,8 +111,14 @@ def render_job(job: RenderJob, assets: AssetBundle | None = None) -> RenderedVid
         return _render(job, assets)
 
 
+def _cpu_s() -> float:
+    """CPU seconds of this process and of its ended children (ffmpeg)."""
+    own, kids = resource.getrusage(resource.RUSAGE_SELF), resource.getrusage(resource.RUSAGE_CHILDREN)
+    return own.ru_utime + own.ru_stime + kids.ru_utime + kids.ru_stime
+
+
 def _render(job: RenderJob, assets: AssetBundle | None) -> RenderedVideo:
-    t0 = time.perf_counter()
+    t0, cpu0 = time.perf_counter(), _cpu_s()
     settings = dict(job.render_config)
     if assets is not None:
         settings.update(materialise(assets, Path(tempfile.gettempdir()) / "b2f-assets"))
@@ -124,4 +133,4 @@ def _render(job: RenderJob, assets: AssetBundle | None) -> RenderedVideo:
                          fps=int(round(info.fps)), duration_s=float(info.duration_s),
                          sha256=hashlib.sha256(video_bytes).hexdigest(), video=video_bytes,
                          poster=poster_bytes, worker=f"{socket.gethostname()}:{os.getpid()}",
-                         work_s=time.perf_counter() - t0)
+                         work_s=time.perf_counter() - t0, cpu_s=_cpu_s() - cpu0)
