@@ -101,12 +101,30 @@ class OffscreenContext:
         self._offscreen: pyrender.OffscreenRenderer | None = None
         self._targets: dict[tuple[int, int, int], _Target] = {}
         self._bound: _Target | None = None
+        self._size = (width, height)
+        self.textures = TextureCache()  # textures uploaded in this context, shared by its scenes
 
     def __enter__(self) -> OffscreenContext:
         self._offscreen = pyrender.OffscreenRenderer(8, 8)
         inner = self._offscreen._renderer
         inner._program_cache = _StableProgramCache()
         inner._configure_forward_pass_viewport = self._configure_viewport  # bind our framebuffer
+        draw = inner._bind_and_draw_primitive
+
+        def bind_and_draw(primitive, pose, program, flags):  # BLEND parts blend display values
+            ours = bool(flags & pyrender.RenderFlags.FLAT)  # flat.frag (the PBR path has no such uniform)
+            blend = ours and self.srgb and primitive.material.alphaMode == "BLEND"
+            if ours:
+                program.set_uniform("display_blend", int(blend))
+            if blend:
+                GL.glDisable(GL.GL_FRAMEBUFFER_SRGB)
+            try:
+                draw(primitive=primitive, pose=pose, program=program, flags=flags)
+            finally:
+                if blend:
+                    GL.glEnable(GL.GL_FRAMEBUFFER_SRGB)
+
+        inner._bind_and_draw_primitive = bind_and_draw
         self._offscreen._platform.make_current()
         max_samples = int(GL.glGetIntegerv(GL.GL_MAX_SAMPLES))
         if self.samples > max_samples:
@@ -166,10 +184,13 @@ class OffscreenContext:
 
     def _configure_viewport(self, flags) -> None:
         t = self._bound
+        w, h = self._size
         GL.glBindFramebuffer(GL.GL_DRAW_FRAMEBUFFER, t.draw_fb)
         if self.srgb:
             GL.glEnable(GL.GL_FRAMEBUFFER_SRGB)
-        GL.glViewport(0, 0, t.width, t.height)
+        GL.glViewport(0, 0, w, h)  # the render's corner of the context-sized target
+        GL.glEnable(GL.GL_SCISSOR_TEST)  # glClear and the resolve touch that corner only
+        GL.glScissor(0, 0, w, h)
         GL.glEnable(GL.GL_DEPTH_TEST)
         GL.glDepthMask(GL.GL_TRUE)
         GL.glDepthFunc(GL.GL_LESS)
@@ -191,7 +212,10 @@ class OffscreenContext:
         if width > self.width or height > self.height:
             raise ValueError(f"render size {width}x{height} exceeds the context's {self.width}x{self.height}")
         off._platform.make_current()
-        self._bound = t = self._target(width, height, self.samples if samples is None else max(1, samples))
+        # one context-sized framebuffer per sample count; a render uses its bottom-left corner, so
+        # renders of every size (main views, insets, sub-windows) share it
+        self._bound = t = self._target(self.width, self.height, self.samples if samples is None else max(1, samples))
+        self._size = (width, height)
         inner = off._renderer
         inner.viewport_width, inner.viewport_height = width, height
         bg = np.array(scene.bg_color, dtype=np.float32)
@@ -208,6 +232,7 @@ class OffscreenContext:
             GL.glBindFramebuffer(GL.GL_READ_FRAMEBUFFER, t.read_fb)
         GL.glReadBuffer(GL.GL_COLOR_ATTACHMENT0)
         buf = GL.glReadPixels(0, 0, width, height, GL.GL_RGBA, GL.GL_UNSIGNED_BYTE)
+        GL.glDisable(GL.GL_SCISSOR_TEST)
         GL.glBindFramebuffer(GL.GL_FRAMEBUFFER, 0)
         return np.frombuffer(buf, dtype=np.uint8).reshape(height, width, 4)[::-1]
 
@@ -260,6 +285,38 @@ def texture(image: np.ndarray) -> SrgbTexture:
     return SrgbTexture(source=np.ascontiguousarray(image, dtype=np.uint8), source_channels="RGBA", sampler=sampler)
 
 
+class SubwindowCamera(pyrender.PerspectiveCamera):
+    """A perspective camera that can render one window of its image: with ``window = (x0, y0,
+    x1, y1, W, H)`` (pixels of the full ``W x H`` image, y down) the projection maps that window
+    onto the viewport, so a ``(x1 - x0) x (y1 - y0)`` render equals those pixels of the full one."""
+
+    window: tuple[int, int, int, int, int, int] | None = None
+
+    def get_projection_matrix(self, width=None, height=None) -> np.ndarray:
+        p = super().get_projection_matrix(width, height)
+        if self.window is None:
+            return p
+        x0, y0, x1, y1, w, h = self.window
+        s = np.eye(4)
+        s[0, 0], s[0, 3] = w / (x1 - x0), (w - x0 - x1) / (x1 - x0)
+        s[1, 1], s[1, 3] = h / (y1 - y0), (y0 + y1 - h) / (y1 - y0)
+        return s @ p
+
+
+class TextureCache:
+    """One :class:`SrgbTexture` per image array (by identity, the array kept alive), so the sides,
+    their head-only copies and, in one GL context, every pair share each texture's upload."""
+
+    def __init__(self) -> None:
+        self._by_id: dict[int, tuple[np.ndarray, SrgbTexture]] = {}
+
+    def get(self, image: np.ndarray) -> SrgbTexture:
+        hit = self._by_id.get(id(image))
+        if hit is None or hit[0] is not image:
+            hit = self._by_id[id(image)] = (image, texture(image))
+        return hit[1]
+
+
 class DynamicMesh:
     """A mesh of fixed topology whose vertices, normals and colours change per frame, one
     pyrender primitive per :class:`MeshPart` (each with its own vertex buffer).
@@ -273,7 +330,8 @@ class DynamicMesh:
     """
 
     def __init__(self, faces: np.ndarray, colors: np.ndarray, vertices: np.ndarray, normals: np.ndarray,
-                 double_sided: bool = False, parts: list[MeshPart] | None = None) -> None:
+                 double_sided: bool = False, parts: list[MeshPart] | None = None,
+                 textures: TextureCache | None = None) -> None:
         self.parts = parts if parts is not None else single_part(len(vertices), faces, double_sided)
         self.albedo = np.asarray(colors, dtype=np.float32)
         self.primitives: list[pyrender.Primitive] = []
@@ -284,7 +342,7 @@ class DynamicMesh:
             material = pyrender.MetallicRoughnessMaterial(
                 baseColorFactor=(1.0, 1.0, 1.0, 1.0), doubleSided=p.double_sided,
                 alphaMode="BLEND" if p.alpha_mode == "BLEND" else "OPAQUE",
-                baseColorTexture=None if p.image is None or p.uv is None else texture(p.image),
+                baseColorTexture=None if p.image is None or p.uv is None else (textures or TextureCache()).get(p.image),
             )
             uv = None
             if p.uv is not None and p.image is not None:
@@ -343,6 +401,10 @@ def look_at(eye: np.ndarray, target: np.ndarray, up=(0.0, 1.0, 0.0)) -> np.ndarr
     return pose
 
 
+def _same_points(a: np.ndarray | None, b: np.ndarray | None) -> bool:
+    return (a is None and b is None) or (a is not None and b is not None and np.array_equal(a, b))
+
+
 class Lighting:
     """Per-vertex (Gouraud) three-point lighting in linear light, computed on the CPU: a warm key
     from above camera-left, a cool fill from camera-right, a rim light from behind and above that
@@ -392,13 +454,41 @@ class _Side:
     main_camera: pyrender.Node
     inset_camera: pyrender.Node
     shadow_points: np.ndarray | None = None  # (3, 3) pelvis, left foot, right foot (world)
+    vertices: np.ndarray | None = None  # (V, 3) world, the frame set last
+    normals: np.ndarray | None = None
+    body_faces: np.ndarray | None = None  # (F, 3) the whole mesh's triangles
+
+
+class ShadowTexture(pyrender.Texture):
+    """A linear-light RGBA8 texture whose texels change per view (:meth:`update`, in place with
+    ``glTexSubImage2D``); bilinear, clamped to its edge, no mipmaps."""
+
+    def __init__(self, image: np.ndarray) -> None:
+        sampler = pyrender.Sampler(magFilter=GL.GL_LINEAR, minFilter=GL.GL_LINEAR,
+                                   wrapS=GL.GL_CLAMP_TO_EDGE, wrapT=GL.GL_CLAMP_TO_EDGE)
+        super().__init__(source=np.ascontiguousarray(image, np.uint8), source_channels="RGBA", sampler=sampler)
+
+    def update(self, gl: OffscreenContext, image: np.ndarray) -> None:
+        """Replace the texels with ``image (N, N, 4)`` uint8 (row 0 first, as the source)."""
+        if self._texid is None:  # not uploaded yet: pyrender uploads the source on the first draw
+            self.source = np.ascontiguousarray(image, np.uint8)
+            return
+        gl.make_current()
+        data = np.ascontiguousarray(np.flip(image, axis=0))  # pyrender's upload convention
+        GL.glBindTexture(GL.GL_TEXTURE_2D, self._texid)
+        GL.glTexSubImage2D(GL.GL_TEXTURE_2D, 0, 0, 0, data.shape[1], data.shape[0], GL.GL_RGBA,
+                           GL.GL_UNSIGNED_BYTE, data)
+        GL.glBindTexture(GL.GL_TEXTURE_2D, 0)
 
 
 class Floor:
-    """The floor: a polar grid centred under the followed root (dense near it, out to 12 m) whose
-    vertex colours carry the radial fall-off towards the horizon and a soft contact shadow: one
-    blob under the pelvis and one under each foot, fading as the foot lifts (Gouraud-interpolated,
-    no blending pass: on llvmpipe a blended shadow quad over the floor cost more than the figure).
+    """The floor: a polar grid centred under the followed root (out to 12 m) whose vertex colours
+    carry the radial fall-off towards the horizon, times a shadow texture over the ``2 EXTENT``
+    square around the root holding the soft contact shadow: one blob under the pelvis and one
+    under each foot, fading as the foot lifts (no blending pass: on llvmpipe a blended shadow
+    quad over the floor cost more than the figure). The grid is coarse (llvmpipe's multisampled
+    rasteriser pays per triangle: the earlier 7k-triangle floor, dense enough to carry the
+    shadow in its vertex colours, cost as much as half the figure).
     """
 
     #: contact-shadow blobs: body (under the pelvis) and one per foot; radius in metres
@@ -406,9 +496,12 @@ class Floor:
     FOOT_BLOB_RADIUS = 0.16
     #: a foot this high above the floor casts no contact shadow
     FOOT_SHADOW_HEIGHT = 0.30
+    #: the shadow texture covers [-EXTENT, EXTENT]^2 metres around the root, TEXELS^2 texels
+    EXTENT = 1.6
+    TEXELS = 128
 
-    def __init__(self, color, strength: float, n_angles: int = 96) -> None:
-        radii = np.concatenate([np.linspace(0.0, 1.2, 31), [1.6, 2.2, 3.2, 5.0, 8.0, 12.0]])
+    def __init__(self, color, strength: float, n_angles: int = 48) -> None:
+        radii = np.array([0.0, 0.4, 0.8, 1.2, 1.6, 2.2, 3.2, 5.0, 8.0, 12.0])
         ang = np.linspace(0, 2 * np.pi, n_angles, endpoint=False)
         rr, aa = np.meshgrid(radii, ang, indexing="ij")  # (R, A)
         self.xz = np.stack([rr * np.cos(aa), rr * np.sin(aa)], -1).reshape(-1, 2).astype(np.float32)
@@ -427,27 +520,51 @@ class Floor:
         self.base = np.ones((len(self.xz), 4), np.float32)
         self.base[:, :3] = srgb_to_linear(np.asarray(color)) * fall[:, None]
         self.strength = strength
-        self.mesh = DynamicMesh(self.faces, self.base, self.vertices, self.normals, double_sided=True)
+        e, n = self.EXTENT, self.TEXELS
+        # texel (row r, column q) sits at z = -e + (r + 0.5) 2e / n, x likewise; pyrender flips the
+        # rows on upload, so t runs against z
+        uv = np.stack([0.5 + self.xz[:, 0] / (2 * e), 0.5 - self.xz[:, 1] / (2 * e)], -1).astype(np.float32)
+        centres = -e + (np.arange(n) + 0.5) * (2 * e / n)
+        self.texel_x, self.texel_z = np.meshgrid(centres, centres)  # (n, n): [r, q] -> x_q, z_r
+        self._lit = np.full((n, n, 4), 255, np.uint8)
+        self.texture = ShadowTexture(self._lit)
+        material = pyrender.MetallicRoughnessMaterial(baseColorFactor=(1.0, 1.0, 1.0, 1.0), doubleSided=True,
+                                                      alphaMode="OPAQUE", baseColorTexture=self.texture)
+        self.mesh = pyrender.Mesh([pyrender.Primitive(positions=self.vertices, normals=self.normals, texcoord_0=uv,
+                                                      color_0=self.base, indices=self.faces, material=material)])
 
-    def shade(self, origin_xz: np.ndarray, floor_y: float, points: np.ndarray | None) -> np.ndarray:
-        """``(N, 4)`` floor colours with the contact shadow of ``points`` (``(3, 3)`` world pelvis,
-        left and right foot; ``None``: no shadow) for a floor centred at ``origin_xz``."""
+    def blobs(self, floor_y: float, points: np.ndarray | None) -> list[tuple[np.ndarray, float, float]]:
+        """The contact shadow's blobs ``(world xz, radius, darkness)`` of ``points`` (``(3, 3)``
+        world pelvis, left and right foot; ``None``: none)."""
         if points is None or self.strength <= 0:
-            return self.base
-        light = np.ones(len(self.xz), np.float32)
+            return []
+        out = []
         for k, p in enumerate(points):
             if k == 0:
                 radius, alpha = self.BODY_BLOB_RADIUS, 0.6 * self.strength
             else:
                 radius = self.FOOT_BLOB_RADIUS
                 alpha = self.strength * max(0.0, 1.0 - (float(p[1]) - floor_y) / self.FOOT_SHADOW_HEIGHT)
-            if alpha <= 0:
-                continue
-            d2 = ((self.xz - (p[[0, 2]] - origin_xz)) ** 2).sum(1) / radius**2
-            light *= 1.0 - alpha * np.clip(1.0 - d2, 0.0, 1.0) ** 2
-        out = self.base.copy()
-        out[:, :3] *= light[:, None]
+            if alpha > 0:
+                out.append((np.asarray(p, np.float64)[[0, 2]], radius, alpha))
         return out
+
+    def shadow(self, origin_xz: np.ndarray, floor_y: float, points: np.ndarray | None) -> np.ndarray:
+        """``(TEXELS, TEXELS)`` float32 light factor (1: no shadow) around ``origin_xz``; the
+        border texels stay 1, so the floor beyond the texture (clamped to its edge) is unshadowed."""
+        n = self.TEXELS
+        light = np.ones((n, n), np.float32)
+        for xz, radius, alpha in self.blobs(floor_y, points):
+            d2 = ((self.texel_x - (xz[0] - origin_xz[0])) ** 2 + (self.texel_z - (xz[1] - origin_xz[1])) ** 2) / radius**2
+            light *= 1.0 - alpha * np.clip(1.0 - d2, 0.0, 1.0) ** 2
+        light[0, :] = light[-1, :] = light[:, 0] = light[:, -1] = 1.0
+        return light
+
+    def shade(self, gl: OffscreenContext, origin_xz: np.ndarray, floor_y: float, points: np.ndarray | None) -> None:
+        """Upload the contact shadow of ``points`` for a floor centred at ``origin_xz``."""
+        light = self.shadow(origin_xz, floor_y, points)
+        self._lit[..., :3] = np.round(255.0 * light)[..., None].astype(np.uint8)
+        self.texture.update(gl, self._lit)
 
 
 class StageScene:
@@ -458,15 +575,18 @@ class StageScene:
     alone.
     """
 
-    def __init__(self, config: RenderConfig) -> None:
+    def __init__(self, config: RenderConfig, textures: TextureCache | None = None) -> None:
         self.config = c = config
+        self.textures = textures if textures is not None else TextureCache()
         self.scene = pyrender.Scene(bg_color=(*c.background, 1.0), ambient_light=(c.ambient,) * 3)
         self.floor = Floor(c.floor, c.contact_shadow)
-        self.floor_node = self.scene.add(self.floor.mesh.mesh)
+        self.floor_node = self.scene.add(self.floor.mesh)
         self.lighting = Lighting(c, np.array([0.0, 1.0]))
         self.sides: list[_Side] = []
         self._floor_y = 0.0
         self._floor_xz = np.zeros(2)
+        self._backdrops: dict[bytes, np.ndarray] = {}
+        self._same: dict[tuple[int, int], bool] = {}
 
     # backwards-compatible views of the sides
     @property
@@ -494,21 +614,23 @@ class StageScene:
         albedo = np.asarray(colors, np.float32).copy()
         albedo[:, :3] = srgb_to_linear(albedo[:, :3])
         parts = parts if parts is not None else single_part(len(vertices), faces, double_sided)
-        body = DynamicMesh(faces, albedo, vertices, normals, parts=parts)
+        body = DynamicMesh(faces, albedo, vertices, normals, parts=parts, textures=self.textures)
         body_node = self.scene.add(body.mesh)
         head = head_node = head_index = None
         if head_mask is not None and c.inset_head_only:
             hparts, head_index = subset_parts(parts, np.asarray(head_mask, bool))
             if hparts:
-                head = DynamicMesh(faces, albedo[head_index], vertices[head_index], normals[head_index], parts=hparts)
+                head = DynamicMesh(faces, albedo[head_index], vertices[head_index], normals[head_index], parts=hparts,
+                                   textures=self.textures)
                 head_node = self.scene.add(head.mesh)
             else:
                 head_index = None
-        main = self.scene.add(pyrender.PerspectiveCamera(
+        main = self.scene.add(SubwindowCamera(
             yfov=np.radians(c.camera_yfov_deg), aspectRatio=c.width / c.height, znear=0.3, zfar=40.0))
         inset = self.scene.add(pyrender.PerspectiveCamera(
             yfov=np.radians(c.inset_yfov_deg), aspectRatio=1.0, znear=0.05, zfar=10.0))
-        self.sides.append(_Side(body, body_node, head, head_node, head_index, main, inset))
+        self.sides.append(_Side(body, body_node, head, head_node, head_index, main, inset,
+                                body_faces=np.concatenate([p.faces for p in parts])))
         return len(self.sides) - 1
 
     def set_stage(self, heading: np.ndarray, floor_y: float) -> None:
@@ -525,6 +647,7 @@ class StageScene:
         s = self.sides[side]
         lit = self.lighting.shade(s.body.albedo, normals)
         s.body.update(gl, vertices, normals, lit)
+        s.vertices, s.normals = np.array(vertices), np.array(normals)  # copies: a source may reuse its buffers
         if s.head is not None:
             h = s.head_vertices
             s.head.update(gl, vertices[h], normals[h], lit[h])
@@ -563,8 +686,7 @@ class StageScene:
 
     def _shade_floor(self, gl: OffscreenContext, side: int | None) -> None:
         points = None if side is None else self.sides[side].shadow_points
-        f = self.floor
-        f.mesh.update(gl, f.vertices, f.normals, f.shade(self._floor_xz, self._floor_y, points))
+        self.floor.shade(gl, self._floor_xz, self._floor_y, points)
 
     def _render(self, gl: OffscreenContext, size: tuple[int, int]) -> np.ndarray:
         c = self.config
@@ -575,14 +697,127 @@ class StageScene:
     def render_main(self, gl: OffscreenContext, side: int, backdrop: np.ndarray | None = None,
                     root_xz: np.ndarray | None = None) -> np.ndarray:
         """``(height, width, 4)`` RGBA full-body view of ``side``: floor, contact shadow, avatar
-        (``backdrop`` is accepted for older callers and not used; ``root_xz`` moves the floor)."""
+        (``backdrop`` is accepted for older callers and not used; ``root_xz`` moves the floor).
+
+        Only the window around the avatar and its shadow is rendered (:class:`SubwindowCamera`),
+        over the empty stage seen from the same place relative to the floor (rendered once and
+        kept: the floor moves with the followed root), so the rest of the side costs nothing."""
+        c = self.config
         if root_xz is not None:
             self.set_floor(root_xz)
+        s = self.sides[side]
+        camera = s.main_camera
+        pose = self.scene.get_pose(camera)
+        full = self._backdrop(gl, camera, pose)
         self._shade_floor(gl, side)
         self._show(side, "main")
-        self.scene.main_camera_node = self.sides[side].main_camera
-        self.scene.bg_color = np.array((*self.config.background, 1.0))
-        return self._render(gl, (self.config.width, self.config.height))
+        self.scene.main_camera_node = camera
+        self.scene.bg_color = np.array((*c.background, 1.0))
+        box = self._changed_box(side, pose)
+        if box is None:
+            return full
+        x0, y0, x1, y1 = box
+        camera.camera.window = (x0, y0, x1, y1, c.width, c.height)
+        try:
+            full[y0:y1, x0:x1] = self._render(gl, (x1 - x0, y1 - y0))
+        finally:
+            camera.camera.window = None
+        return full
+
+    def render_main_like(self, gl: OffscreenContext, side: int, like: int, like_image: np.ndarray,
+                         root_xz: np.ndarray | None = None) -> np.ndarray:
+        """:meth:`render_main` of ``side`` given side ``like``'s main view ``like_image``: when
+        both show the same body from the same camera (same mesh, camera pose, floor and shadow;
+        a static or misaligned face beside the aligned one), only the window around the vertices
+        that differ (the face) is rendered over a copy of ``like_image``; else a full render."""
+        c = self.config
+        if root_xz is not None:
+            self.set_floor(root_xz)
+        s, o = self.sides[side], self.sides[like]
+        same = (s.vertices is not None and o.vertices is not None and s.vertices.shape == o.vertices.shape
+                and np.array_equal(self.scene.get_pose(s.main_camera), self.scene.get_pose(o.main_camera))
+                and _same_points(s.shadow_points, o.shadow_points) and self._same_albedo(side, like))
+        if not same:
+            return self.render_main(gl, side)
+        moved = np.any(s.vertices != o.vertices, axis=1) | np.any(s.normals != o.normals, axis=1)
+        full = like_image.copy()
+        if not moved.any():
+            return full
+        faces = s.body_faces
+        touched = faces[np.any(moved[faces], axis=1)].ravel()  # every vertex of a changed triangle
+        camera = s.main_camera
+        box = self._pixel_box(s.vertices[touched], self.scene.get_pose(camera))
+        if box is None:
+            return full
+        self._shade_floor(gl, side)
+        self._show(side, "main")
+        self.scene.main_camera_node = camera
+        self.scene.bg_color = np.array((*c.background, 1.0))
+        x0, y0, x1, y1 = box
+        camera.camera.window = (x0, y0, x1, y1, c.width, c.height)
+        try:
+            full[y0:y1, x0:x1] = self._render(gl, (x1 - x0, y1 - y0))
+        finally:
+            camera.camera.window = None
+        return full
+
+    def _same_albedo(self, a: int, b: int) -> bool:
+        key = (a, b)
+        if key not in self._same:
+            x, y = self.sides[a].body, self.sides[b].body
+            self._same[key] = x.albedo.shape == y.albedo.shape and bool(np.array_equal(x.albedo, y.albedo)) and all(
+                p.vertices == q.vertices and np.array_equal(p.faces, q.faces) and p.image is q.image
+                for p, q in zip(x.parts, y.parts, strict=False)) and len(x.parts) == len(y.parts)
+        return self._same[key]
+
+    def _backdrop(self, gl: OffscreenContext, camera: pyrender.Node, pose: np.ndarray) -> np.ndarray:
+        """A copy of the empty stage (sky, unshadowed floor) from ``pose``, rendered once per
+        pose relative to the floor's centre."""
+        rel = pose.copy()
+        rel[:3, 3] -= (self._floor_xz[0], self._floor_y, self._floor_xz[1])
+        key = np.round(rel, 6).tobytes()
+        if key not in self._backdrops:
+            self._shade_floor(gl, None)
+            self._show(None, "main")
+            self.scene.main_camera_node = camera
+            self.scene.bg_color = np.array((*self.config.background, 1.0))
+            self._backdrops[key] = self._render(gl, (self.config.width, self.config.height)).copy()
+        return self._backdrops[key].copy()
+
+    #: pixels around the avatar's and the shadow's projected extent that are rendered too
+    WINDOW_PAD = 3
+
+    def _changed_box(self, side: int, pose: np.ndarray) -> tuple[int, int, int, int] | None:
+        """``(x0, y0, x1, y1)`` of the main view that differs from the empty stage: the side's
+        avatar vertices and its contact-shadow blobs (squares on the floor, one texel wider)."""
+        s = self.sides[side]
+        points = [] if s.vertices is None else [np.asarray(s.vertices, np.float64)]
+        grow = 2 * self.floor.EXTENT / self.floor.TEXELS
+        for xz, radius, _ in self.floor.blobs(self._floor_y, s.shadow_points):
+            r = radius + 2 * grow
+            points.append(np.array([[xz[0] + dx, self._floor_y, xz[1] + dz] for dx in (-r, r) for dz in (-r, r)]))
+        if not points:
+            return None
+        return self._pixel_box(np.concatenate(points), pose)
+
+    def _pixel_box(self, pts: np.ndarray, pose: np.ndarray) -> tuple[int, int, int, int] | None:
+        """``(x0, y0, x1, y1)`` pixels of the main view (``pose``) around world ``pts (N, 3)``,
+        ``WINDOW_PAD`` wider, clipped to the side; ``None`` when nothing is in view."""
+        c = self.config
+        cam = np.linalg.inv(pose)
+        q = pts @ cam[:3, :3].T + cam[:3, 3]
+        q = q[q[:, 2] < -0.3]  # in front of the near plane
+        if not len(q):
+            return None
+        f = 0.5 * c.height / np.tan(np.radians(c.camera_yfov_deg) / 2)
+        x = c.width / 2 + f * q[:, 0] / -q[:, 2]
+        y = c.height / 2 - f * q[:, 1] / -q[:, 2]
+        pad = self.WINDOW_PAD
+        x0, y0 = max(0, int(np.floor(x.min())) - pad), max(0, int(np.floor(y.min())) - pad)
+        x1, y1 = min(c.width, int(np.ceil(x.max())) + pad), min(c.height, int(np.ceil(y.max())) + pad)
+        if x1 <= x0 or y1 <= y0:
+            return None
+        return x0, y0, x1, y1
 
     def render_inset(self, gl: OffscreenContext, side: int, size: int) -> np.ndarray:
         """``(size, size, 4)`` RGBA face close-up of ``side`` (the head alone) on the inset

@@ -9,9 +9,11 @@ imported when rendering starts.
 
 from __future__ import annotations
 
+import contextlib
 import hashlib
 import logging
 import multiprocessing
+import os
 import time
 from collections.abc import Iterator, Sequence
 from concurrent.futures import ProcessPoolExecutor
@@ -79,6 +81,27 @@ class _Cache:
     avatars: dict = field(default_factory=dict)
     smplx: dict = field(default_factory=dict)
     characters: dict = field(default_factory=dict)
+    gl: object | None = None  # the process's GL context (kept open: no per-video context, shader
+    gl_key: tuple | None = None  # compilation and texture uploads), and what it was made for
+
+    def context(self, config: RenderConfig):
+        """A GL context for ``config``: the cached one when it fits, else a new one (kept)."""
+        from render.scene import ssaa_factor  # pyrender: only after render.gl.configure()
+
+        k = ssaa_factor(config.aa_samples) if config.antialias == "ssaa" else 1
+        key = (k * max(config.width, config.inset_size), k * max(config.height, config.inset_size),
+               config.aa_samples if config.antialias == "msaa" else 1)
+        if self.gl is None or self.gl_key != key:
+            if self.gl is not None:
+                self.gl.__exit__(None, None, None)
+            self.gl, self.gl_key = gl_context(config).__enter__(), key
+        return self.gl
+
+    def close(self) -> None:
+        """Release the kept GL context (if any)."""
+        if self.gl is not None:
+            self.gl.__exit__(None, None, None)
+            self.gl = self.gl_key = None
 
 
 def character_rig(config: RenderConfig, cache: _Cache | None = None):
@@ -175,7 +198,7 @@ class PairRenderer:
         from render.scene import StageScene
 
         c = self.config
-        stage = StageScene(c)
+        stage = StageScene(c, textures=gl.textures)
         for m in self.motions:
             v, n = m.frame(0)
             stage.add_side(m.faces, m.colors, v, n, getattr(m, "double_sided", False),
@@ -187,8 +210,11 @@ class PairRenderer:
             for k, m in enumerate(self.motions):
                 v, n = m.frame(i)
                 stage.set_frame(gl, k, v, n, self.main_pose(k, i), insets[k][i], self.shadow_points(k, i))
-                images.append((stage.render_main(gl, k, root_xz=m.positions[i, 0, [0, 2]]),
-                               stage.render_inset(gl, k, c.inset_size)))
+                root = m.positions[i, 0, [0, 2]]
+                # side B of a pair with one body (the common case) renders only what differs
+                main = (stage.render_main_like(gl, k, 0, images[0][0], root_xz=root) if k
+                        else stage.render_main(gl, k, root_xz=root))
+                images.append((main, stage.render_inset(gl, k, c.inset_size)))
             yield self.compositor.compose(images[0], images[1])
 
 
@@ -239,7 +265,8 @@ def render_pair(
     mid = pair.n_frames // 2
     poster_frame = None
     render_s = 0.0
-    with gl_context(config) as gl, VideoWriter(out_mp4, width, height, config) as writer:
+    context = contextlib.nullcontext(_cache.context(config)) if _cache is not None else gl_context(config)
+    with context as gl, VideoWriter(out_mp4, width, height, config) as writer:
         frames = pair.frames(gl)
         for i in range(pair.n_frames):
             t0 = time.perf_counter()
@@ -274,12 +301,23 @@ class PairJob:
 _WORKER_CACHE: _Cache | None = None
 
 
-def init_worker() -> None:
+def gl_threads_for(workers: int) -> int | None:
+    """llvmpipe rasteriser threads for each of ``workers`` render processes: 0 (rasterise in the
+    rendering thread) when the workers alone fill the CPUs (its worker threads then only add
+    hand-offs: about 20 % more CPU per frame, measured in ``bench/render_speed.py``), else
+    ``None`` (Mesa's default, one per CPU)."""
+    return 0 if workers >= (os.cpu_count() or 1) else None
+
+
+def init_worker(gl_threads: int | None = None) -> None:
     """Process-pool initializer of every render pool (``render_many``, the study builder): the
     worker is an entry point, so it picks the GL platform (EGL with a GPU, else OSMesa, unless
-    ``PYOPENGL_PLATFORM`` is set) and starts the process's avatar / SMPL-X model cache."""
+    ``PYOPENGL_PLATFORM`` is set) and starts the process's avatar / SMPL-X model cache.
+    ``gl_threads`` (:func:`gl_threads_for`) sets ``LP_NUM_THREADS`` unless it is set already."""
     global _WORKER_CACHE
 
+    if gl_threads is not None:
+        os.environ.setdefault("LP_NUM_THREADS", str(gl_threads))
     configure()
     _WORKER_CACHE = _Cache()
 
@@ -308,10 +346,15 @@ def render_many(jobs: Sequence[PairJob], workers: int = 1) -> list[StimulusInfo]
         raise ValueError(f"workers must be >= 1, got {workers}")
     if workers == 1 or len(jobs) <= 1:
         cache = _Cache()
-        return [render_pair(j.left, j.right, j.out_mp4, j.config, j.poster, _cache=cache) for j in tqdm(jobs, desc="render", unit="video")]
+        try:
+            return [render_pair(j.left, j.right, j.out_mp4, j.config, j.poster, _cache=cache)
+                    for j in tqdm(jobs, desc="render", unit="video")]
+        finally:
+            cache.close()
 
     ctx = multiprocessing.get_context("spawn")
-    with ProcessPoolExecutor(max_workers=workers, mp_context=ctx, initializer=init_worker) as pool:
+    with ProcessPoolExecutor(max_workers=workers, mp_context=ctx, initializer=init_worker,
+                             initargs=(gl_threads_for(workers),)) as pool:
         return list(tqdm(pool.map(_run_job, jobs), total=len(jobs), desc="render", unit="video"))
 
 

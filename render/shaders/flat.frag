@@ -4,6 +4,9 @@
 // (lit on the CPU, linear light). The vertex colour's alpha carries the glTF alpha mode:
 // a >= 0: multiply (OPAQUE is drawn without blending, BLEND with it); a < 0: MASK with cutoff -a
 // (texels below it are discarded, the rest drawn opaque).
+// display_blend (BLEND parts, drawn with the framebuffer's sRGB conversion off): the colour is
+// written sRGB-encoded, so it is blended over the display values, as glTF viewers blend (a
+// lens or hair card authored that way looks the same here, not fogged by a linear-light blend).
 
 struct Material {
     vec3 emissive_factor;
@@ -16,6 +19,7 @@ struct Material {
 };
 
 uniform Material material;
+uniform bool display_blend;
 
 #ifdef TEXCOORD_0_LOC
 in vec2 uv_0;
@@ -42,4 +46,8 @@ void main()
     }
 #endif
     frag_color = clamp(c, 0.0, 1.0);
+    if (display_blend) {
+        vec3 x = frag_color.rgb;
+        frag_color.rgb = mix(12.92 * x, 1.055 * pow(x, vec3(1.0 / 2.4)) - 0.055, step(0.0031308, x));
+    }
 }
