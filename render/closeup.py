@@ -82,9 +82,13 @@ def head_rotations(motion) -> np.ndarray:
 
 
 def head_extent(motion) -> tuple[float, float] | None:
-    """``(height, middle)`` of the head's vertices (``motion.head_mask``) along the head's up axis
-    at frame 0, metres, ``middle`` measured from ``motion.head_center(0)``; ``None`` without a mask."""
+    """``(height, middle)`` of the head's vertices (``motion.head_mask``, or ``head_fit_mask``
+    where a character has one: the head less its hair parts) along the head's up axis at frame 0,
+    metres, ``middle`` measured from ``motion.head_center(0)``; ``None`` without a mask."""
     mask = getattr(motion, "head_mask", None)
+    fit = getattr(motion, "head_fit_mask", None)  # the head without its hair (a character's)
+    if mask is not None and fit is not None and np.any(fit):
+        mask = fit
     if mask is None or not np.any(mask):
         return None
     v, _ = motion.frame(0)

@@ -20,6 +20,17 @@ class _Names:
     names: tuple[str, ...] = BODY_JOINT_NAMES
 
 
+def _without_hair(head_mask: np.ndarray | None, parts) -> np.ndarray | None:
+    """``head_mask`` less the vertices of material parts named like hair (``None`` if none are)."""
+    if head_mask is None or not parts:
+        return None
+    keep = np.asarray(head_mask, bool).copy()
+    hair = [p for p in parts if "hair" in p.name.lower()]
+    for p in hair:
+        keep[p.vertices] = False
+    return keep if hair and keep.any() else None
+
+
 class CharacterMotion:
     """``body`` with ARKit weights ``arkit (T, 51)`` on ``rig``."""
 
@@ -40,6 +51,9 @@ class CharacterMotion:
         self.parts = ch.parts or None
         self.double_sided = ch.double_sided
         self.head_mask = rig.head_mask
+        # the close-up is sized on the head without its hair parts (long hair would otherwise
+        # make the face small: ``render.closeup.head_extent``)
+        self.head_fit_mask = _without_hair(rig.head_mask, ch.parts)
         self.morph_weights = np.clip(arkit @ rig.face.matrix, 0.0, 1.0)  # (T, M)
         self.inset_scale = max(0.5, min(3.0, rig.head_height / REFERENCE_HEAD_HEIGHT))
         self._rest = rig.character.joint_rest
