@@ -26,8 +26,10 @@ def bt_figure(bt: pd.DataFrame, experiment: str, ci: float = 0.95) -> Figure:
     for ax, question in zip(axes, questions, strict=True):
         g = rows[rows["question"] == question].sort_values("score")
         y = np.arange(len(g))
-        ax.errorbar(g["score"], y, xerr=[g["score"] - g["ci_low"], g["ci_high"] - g["score"]],
-                    fmt="o", color=OKABE_ITO[0], ecolor="#555", capsize=3)
+        # a percentile interval of a small bootstrap need not hold the point estimate: no negative arm
+        lo = np.clip(g["score"] - g["ci_low"], 0.0, None).fillna(0.0)
+        hi = np.clip(g["ci_high"] - g["score"], 0.0, None).fillna(0.0)
+        ax.errorbar(g["score"], y, xerr=[lo, hi], fmt="o", color=OKABE_ITO[0], ecolor="#555", capsize=3)
         ax.axvline(0, color="#bbb", lw=0.8, zorder=0)
         ax.set_yticks(y, g["system"])
         ax.set_title(f"{question} (N = {int(g['n_participants'].max())})", fontsize=10)

@@ -358,13 +358,15 @@ def test_the_demo_study_file_fills_the_consent_with_placeholders_that_say_so(tmp
     from study.manifest.model import missing_consent_parts
     from study.stimuli.study_file import load_study_config
     from toolkit.demo import steps
+    from toolkit.demo.cache import StepCache
     from toolkit.demo.config import DemoConfig
 
     generate_world(tmp_path / "world", 2, seed=1, duration_s=2.0, progress=False)
     for name in ("ckpt.pt", "converter.pt"):
         (tmp_path / name).write_bytes(b"")
     cfg = DemoConfig(out=tmp_path)
+    captured = steps.captured_windows(cfg, StepCache(tmp_path))  # the BEAT2 windows of the tournament
     texts = load_study_config(steps.write_study_toml(cfg, tmp_path / "world", tmp_path / "ckpt.pt",
-                                                     tmp_path / "converter.pt")).texts
+                                                     tmp_path / "converter.pt", captured)).texts
     assert missing_consent_parts(texts) == []
     assert all("PLACEHOLDER" in texts.consent[k] for k in ("researcher", "contact", "approval"))

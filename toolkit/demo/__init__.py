@@ -3,7 +3,9 @@
 1. a synthetic Motion-X-format world (training clips, and a separate world for the study);
 2. a ``tiny`` B2F and a FLAME->ARKit converter trained on it;
 3. the aligned / deranged / static evaluation table on held-out clips;
-4. a study package with both of the paper's experiments and step-motion catch trials;
+4. a study package with both of the paper's experiments on captured bodies, a tournament of the
+   captured face (BEAT2), B2F and a static face on captured body + face windows, and step-motion
+   catch trials;
    then the stimulus audit of the package and the model observer's predicted result;
 5. the real HIT server on a free local port, with simulated participants answering through the
    same JSON API the page uses (mostly model observers answering from the audit, not people; some
@@ -37,6 +39,7 @@ from toolkit.demo.steps import (
     analyze,
     audit_and_predict,
     build_package,
+    captured_windows,
     evaluate_model,
     make_worlds,
     train_models,
@@ -45,7 +48,7 @@ from toolkit.demo.steps import (
 
 __all__ = [
     "STATE_FILE", "DemoConfig", "DemoResult", "RunningServer", "StepCache", "analyze", "audit_and_predict", "build_package",
-    "evaluate_model", "free_port", "main", "make_policy", "make_worlds", "planted_checks", "print_summary",
+    "captured_windows", "evaluate_model", "free_port", "main", "make_policy", "make_worlds", "planted_checks", "print_summary",
     "run_demo", "simulate_participants", "stimulus_index", "train_models", "write_demo_report", "write_study_toml",
 ]
 
@@ -58,11 +61,12 @@ def run_demo(cfg: DemoConfig) -> DemoResult:
     world, study_world = _timed(t, "1 synthetic data", lambda: make_worlds(cfg, cache))
     ckpt, converter = _timed(t, "2 training", lambda: train_models(cfg, cache, world))
     evaluation = _timed(t, "3 evaluation", lambda: evaluate_model(cfg, cache, ckpt, study_world))
-    toml = write_study_toml(cfg, study_world, ckpt, converter)
+    captured = captured_windows(cfg, cache)
+    toml = write_study_toml(cfg, study_world, ckpt, converter, captured)
     package = _timed(t, "4 study build", lambda: build_package(cfg, toml))
     audit, prediction = _timed(t, "4b audit and prediction", lambda: audit_and_predict(cfg, package))
     responses, sim = _timed(t, "5 simulated participants", lambda: simulate_participants(cfg, package))
-    report_dir = _timed(t, "6 analysis", lambda: analyze(cfg, responses))
+    report_dir = _timed(t, "6 analysis", lambda: analyze(cfg, responses, package))
     res = DemoResult(cfg.out, world, study_world, ckpt, converter, evaluation, package, responses,
                      report_dir, t, sim)
     res.audit, res.prediction = audit, prediction

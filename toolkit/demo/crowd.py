@@ -128,7 +128,7 @@ def simulate_participants(cfg: DemoConfig, package: Path) -> tuple[Path, dict[st
     stimuli = stimulus_index(package)
     audit = read_audit(package)  # the observer answers from the stimulus audit
     port = cfg.serve_port or free_port()
-    n_exp = 2
+    n_exp = len(json.loads((package / "manifest.json").read_text())["experiments"])
     plan: list[tuple[str, dict[str, Any]]] = []
     for i in range(cfg.participants_per_experiment * n_exp):
         kind = "catch_failer" if i % cfg.participants_per_experiment < cfg.catch_failers_per_experiment else "observer"

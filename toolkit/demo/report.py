@@ -76,6 +76,7 @@ def write_demo_report(res: DemoResult, checks: list[dict[str, Any]]) -> Path:
     for r in stats.itertuples(index=False):
         lines.append(f"| {r.experiment} | {r.question} | {r.n_answers} | {r.n_participants} | "
                      f"{r.net:+.1f} ({r.net_ci_low:+.1f}, {r.net_ci_high:+.1f}) | {r.wilcoxon_p_holm:.3g} |")
+    lines += tournament_section(res)
     ev = pd.read_csv(res.evaluation)
     lines += ["", "## The model on held-out clips, beside the linear anchor (`b2f evaluate`)", ""]
     lines += anchor_verdict(ev)
@@ -88,6 +89,32 @@ def write_demo_report(res: DemoResult, checks: list[dict[str, Any]]) -> Path:
     out = res.out / "demo_report.md"
     out.write_text("\n".join(lines))
     return out
+
+
+def tournament_section(res: DemoResult) -> list[str]:
+    """The captured-face tournament's ranking (Bradley-Terry, retained participants) beside the
+    model observer's predicted one: the natural-motion anchor, as GENEA's studies report it."""
+    import pandas as pd
+
+    bt_path = res.report_dir / "bradley_terry.csv"
+    if not bt_path.is_file():
+        return []
+    bt = pd.read_csv(bt_path)
+    pred_path = None if res.prediction is None else res.prediction.with_name("ranking.csv")
+    pred = pd.read_csv(pred_path) if pred_path is not None and pred_path.is_file() else None
+    lines = ["", "## Captured face vs B2F vs a static face (tournament on BEAT2 windows)", "",
+             "The `truth` side is the recording's captured face (BEAT2, speaker 2), shown through the embedded "
+             "converter (no `mat_final.npy` here: a stand-in, docs/captured_faces.md); B2F is styled by the same "
+             "speaker's captured face. Bradley-Terry scores of the simulated participants' answers, and the model "
+             "observer's predicted ranking:", "",
+             "| question | rank | system | score (95 % CI) | predicted rank | predicted score |",
+             "|---|---:|---|---|---:|---:|"]
+    for r in bt.sort_values(["question", "rank"]).itertuples(index=False):
+        p = None if pred is None else pred[(pred.question == r.question) & (pred.system == r.system)]
+        prank, pscore = ("-", "-") if p is None or p.empty else (int(p.iloc[0]["rank"]), f"{p.iloc[0]['score']:+.2f}")
+        lines.append(f"| {r.question} | {int(r.rank)} | {r.system} | {r.score:+.2f} ({r.ci_low:+.2f}, {r.ci_high:+.2f})"
+                     f" | {prank} | {pscore} |")
+    return lines
 
 
 def anchor_verdict(ev) -> list[str]:

@@ -90,6 +90,28 @@ def _style_clip(study_world: Path, persona: str = "happy") -> Path:
 #: real captured clips the demo's study is built from (Bandai Namco Research Motiondataset-1,
 #: CC BY-NC 4.0, README and LICENSE beside them), held out of the shipped default's training
 DEMO_CLIPS = Path(__file__).parent / "clips"
+#: the captured body + face the truth tournament shows (BEAT2, speaker 2 "scott";
+#: ``b2f/data/captured/README.md``)
+CAPTURED_RECORDING = Path(__file__).resolve().parents[2] / "b2f" / "data" / "captured" / "2_scott_0_1_1.npz"
+#: length of the captured windows (s): the tournament shows the recording's last quarter
+CAPTURED_WINDOW_S = 6.0
+
+
+def captured_windows(cfg: DemoConfig, cache: StepCache) -> tuple[list[Path], Path]:
+    """The shipped BEAT2 recording cut into 6-s windows (a BEAT2 root in ``DIR/captured``):
+    ``(the held-out last quarter's windows, a first-part window for the style)``."""
+    from b2f.mocap.beat2 import MOTION_DIR, read_split, write_windows
+
+    root = cfg.out / "captured"
+    stamp = cache.stamp("captured", sha256_file(CAPTURED_RECORDING), CAPTURED_WINDOW_S)
+    if not cache.fresh("captured", stamp, root / "train_test_split.csv"):
+        shutil.rmtree(root, ignore_errors=True)
+        write_windows(CAPTURED_RECORDING, root, seconds=CAPTURED_WINDOW_S, test_fraction=0.25)
+        cache.done("captured", stamp)
+    split = read_split(root)
+    test = [root / MOTION_DIR / f"{i}.npz" for i, kind in split.items() if kind == "test"]
+    train = [root / MOTION_DIR / f"{i}.npz" for i, kind in split.items() if kind == "train"]
+    return test, train[0]
 
 
 #: the demo's study file (``write_study_toml`` fills it in)
@@ -105,8 +127,8 @@ checkpoint = "{ckpt}"
 converter = "{converter}"
 
 [clips]
-directory = "{clips_dir}"
-main = {study_clips}
+paths = [{clip_paths}]
+main = {n_main}
 duration_s = {stimulus_seconds}
 offset_s = 0.5
 
@@ -115,10 +137,30 @@ clip = "{style}"
 
 [[experiments]]
 preset = "static"
+clips = {bandai_ids}
 
 [[experiments]]
 preset = "misaligned"
 derangement_seed = 7
+clips = {bandai_ids}
+
+# GENEA's natural-motion anchor: the captured face (BEAT2) beside B2F and a static face, on
+# the captured bodies of the recording's held-out last quarter; B2F is the shipped `captured`
+# checkpoint (fine-tuned on the recording's first three quarters), styled by the same speaker
+[systems.truth]
+kind = "truth"
+[systems.b2f]
+checkpoint = "{captured_ckpt}"
+[systems.static]
+kind = "static"
+
+[[experiments]]
+name = "captured"
+design = "tournament"
+systems = ["truth", "b2f", "static"]
+clips = {captured_ids}
+[experiments.style]
+clip = "{captured_style}"
 
 [catch]
 clips = 2
@@ -145,20 +187,31 @@ approval = "PLACEHOLDER ethics approval (b2f demo: none)"
 """
 
 
-def write_study_toml(cfg: DemoConfig, study_world: Path, ckpt: Path, converter: Path) -> Path:
+def write_study_toml(cfg: DemoConfig, study_world: Path, ckpt: Path, converter: Path,
+                     captured: tuple[list[Path], Path]) -> Path:
     """The demo's study file: both paper experiments on real captured motion (:data:`DEMO_CLIPS`,
-    imported from BVH; the style from a synthetic clip's face), step catch trials, small videos,
-    and consent parts that say they are placeholders."""
+    imported from BVH; the style from a synthetic clip's face), a tournament of the captured face,
+    B2F and a static face on captured body + face windows (``captured``, :func:`captured_windows`),
+    step catch trials, small videos, and consent parts that say they are placeholders."""
+    from b2f.model.embedded import resolve_b2f_checkpoint
     from render.config import RenderConfig
 
-    clips_dir = DEMO_CLIPS
+    bvh = sorted(DEMO_CLIPS.glob("*.bvh"))
+    main_bvh, rest_bvh = bvh[: cfg.study_clips], bvh[cfg.study_clips:]
+    windows, captured_style = captured
+    pool = [*main_bvh, *windows, *rest_bvh]  # main clips first, then the catch and practice clips
     style = _style_clip(study_world)
     rc = RenderConfig.for_size(cfg.render_size, cfg.render_size)
     render_table = "\n".join(f"{k} = {getattr(rc, k)}" for k in
                               ("width", "height", "inset_size", "inset_margin", "inset_border",
                                "label_size", "divider"))
     text = STUDY_TEMPLATE.format(seed=cfg.seed, ckpt=ckpt.resolve(), converter=converter.resolve(),
-                                 clips_dir=clips_dir.resolve(), study_clips=cfg.study_clips,
+                                 clip_paths=", ".join(f'"{p.resolve()}"' for p in pool),
+                                 n_main=len(main_bvh) + len(windows), study_clips=cfg.study_clips,
+                                 bandai_ids=json.dumps([p.stem for p in main_bvh]),
+                                 captured_ids=json.dumps([p.stem for p in windows]),
+                                 captured_style=captured_style.resolve(),
+                                 captured_ckpt=resolve_b2f_checkpoint("captured"),
                                  stimulus_seconds=cfg.stimulus_seconds, style=style.resolve(),
                                  render_table=render_table)
     path = cfg.out / "study.toml"
@@ -177,10 +230,12 @@ def build_package(cfg: DemoConfig, study_toml: Path) -> Path:
 
 def audit_and_predict(cfg: DemoConfig, package: Path) -> tuple[Path, Path]:
     """The stimulus audit of the package and the model observer's predicted result (with N for
-    80 % power), written to ``PKG/audit/`` and ``DIR/prediction/prediction.csv``."""
+    80 % power), written to ``PKG/audit/`` and ``DIR/prediction/prediction.csv``; the predicted
+    ranking of the captured-face tournament in ``DIR/prediction/ranking.csv``."""
     from contracts.files import atomic_write_text
     from study.audit import write_audit
     from toolkit.predict import format_prediction, predict
+    from toolkit.predict_systems import format_systems, predict_systems
 
     paths = write_audit(package)
     table = predict(package, participants=cfg.participants_per_experiment * 4, seed=cfg.seed)
@@ -188,12 +243,18 @@ def audit_and_predict(cfg: DemoConfig, package: Path) -> tuple[Path, Path]:
     atomic_write_text(out, table.to_csv(index=False, lineterminator="\n", float_format="%.4g"))
     print("\nPredicted by the model observer (not people), from the stimulus audit:")
     print(format_prediction(table))
+    multi = predict_systems(package, participants=cfg.participants_per_experiment * 4, seed=cfg.seed, sims=4,
+                            n_boot=300, n_boot_search=100)
+    atomic_write_text(out.with_name("ranking.csv"),
+                      multi.ranking.to_csv(index=False, lineterminator="\n", float_format="%.4g"))
+    print(format_systems(multi, 256))
     return paths["csv"].parent, out
 
 
-def analyze(cfg: DemoConfig, responses: Path) -> Path:
+def analyze(cfg: DemoConfig, responses: Path, package: Path) -> Path:
+    """The analysis report, with the package's designs (the tournament's ranking)."""
     from analysis.report import write_report
 
     out = cfg.out / "analysis"
-    write_report(responses, out, seed=cfg.seed)
+    write_report(responses, out, seed=cfg.seed, manifest=package)
     return out
