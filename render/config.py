@@ -73,7 +73,7 @@ class RenderConfig:
     ambient: float = 0.38
 
     # encoding (libx264)
-    crf: int = 20
+    crf: int = 17  # keeps the face close-up sharp (bench/render_h264_quality.py: 20 blurred the eyes)
     preset: str = "veryfast"
     encode_threads: int = 2
     ffmpeg: str | None = None  # ffmpeg binary; None: system ffmpeg, else imageio-ffmpeg's
