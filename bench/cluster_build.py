@@ -21,7 +21,9 @@ by frames (or at dask-2's CPU seconds per video: one worker process per idle cor
 handles one result at a time (its measured seconds per video, scaled the same way), the client's
 link moves the bytes at ``--link-mbit``: a build takes ``7000 * max(r / N, c, bytes / link)``.
 
-Pause other jobs first (the spawn start method re-runs this file's top level: it is guarded).
+Pause other jobs first, and run it from a clean checkout when others edit ``render/`` (every pool
+or worker process imports the code as it is on disk when it starts). The spawn start method
+re-runs this file's top level: it is guarded.
 
     .venv/bin/python bench/cluster_build.py [--main 2] [--clip-s 2] [--json out.json]
 """
