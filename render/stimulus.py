@@ -14,6 +14,7 @@ import hashlib
 import logging
 import multiprocessing
 import os
+import threading
 import time
 from collections.abc import Iterator, Sequence
 from concurrent.futures import ProcessPoolExecutor
@@ -81,27 +82,31 @@ class _Cache:
     avatars: dict = field(default_factory=dict)
     smplx: dict = field(default_factory=dict)
     characters: dict = field(default_factory=dict)
-    gl: object | None = None  # the process's GL context (kept open: no per-video context, shader
-    gl_key: tuple | None = None  # compilation and texture uploads), and what it was made for
+    #: the GL contexts kept open (no per-video context, shader compilation or texture uploads),
+    #: one per thread and context size: a context is current in the thread that made it
+    contexts: dict = field(default_factory=dict)
 
     def context(self, config: RenderConfig):
-        """A GL context for ``config``: the cached one when it fits, else a new one (kept)."""
+        """A GL context for ``config`` in this thread: the kept one when it fits, else a new one
+        (kept; one of another size made by this thread is closed)."""
         from render.scene import ssaa_factor  # pyrender: only after render.gl.configure()
 
         k = ssaa_factor(config.aa_samples) if config.antialias == "ssaa" else 1
-        key = (k * max(config.width, config.inset_size), k * max(config.height, config.inset_size),
-               config.aa_samples if config.antialias == "msaa" else 1)
-        if self.gl is None or self.gl_key != key:
-            if self.gl is not None:
-                self.gl.__exit__(None, None, None)
-            self.gl, self.gl_key = gl_context(config).__enter__(), key
-        return self.gl
+        size = (k * max(config.width, config.inset_size), k * max(config.height, config.inset_size),
+                config.aa_samples if config.antialias == "msaa" else 1)
+        thread = threading.get_ident()
+        held = self.contexts.get(thread)
+        if held is None or held[0] != size:
+            if held is not None:
+                held[1].__exit__(None, None, None)
+            held = self.contexts[thread] = (size, gl_context(config).__enter__())
+        return held[1]
 
     def close(self) -> None:
-        """Release the kept GL context (if any)."""
-        if self.gl is not None:
-            self.gl.__exit__(None, None, None)
-            self.gl = self.gl_key = None
+        """Release the GL context this thread keeps (if any)."""
+        held = self.contexts.pop(threading.get_ident(), None)
+        if held is not None:
+            held[1].__exit__(None, None, None)
 
 
 def character_rig(config: RenderConfig, cache: _Cache | None = None):

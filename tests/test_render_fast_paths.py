@@ -88,3 +88,31 @@ def test_contact_shadow_darkens_the_floor_under_the_feet_only(gl_ok) -> None:
     assert at(-0.15, -0.1) > at(0.15, 0.1) + 0.1  # the lifted foot casts less
     assert at(1.2, 1.2) == 1.0 and light[0].min() == light[-1].min() == 1.0  # far away and the border: none
     assert floor.shadow(np.zeros(2), 0.0, None).min() == 1.0
+
+
+@pytest.mark.requires_gl
+@pytest.mark.requires_ffmpeg
+def test_a_worker_keeps_one_gl_context_per_thread_across_videos(gl_ok, tmp_path) -> None:
+    import threading
+
+    from render.conditions import condition_side
+    from render.config import RenderConfig
+    from render.motion import demo_body
+    from render.stimulus import _Cache, render_pair
+
+    body = demo_body(3)
+    left, right = condition_side("aligned", body, np.zeros((3, 51), np.float32)), condition_side("static", body)
+    cfg, cache = RenderConfig.for_size(64, 64), _Cache()
+    first = render_pair(left, right, tmp_path / "a.mp4", cfg, _cache=cache)
+    kept = cache.context(cfg)
+    second = render_pair(left, right, tmp_path / "b.mp4", cfg, _cache=cache)
+    assert cache.context(cfg) is kept and first.sha256 == second.sha256  # the same context, the same video
+    other: list = []
+    worker = threading.Thread(target=lambda: other.append((render_pair(left, right, tmp_path / "c.mp4", cfg, _cache=cache),
+                                                           cache.context(cfg))))
+    worker.start()
+    worker.join()
+    assert other[0][1] is not kept and other[0][0].sha256 == first.sha256  # another thread: its own context
+    assert len(cache.contexts) == 2
+    cache.close()
+    assert len(cache.contexts) == 1
