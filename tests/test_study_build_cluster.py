@@ -33,7 +33,10 @@ from study.manifest.reader import load_manifest
 from study.stimuli.builder import build_study
 from study.stimuli.cli import build_main
 
-distributed = pytest.importorskip("distributed", reason="the [cluster] extra (dask.distributed) is not installed")
+try:
+    import distributed
+except ImportError:  # the [cluster] extra; skipped, or failed under B2F_REQUIRE_ALL=1 (conftest.require)
+    distributed = None
 
 TOML = """
 [study]
@@ -113,6 +116,7 @@ def built(tmp_path_factory):
     """The local build, then the same study through ``b2f study build --scheduler --cache`` on a
     2-process ``LocalCluster``, one of whose workers is killed once the first video is in."""
     require(shutil.which("ffmpeg") is not None, "ffmpeg is not installed")
+    require(distributed is not None, "the [cluster] extra (dask.distributed) is not installed")
     require_default_models()
     from b2f.synth.world import generate_world
 
