@@ -14,6 +14,9 @@ clips of 1 s, systems b2f, a perturbed second checkpoint, the ridge anchor and s
 takes a minute or two). Pause other CPU work first; the load average is recorded.
 
     PYOPENGL_PLATFORM=osmesa .venv/bin/python bench/predict_power.py --json out.json [--package PKG]
+
+CPU seconds (this process) are printed beside the wall times: on a shared machine they are the
+nearer figure for an idle one (the search runs on one core).
 """
 
 from __future__ import annotations
@@ -141,17 +144,17 @@ def main(argv: list[str] | None = None) -> int:
         exps = design_experiments(package)
         cfg = ObserverSettings()
 
-        t = time.perf_counter()
+        t, c = time.perf_counter(), time.process_time()
         new = predict_systems(package, sims=a.sims)
-        out["after_s"] = time.perf_counter() - t
+        out["after_s"], out["after_cpu_s"] = time.perf_counter() - t, time.process_time() - c
         keys = ([(r.experiment, r.question, frozenset((r.system, r.other))) for r in new.separation.itertuples()]
                 + [(r.experiment, r.question, r.system) for r in new.appropriateness.itertuples()])
         after = dict(zip(keys, [*new.separation["n_for_80_power"], *new.appropriateness["n_for_80_power"]],
                          strict=True))
 
-        t = time.perf_counter()
+        t, c = time.perf_counter(), time.process_time()
         predict_main([str(package), "--out", str(Path(tmp) / "predicted"), "--sims", str(a.sims)])
-        out["command_s"] = time.perf_counter() - t
+        out["command_s"], out["command_cpu_s"] = time.perf_counter() - t, time.process_time() - c
 
         old_sims = a.old_sims or a.sims
         cache: dict[int, dict] = {}
@@ -161,9 +164,9 @@ def main(argv: list[str] | None = None) -> int:
                 cache[n] = simulated_power(package, n, settings=cfg, experiments=exps, sims=old_sims, seed=0, n_boot=200)
             return cache[n]
 
-        t = time.perf_counter()
+        t, c = time.perf_counter(), time.process_time()
         before = {k: smallest_size(old_power, k, SIZES) for k in keys}
-        out["before_s"] = time.perf_counter() - t
+        out["before_s"], out["before_cpu_s"] = time.perf_counter() - t, time.process_time() - c
         out["before_sims"] = old_sims
         out["before_sizes_probed"] = sorted(cache)
 
@@ -183,9 +186,10 @@ def main(argv: list[str] | None = None) -> int:
             "agreement": {"mean_abs_diff": float(np.mean(diffs)), "max_abs_diff": float(np.max(diffs)),
                           "one_share_se_at_0.5": 0.5 / np.sqrt(a.sims), "rows": rows}})
     a.json.write_text(json.dumps(out, indent=1, default=str))
-    print(f"before (per-N simulation, {old_sims} sims, 200 resamples): {out['before_s']:.1f} s; after "
-          f"(predict_systems, {a.sims} sims, {resamples} resamples): {out['after_s']:.1f} s; whole command "
-          f"{out['command_s']:.1f} s; load {out['load_before'][0]:.1f} -> {out['load_after'][0]:.1f} "
+    print(f"before (per-N simulation, {old_sims} sims, 200 resamples): {out['before_s']:.1f} s "
+          f"({out['before_cpu_s']:.1f} s CPU); after (predict_systems, {a.sims} sims, {resamples} resamples): "
+          f"{out['after_s']:.1f} s ({out['after_cpu_s']:.1f} s CPU); whole command {out['command_s']:.1f} s "
+          f"({out['command_cpu_s']:.1f} s CPU); load {out['load_before'][0]:.1f} -> {out['load_after'][0]:.1f} "
           f"on {out['cpus']} CPUs")
     for row in out["answers"]:
         print(f"  {row['key']:<45} N for 80 %: before {row['before']}, after {row['after']}")
