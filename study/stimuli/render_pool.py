@@ -21,7 +21,7 @@ from typing import Any, Protocol
 from tqdm.auto import tqdm
 
 from contracts.files import atomic_write_bytes
-from render.stimulus import init_worker
+from render.stimulus import gl_threads_for, init_worker
 from study.stimuli.hashing import BuildCache
 from study.stimuli.render_plan import Product
 from study.stimuli.render_worker import RenderedVideo, RenderJob, render_job
@@ -42,7 +42,8 @@ class Engine(Protocol):
 
 
 class LocalPool:
-    """``workers`` spawned processes on this machine (they share its filesystem: no assets)."""
+    """``workers`` spawned processes on this machine (they share its filesystem: no assets);
+    llvmpipe rasterises in the rendering thread when they fill the CPUs (``gl_threads_for``)."""
 
     def __init__(self, workers: int) -> None:
         self.n = max(1, workers)
@@ -50,7 +51,7 @@ class LocalPool:
 
     def __enter__(self) -> LocalPool:
         self.pool = ProcessPoolExecutor(max_workers=self.n, mp_context=get_context("spawn"),
-                                        initializer=init_worker)
+                                        initializer=init_worker, initargs=(gl_threads_for(self.n),))
         return self
 
     def __exit__(self, *exc: object) -> None:
