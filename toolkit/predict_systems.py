@@ -23,6 +23,7 @@ A model, not people: the numbers say what the stimuli can show, not what people 
 
 from __future__ import annotations
 
+import logging
 from collections.abc import Callable, Sequence
 from dataclasses import dataclass, field
 from pathlib import Path
@@ -39,6 +40,8 @@ from toolkit.predict_power import (
     search_resamples,
     smallest_size,
 )
+
+log = logging.getLogger(__name__)
 
 #: columns of ``ranking.csv``
 RANKING_COLUMNS: tuple[str, ...] = ("experiment", "question", "rank", "system", "score", "ci_low",
@@ -102,8 +105,13 @@ def predict_systems(package: str | Path, *, participants: int = 40, seed: int = 
     data = observer_responses(package, participants, seed=seed, settings=cfg, experiments=exps)
     ms = analyse_observers(data, package, n_boot=n_boot, seed=seed)
 
+    needed_resamples = search_resamples(package, exps)
+    if n_boot_search is not None and n_boot_search < needed_resamples:
+        log.warning("n_boot_search = %d: below the %d resamples the first Holm step needs, some "
+                    "separations can never be found (toolkit.predict_power.search_resamples)",
+                    n_boot_search, needed_resamples)
     power = SubsampledPower(package, sizes[-1], settings=cfg, experiments=exps, sims=sims, seed=seed,
-                            n_boot=n_boot_search or search_resamples(package, exps))
+                            n_boot=n_boot_search or needed_resamples)
 
     def needed(key: tuple) -> int | None:
         return smallest_size(power, key, sizes)
