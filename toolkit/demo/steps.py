@@ -243,8 +243,9 @@ def audit_and_predict(cfg: DemoConfig, package: Path) -> tuple[Path, Path]:
     atomic_write_text(out, table.to_csv(index=False, lineterminator="\n", float_format="%.4g"))
     print("\nPredicted by the model observer (not people), from the stimulus audit:")
     print(format_prediction(table))
+    # the search's resamples are the fewest its Holm steps need (toolkit.predict_power.search_resamples)
     multi = predict_systems(package, participants=cfg.participants_per_experiment * 4, seed=cfg.seed, sims=4,
-                            n_boot=300, n_boot_search=100)
+                            n_boot=300)
     atomic_write_text(out.with_name("ranking.csv"),
                       multi.ranking.to_csv(index=False, lineterminator="\n", float_format="%.4g"))
     print(format_systems(multi, 256))
