@@ -457,6 +457,7 @@ class _Side:
     vertices: np.ndarray | None = None  # (V, 3) world, the frame set last
     normals: np.ndarray | None = None
     body_faces: np.ndarray | None = None  # (F, 3) the whole mesh's triangles
+    head_faces: np.ndarray | None = None  # (F', 3) the head copy's triangles (its own vertex indices)
 
 
 class ShadowTexture(pyrender.Texture):
@@ -627,10 +628,11 @@ class StageScene:
                 head_index = None
         main = self.scene.add(SubwindowCamera(
             yfov=np.radians(c.camera_yfov_deg), aspectRatio=c.width / c.height, znear=0.3, zfar=40.0))
-        inset = self.scene.add(pyrender.PerspectiveCamera(
+        inset = self.scene.add(SubwindowCamera(
             yfov=np.radians(c.inset_yfov_deg), aspectRatio=1.0, znear=0.05, zfar=10.0))
         self.sides.append(_Side(body, body_node, head, head_node, head_index, main, inset,
-                                body_faces=np.concatenate([p.faces for p in parts])))
+                                body_faces=np.concatenate([p.faces for p in parts]),
+                                head_faces=None if head is None else np.concatenate([p.faces for p in head.parts])))
         return len(self.sides) - 1
 
     def set_stage(self, heading: np.ndarray, floor_y: float) -> None:
@@ -746,7 +748,8 @@ class StageScene:
         faces = s.body_faces
         touched = faces[np.any(moved[faces], axis=1)].ravel()  # every vertex of a changed triangle
         camera = s.main_camera
-        box = self._pixel_box(s.vertices[touched], self.scene.get_pose(camera))
+        # where either side's changed triangles lie (side A's drawn pixels there are replaced)
+        box = self._pixel_box(np.concatenate([s.vertices[touched], o.vertices[touched]]), self.scene.get_pose(camera))
         if box is None:
             return full
         self._shade_floor(gl, side)
@@ -800,24 +803,63 @@ class StageScene:
             return None
         return self._pixel_box(np.concatenate(points), pose)
 
-    def _pixel_box(self, pts: np.ndarray, pose: np.ndarray) -> tuple[int, int, int, int] | None:
-        """``(x0, y0, x1, y1)`` pixels of the main view (``pose``) around world ``pts (N, 3)``,
-        ``WINDOW_PAD`` wider, clipped to the side; ``None`` when nothing is in view."""
+    def _pixel_box(self, pts: np.ndarray, pose: np.ndarray, view: tuple[float, int, int, float] | None = None
+                   ) -> tuple[int, int, int, int] | None:
+        """``(x0, y0, x1, y1)`` pixels of a view (``pose``; ``view = (yfov_deg, width, height,
+        znear)``, default the main view) around world ``pts (N, 3)``, ``WINDOW_PAD`` wider,
+        clipped to the view; ``None`` when nothing is in view."""
         c = self.config
+        yfov, width, height, near = view or (c.camera_yfov_deg, c.width, c.height, 0.3)
         cam = np.linalg.inv(pose)
         q = pts @ cam[:3, :3].T + cam[:3, 3]
-        q = q[q[:, 2] < -0.3]  # in front of the near plane
+        q = q[q[:, 2] < -near]  # in front of the near plane
         if not len(q):
             return None
-        f = 0.5 * c.height / np.tan(np.radians(c.camera_yfov_deg) / 2)
-        x = c.width / 2 + f * q[:, 0] / -q[:, 2]
-        y = c.height / 2 - f * q[:, 1] / -q[:, 2]
+        f = 0.5 * height / np.tan(np.radians(yfov) / 2)
+        x = width / 2 + f * q[:, 0] / -q[:, 2]
+        y = height / 2 - f * q[:, 1] / -q[:, 2]
         pad = self.WINDOW_PAD
         x0, y0 = max(0, int(np.floor(x.min())) - pad), max(0, int(np.floor(y.min())) - pad)
-        x1, y1 = min(c.width, int(np.ceil(x.max())) + pad), min(c.height, int(np.ceil(y.max())) + pad)
+        x1, y1 = min(width, int(np.ceil(x.max())) + pad), min(height, int(np.ceil(y.max())) + pad)
         if x1 <= x0 or y1 <= y0:
             return None
         return x0, y0, x1, y1
+
+    def render_inset_like(self, gl: OffscreenContext, side: int, like: int, like_image: np.ndarray,
+                          size: int) -> np.ndarray:
+        """:meth:`render_inset` of ``side`` given side ``like``'s close-up ``like_image``: when
+        both close-up cameras and meshes agree (one body), only the window around the head's
+        vertices that differ (the face's moving parts) is rendered over a copy; else a full render."""
+        s, o = self.sides[side], self.sides[like]
+        camera = s.inset_camera
+        pose = self.scene.get_pose(camera)
+        same = (s.vertices is not None and o.vertices is not None and s.vertices.shape == o.vertices.shape
+                and like_image.shape[:2] == (size, size)
+                and np.array_equal(pose, self.scene.get_pose(o.inset_camera)) and self._same_albedo(side, like))
+        if not same:
+            return self.render_inset(gl, side, size)
+        idx = s.head_vertices if s.head is not None else slice(None)
+        faces = s.head_faces if s.head is not None else s.body_faces
+        v = s.vertices[idx]
+        moved = np.any(v != o.vertices[idx], axis=1) | np.any(s.normals[idx] != o.normals[idx], axis=1)
+        full = like_image.copy()
+        if not moved.any():
+            return full
+        touched = faces[np.any(moved[faces], axis=1)].ravel()
+        box = self._pixel_box(np.concatenate([v[touched], o.vertices[idx][touched]]), pose,
+                              (self.config.inset_yfov_deg, size, size, 0.05))
+        if box is None:
+            return full
+        self._show(side, "inset")
+        self.scene.main_camera_node = camera
+        self.scene.bg_color = np.array((*self.config.inset_background, 1.0))
+        x0, y0, x1, y1 = box
+        camera.camera.window = (x0, y0, x1, y1, size, size)
+        try:
+            full[y0:y1, x0:x1] = self._render(gl, (x1 - x0, y1 - y0))
+        finally:
+            camera.camera.window = None
+        return full
 
     def render_inset(self, gl: OffscreenContext, side: int, size: int) -> np.ndarray:
         """``(size, size, 4)`` RGBA face close-up of ``side`` (the head alone) on the inset

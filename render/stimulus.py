@@ -219,7 +219,9 @@ class PairRenderer:
                 # side B of a pair with one body (the common case) renders only what differs
                 main = (stage.render_main_like(gl, k, 0, images[0][0], root_xz=root) if k
                         else stage.render_main(gl, k, root_xz=root))
-                images.append((main, stage.render_inset(gl, k, c.inset_size)))
+                inset = (stage.render_inset_like(gl, k, 0, images[0][1], c.inset_size) if k
+                         else stage.render_inset(gl, k, c.inset_size))
+                images.append((main, inset))
             yield self.compositor.compose(images[0], images[1])
 
 

@@ -50,7 +50,7 @@ def test_window_render_and_side_b_like_side_a_equal_the_full_renders(gl_ok) -> N
 
     t, i = 12, 8
     body = demo_body(t)
-    smile = np.tile(expression_weights("happy"), (t, 1)).astype(np.float32)
+    smile = np.tile(expression_weights("surprised"), (t, 1)).astype(np.float32)  # the jaw drops
     cfg = RenderConfig.for_size(SIZE, SIZE)
     pair = PairRenderer(condition_side("aligned", body, smile), condition_side("static", body), cfg)
     with gl_context(cfg) as gl:
@@ -66,6 +66,14 @@ def test_window_render_and_side_b_like_side_a_equal_the_full_renders(gl_ok) -> N
         full_b = _full(stage, gl, 1)
         assert _differ(b, full_b) < 0.002
         assert _differ(full_a, full_b) > 0.002  # the smile shows in the body view: B is not A's copy
+        size = cfg.inset_size
+        inset_a = stage.render_inset(gl, 0, size).copy()
+        inset_b = stage.render_inset_like(gl, 1, 0, inset_a, size)
+        full_inset_b = stage.render_inset(gl, 1, size)
+        assert _differ(inset_b, full_inset_b) < 0.002 and _differ(inset_a, full_inset_b) > 0.02  # B's own face
+        # and the other way round: side A's open jaw (below the closed chin) is replaced too
+        inset_a_like_b = stage.render_inset_like(gl, 0, 1, full_inset_b.copy(), size)
+        assert _differ(inset_a_like_b, inset_a) < 0.002
         # one face on both sides: B is A's image itself
         v, n = pair.motions[0].frame(i)
         stage.set_frame(gl, 1, v, n, pair.main_pose(1, i), pair.inset_poses(1)[i], pair.shadow_points(1, i))
