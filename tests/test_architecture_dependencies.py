@@ -18,9 +18,15 @@ import pytest
 import tomllib
 from architecture_support import OURS, ROOT, imports, modules
 
-#: extra -> the files whose module-level imports it declares (importing them needs the extra);
-#: pyrender is installed by scripts/install.sh without its pinned PyOpenGL (pyproject.toml)
-GUARDED: dict[str, set[str]] = {"render": {"render/scene.py"}}
+#: extra -> the files (or folders, ending in ``/``) whose module-level imports it declares
+#: (importing them needs the extra): the render room's GL modules need pyrender, which
+#: scripts/install.sh installs without its pinned PyOpenGL (pyproject.toml); the Dask engine is
+#: imported by the builder only for a cluster build (``[build] scheduler``)
+GUARDED: dict[str, set[str]] = {"render": {"render/"}, "cluster": {"study/stimuli/dask_engine.py"}}
+
+
+def _guarded_by(file: str, entries: set[str]) -> bool:
+    return any(file == e or (e.endswith("/") and file.startswith(e)) for e in entries)
 
 
 def _canonical(name: str) -> str:
@@ -64,7 +70,7 @@ def undeclared() -> list[str]:
     bad = []
     for file, line, top, local in third_party_imports():
         dists = distributions(top)
-        guard = set().union(*(extras[e] for e, files in GUARDED.items() if file in files)) if GUARDED else set()
+        guard = set().union(*(extras[e] for e, files in GUARDED.items() if _guarded_by(file, files)))
         ok = deps | guard | (in_any_extra if local else set())
         if not dists & ok:
             where = "an extra or [project.dependencies]" if local else "[project.dependencies]"

@@ -16,11 +16,11 @@ from pathlib import Path
 
 import numpy as np
 import pytest
-from b2f.mocap.synthetic_bvh import make_bvh
 from conftest import require
 from study_build_support import require_default_models
 
 from b2f.mocap.cache import IMPORTER_VERSION
+from b2f.mocap.synthetic_bvh import make_bvh
 
 FPS = 30
 SIDE = 128
@@ -163,7 +163,7 @@ def test_bvh_style_reference_is_refused(built, tmp_path):
     d, _ = built
     toml = d / "study_bvh_style.toml"
     toml.write_text(STUDY_TOML.replace('clip = "style.npy"', 'clip = "mocap/walk_cmu.bvh"'))
-    with pytest.raises(ValueError, match="walk_cmu.bvh is a BVH / AMASS body clip and carries no face"):
+    with pytest.raises(ValueError, match=r"\[style\]: .*walk_cmu.bvh: a BVH / body-only motion file carries no face"):
         validate_inputs(toml, tmp_path / "pkg")
 
 

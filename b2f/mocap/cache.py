@@ -120,6 +120,21 @@ def clip_source(path: str | Path, options: ImportOptions | None = None) -> ClipS
     return ClipSource(path, sha, fmt, None if fmt == "motionx" else cache_key(sha, options))
 
 
+def _cached_import(entry: Path, source: Path) -> MotionXClip | None:
+    """The cached import ``entry`` of ``source`` (its captured face included), or ``None``."""
+    if not entry.is_file():
+        return None
+    try:
+        cached = load_clip(entry)
+    except ValueError as exc:
+        logger.warning("ignoring a bad cache entry: %s", exc)
+        return None
+    logger.info("%s: imported clip from cache %s", source, entry)
+    clip = MotionXClip.from_array(cached.to_array(), name=source.stem, path=source)
+    clip.capture = cached.capture
+    return clip
+
+
 def load_any_clip(path: str | Path, cache_dir: str | Path | None = None,
                   options: ImportOptions | None = None, min_frames: int = 1) -> MotionXClip:
     """Read a body clip from any supported file, importing BVH and AMASS on the fly.
@@ -160,15 +175,7 @@ def load_any_clip(path: str | Path, cache_dir: str | Path | None = None,
     sha = sha256_file(path)
     cache = Path(cache_dir) if cache_dir is not None else default_cache_dir()
     entry = cache / f"{cache_key(sha, options)}.npy"
-    clip = None
-    if entry.is_file():
-        try:
-            cached = load_clip(entry)
-            logger.info("%s: imported clip from cache %s", path, entry)
-            clip = MotionXClip.from_array(cached.to_array(), name=path.stem, path=path)
-            clip.capture = cached.capture
-        except ValueError as exc:
-            logger.warning("ignoring a bad cache entry: %s", exc)
+    clip = _cached_import(entry, path)
     if clip is None:
         clip, info = import_motion_info(path, options.skeleton, units=options.units, up=options.up)
         try:

@@ -217,10 +217,17 @@ def retarget(
         else:  # no driven child: the End Site, if it gives the bone's direction, or the parent's alignment
             align[j] = _end_site_alignment(j, s, a_up, children, srest, end_sites, min_len)
             world[:, j] = rel_rot[:, s] @ align[j]
+    return _result(world, parents, rest, srest, src, positions, scale_root)
+
+
+def _result(world: np.ndarray, parents: list[int], rest: np.ndarray, srest: np.ndarray, src: np.ndarray,
+            positions: np.ndarray, scale_root: bool) -> RetargetResult:
+    """SMPL-X rotations from the body's world rotations ``(N, 22, 3, 3)``, and its root path
+    (scaled by the leg-length ratio when ``scale_root``, feet on the source's ground)."""
+    n, joints = world.shape[:2]
     local = np.einsum("nkba,nkbc->nkac", world[:, parents[1:]], world[:, 1:])  # W_p^T W_j
     root_orient = Rotation.from_matrix(world[:, 0]).as_rotvec()
-    body_pose = Rotation.from_matrix(local.reshape(-1, 3, 3)).as_rotvec().reshape(n, len(idx) - 1, 3)
-
+    body_pose = Rotation.from_matrix(local.reshape(-1, 3, 3)).as_rotvec().reshape(n, joints - 1, 3)
     scale = _root_scale(rest, srest, src) if scale_root else 1.0
     trans = scale * positions[:, src[0]] - srest[0]
     trans[:, 1] += _ground_shift(world, srest, parents, trans, scale * positions, src)

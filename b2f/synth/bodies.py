@@ -222,18 +222,13 @@ def generate_body_world(
     src, out = Path(bodies), Path(out_dir)
     files = _body_files(src, out, overwrite)
     personas = read_persona_map(persona_map)
-    m = load_arkit_to_flame(arkit_map_path)
-    t0 = time.perf_counter()
-    summary = BodyWorldSummary(out_dir=out)
+    m, t0, summary = load_arkit_to_flame(arkit_map_path), time.perf_counter(), BodyWorldSummary(out_dir=out)
     rule = HoldoutRule(tuple(holdout_contents), tuple(holdout_styles), tuple(holdout_cells),
                        frozenset(held_out_takes([f.stem for f in files], holdout_takes, seed, label_pattern)))
     entries: dict[str, list[dict]] = {"train": [], "heldout": []}
     for i, path in enumerate(tqdm(files, desc="bodies", unit="clip", disable=not progress)):
-        try:
-            clip = load_any_clip(path, cache_dir=out / ".cache" / "imports", min_frames=MIN_FRAMES)
-        except (ValueError, OSError) as exc:
-            logger.warning("skipping %s", exc)
-            summary.skipped.append((str(path), str(exc)))
+        clip = _read_body(path, out, summary)
+        if clip is None:
             continue
         content, style = clip_labels(path.stem, label_pattern)
         reason = holdout_reason(content, style, path.stem, rule)
@@ -246,13 +241,7 @@ def generate_body_world(
             getattr(summary, part).append(name)
     if not (summary.train or summary.heldout):
         raise ValueError(f"{src}: no readable body ({len(summary.skipped)} bad files)")
-    settings = {
-        "kind": "bodies", "seed": seed, "bodies": str(src),
-        "persona_map": str(persona_map) if persona_map else "builtin-bandai",
-        "holdout_contents": list(holdout_contents), "holdout_styles": list(holdout_styles),
-        "holdout_cells": [f"{c}:{s}" for c, s in holdout_cells], "holdout_takes": holdout_takes,
-        "augment": list(augment),
-    }  # fmt: skip
+    settings = _world_settings(src, seed, persona_map, rule, holdout_takes, augment)
     for part, rows in entries.items():
         if rows:
             _write_world_files(out / part, part, rows, m, settings)
@@ -260,6 +249,29 @@ def generate_body_world(
     logger.info("wrote %d train + %d held-out clips to %s in %.1f s", len(summary.train), len(summary.heldout),
                 out, summary.seconds)
     return summary
+
+
+def _read_body(path: Path, out: Path, summary: BodyWorldSummary) -> MotionXClip | None:
+    """The imported body of ``path`` (cached in the world's ``.cache/imports``), or ``None`` with
+    the reason recorded in ``summary.skipped``."""
+    try:
+        return load_any_clip(path, cache_dir=out / ".cache" / "imports", min_frames=MIN_FRAMES)
+    except (ValueError, OSError) as exc:
+        logger.warning("skipping %s", exc)
+        summary.skipped.append((str(path), str(exc)))
+        return None
+
+
+def _world_settings(src: Path, seed: int, persona_map: str | Path | None, rule: HoldoutRule,
+                    holdout_takes: float, augment: tuple[str, ...]) -> dict:
+    """The world's settings as ``world.json`` records them."""
+    return {
+        "kind": "bodies", "seed": seed, "bodies": str(src),
+        "persona_map": str(persona_map) if persona_map else "builtin-bandai",
+        "holdout_contents": list(rule.contents), "holdout_styles": list(rule.styles),
+        "holdout_cells": [f"{c}:{s}" for c, s in rule.cells], "holdout_takes": holdout_takes,
+        "augment": list(augment),
+    }  # fmt: skip
 
 
 def _body_files(src: Path, out: Path, overwrite: bool) -> list[Path]:
