@@ -238,30 +238,7 @@ class _MeshBuilder:
             raise ValueError(f"{where}: triangle indices do not fit its {n_v} vertices")
         tri = idx.reshape(-1, 3)
         nrm = gf.accessor(a.NORMAL).astype(np.float64) if a.NORMAL is not None else _face_normals(pos, tri)
-        # bind matrices per vertex (V, 4, 4) and the joints/weights in the global joint order
-        if node.skin is not None and a.JOINTS_0 is not None and a.WEIGHTS_0 is not None:
-            skin = gf.doc.skins[node.skin]
-            sj = np.array([self.jindex[int(j)] for j in skin.joints], np.int64)
-            ibm = (gf.accessor(skin.inverseBindMatrices).reshape(-1, 4, 4).transpose(0, 2, 1)
-                   if skin.inverseBindMatrices is not None else np.tile(np.eye(4), (len(sj), 1, 1)))
-            jm = self.world[list(skin.joints)] @ ibm  # (Jk, 4, 4)
-            joints = gf.accessor(a.JOINTS_0).astype(np.int64)
-            weights = gf.accessor(a.WEIGHTS_0).astype(np.float64)
-            j1, w1 = getattr(a, "JOINTS_1", None), getattr(a, "WEIGHTS_1", None)
-            if j1 is not None and w1 is not None:  # a second set of four influences
-                joints = np.concatenate([joints, gf.accessor(j1).astype(np.int64)], 1)
-                weights = np.concatenate([weights, gf.accessor(w1).astype(np.float64)], 1)
-            if joints.max(initial=0) >= len(sj):
-                raise ValueError(f"{where}: JOINTS_0 refers to joint {joints.max()} of a {len(sj)}-joint skin")
-            total = weights.sum(1, keepdims=True)
-            weights = np.where(total > 1e-8, weights / np.maximum(total, 1e-8), np.eye(weights.shape[1])[0])
-            bind = np.einsum("vk,vkab->vab", weights, jm[joints])
-            gj = sj[joints]
-        else:
-            bind = np.broadcast_to(self.world[node_index], (n_v, 4, 4))
-            j = _nearest(int(node_index), self.node_parents, self.jindex)
-            gj = np.full((n_v, 1), max(j, 0), np.int64)
-            weights = np.ones((n_v, 1))
+        bind, gj, weights = self._binding(node_index, node, a, n_v, where)
         lin = bind[:, :3, :3]
         v0 = np.einsum("vab,vb->va", lin, pos) + bind[:, :3, 3]
         n0 = _unit(np.einsum("vab,vb->va", lin, nrm))
@@ -288,6 +265,35 @@ class _MeshBuilder:
         self.w_vals.append(weights.ravel())
         self._add_targets(node, prim, lin, n_v, where)
         self.offset += n_v
+
+    def _binding(self, node_index: int, node, a, n_v: int, where: str) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        """Bind matrices per vertex ``(V, 4, 4)``, the joints ``(V, K)`` in the global joint order
+        and their weights ``(V, K)``: from the skin, else the node's world matrix and nearest joint."""
+        gf = self.gf
+        if node.skin is not None and a.JOINTS_0 is not None and a.WEIGHTS_0 is not None:
+            skin = gf.doc.skins[node.skin]
+            sj = np.array([self.jindex[int(j)] for j in skin.joints], np.int64)
+            ibm = (gf.accessor(skin.inverseBindMatrices).reshape(-1, 4, 4).transpose(0, 2, 1)
+                   if skin.inverseBindMatrices is not None else np.tile(np.eye(4), (len(sj), 1, 1)))
+            jm = self.world[list(skin.joints)] @ ibm  # (Jk, 4, 4)
+            joints = gf.accessor(a.JOINTS_0).astype(np.int64)
+            weights = gf.accessor(a.WEIGHTS_0).astype(np.float64)
+            j1, w1 = getattr(a, "JOINTS_1", None), getattr(a, "WEIGHTS_1", None)
+            if j1 is not None and w1 is not None:  # a second set of four influences
+                joints = np.concatenate([joints, gf.accessor(j1).astype(np.int64)], 1)
+                weights = np.concatenate([weights, gf.accessor(w1).astype(np.float64)], 1)
+            if joints.max(initial=0) >= len(sj):
+                raise ValueError(f"{where}: JOINTS_0 refers to joint {joints.max()} of a {len(sj)}-joint skin")
+            total = weights.sum(1, keepdims=True)
+            weights = np.where(total > 1e-8, weights / np.maximum(total, 1e-8), np.eye(weights.shape[1])[0])
+            bind = np.einsum("vk,vkab->vab", weights, jm[joints])
+            gj = sj[joints]
+        else:
+            bind = np.broadcast_to(self.world[node_index], (n_v, 4, 4))
+            j = _nearest(int(node_index), self.node_parents, self.jindex)
+            gj = np.full((n_v, 1), max(j, 0), np.int64)
+            weights = np.ones((n_v, 1))
+        return bind, gj, weights
 
     def _add_targets(self, node, prim, lin: np.ndarray, n_v: int, where: str) -> None:
         """The primitive's morph targets, bound like its vertices (only the vertices they move)."""
