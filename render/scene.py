@@ -208,13 +208,7 @@ class StageScene:
         box = self._changed_box(side, pose)
         if box is None:
             return full
-        x0, y0, x1, y1 = box
-        camera.camera.window = (x0, y0, x1, y1, c.width, c.height)
-        try:
-            full[y0:y1, x0:x1] = self._render(gl, (x1 - x0, y1 - y0))
-        finally:
-            camera.camera.window = None
-        return full
+        return self._render_window(gl, camera, box, (c.width, c.height), full)
 
     def render_main_like(self, gl: OffscreenContext, side: int, like: int, like_image: np.ndarray,
                          root_xz: np.ndarray | None = None) -> np.ndarray:
@@ -246,8 +240,14 @@ class StageScene:
         self._show(side, "main")
         self.scene.main_camera_node = camera
         self.scene.bg_color = np.array((*c.background, 1.0))
+        return self._render_window(gl, camera, box, (c.width, c.height), full)
+
+    def _render_window(self, gl: OffscreenContext, camera, box: tuple[int, int, int, int],
+                       view: tuple[int, int], full: np.ndarray) -> np.ndarray:
+        """Render only ``box`` ``(x0, y0, x1, y1)`` of ``camera``'s ``view`` ``(width, height)``
+        into ``full`` (the scene already shows the side and has ``camera`` as its main camera)."""
         x0, y0, x1, y1 = box
-        camera.camera.window = (x0, y0, x1, y1, c.width, c.height)
+        camera.camera.window = (x0, y0, x1, y1, *view)
         try:
             full[y0:y1, x0:x1] = self._render(gl, (x1 - x0, y1 - y0))
         finally:
@@ -343,13 +343,7 @@ class StageScene:
         self._show(side, "inset")
         self.scene.main_camera_node = camera
         self.scene.bg_color = np.array((*self.config.inset_background, 1.0))
-        x0, y0, x1, y1 = box
-        camera.camera.window = (x0, y0, x1, y1, size, size)
-        try:
-            full[y0:y1, x0:x1] = self._render(gl, (x1 - x0, y1 - y0))
-        finally:
-            camera.camera.window = None
-        return full
+        return self._render_window(gl, camera, box, (size, size), full)
 
     def render_inset(self, gl: OffscreenContext, side: int, size: int) -> np.ndarray:
         """``(size, size, 4)`` RGBA face close-up of ``side`` (the head alone) on the inset
