@@ -19,6 +19,7 @@ from __future__ import annotations
 
 import csv
 import logging
+from collections.abc import Callable
 from dataclasses import asdict, dataclass, fields
 from pathlib import Path
 
@@ -129,10 +130,12 @@ def ridge_generator(fit: ClipSet) -> RidgeGenerator:
 
 
 def anchor_fit_clips(ckpt_extra: dict, fit_data: str | Path | None,
-                     data_dir: str | Path | list[str | Path] | None = None) -> tuple[ClipSet, str]:
+                     data_dir: str | Path | list[str | Path] | None = None,
+                     data_features: Callable[[], ClipSet] | None = None) -> tuple[ClipSet, str]:
     """The clips the anchor is fit on and a description: ``fit_data`` (all its clips) or the
     checkpoint's own training clips in its recorded data folder, or else in ``data_dir`` when that
-    is a BEAT2 root holding every one of them (recording ids name the same recording anywhere).
+    is a BEAT2 root holding every one of them (recording ids name the same recording anywhere;
+    ``data_features`` returns ``data_dir``'s feature clips, so a caller that has them loads them once).
 
     Raises ``ValueError`` when none is available.
     """
@@ -147,7 +150,7 @@ def anchor_fit_clips(ckpt_extra: dict, fit_data: str | Path | None,
         if keep:
             return clips.subset(keep), f"ridge (fit on the checkpoint's {len(keep)} training clips)"
     if names and isinstance(data_dir, str | Path) and is_beat2_root(data_dir):
-        clips = load_clip_set(data_dir, "features")
+        clips = data_features() if data_features is not None else load_clip_set(data_dir, "features")
         keep = [i for i, nm in enumerate(clips.names) if nm in names]
         if len(keep) == len(names):
             return clips.subset(keep), f"ridge (fit on the checkpoint's {len(keep)} training recordings in {data_dir})"
@@ -229,6 +232,12 @@ def evaluate(ckpts: list[str | Path | None], data_dir: str | Path, split: str = 
     cache: dict[str, ClipSet] = {}
     fits: dict[tuple, tuple[RidgeGenerator, str]] = {}  # one fit per distinct training set
     anchors_done: set[tuple] = set()
+
+    def features() -> ClipSet:  # data_dir's clips with the anchor's body features, loaded once
+        if "features" not in cache:
+            cache["features"] = load_clip_set(data_dir, "features")
+        return cache["features"]
+
     for ck in ckpts:
         gen = FaceGenerator.from_checkpoint(ck)
         extra = gen.payload.get("extra", {})
@@ -253,16 +262,14 @@ def evaluate(ckpts: list[str | Path | None], data_dir: str | Path, split: str = 
             source = (str(fit_data),) if fit_data is not None else (
                 str(extra.get("data")), tuple(sorted(extra.get("train_clips") or [])))
             if source not in fits:
-                fit, desc = anchor_fit_clips(extra, fit_data, data_dir)
+                fit, desc = anchor_fit_clips(extra, fit_data, data_dir, features)
                 fits[source] = ridge_generator(fit), desc
             ridge, desc = fits[source]
             key = (source, tuple(sub.names))
             if key in anchors_done:
                 continue
             anchors_done.add(key)
-            if "features" not in cache:
-                cache["features"] = load_clip_set(data_dir, "features")
-            feats = cache["features"]
+            feats = features()
             by_name = {nm: i for i, nm in enumerate(feats.names)}
             fsub = feats.subset([by_name[nm] for nm in sub.names])
             rows.append(evaluate_checkpoint(ridge, fsub, labels, seed, desc))
