@@ -18,6 +18,7 @@ Every table carries a linear anchor scored with exactly the same protocol: a rid
 from __future__ import annotations
 
 import csv
+import functools
 import logging
 from collections.abc import Callable
 from dataclasses import asdict, dataclass, fields
@@ -216,6 +217,13 @@ def evaluate_checkpoint(gen: FaceGenerator, clips: ClipSet, labels: list[str | N
                    shift, closer, v["amp"], v["fstd"], v["ood"], v["off"], v["mot"], v["still"])
 
 
+def _cached_clips(cache: dict[str, ClipSet], data_dir: str | Path, kind: str) -> ClipSet:
+    """``data_dir``'s clips with body input ``kind``, loaded once per ``cache``."""
+    if kind not in cache:
+        cache[kind] = load_clip_set(data_dir, kind)
+    return cache[kind]
+
+
 def evaluate(ckpts: list[str | Path | None], data_dir: str | Path, split: str = "auto",
              seed: int = 0, max_clips: int | None = None, anchor: bool = True,
              fit_data: str | Path | list[str | Path] | None = None) -> list[EvalRow]:
@@ -232,19 +240,11 @@ def evaluate(ckpts: list[str | Path | None], data_dir: str | Path, split: str = 
     cache: dict[str, ClipSet] = {}
     fits: dict[tuple, tuple[RidgeGenerator, str]] = {}  # one fit per distinct training set
     anchors_done: set[tuple] = set()
-
-    def features() -> ClipSet:  # data_dir's clips with the anchor's body features, loaded once
-        if "features" not in cache:
-            cache["features"] = load_clip_set(data_dir, "features")
-        return cache["features"]
-
+    features = functools.partial(_cached_clips, cache, data_dir, "features")  # the anchor's body features
     for ck in ckpts:
         gen = FaceGenerator.from_checkpoint(ck)
         extra = gen.payload.get("extra", {})
-        kind = gen.body_kind
-        if kind not in cache:
-            cache[kind] = load_clip_set(data_dir, kind)
-        clips = cache[kind]
+        clips = _cached_clips(cache, data_dir, gen.body_kind)
         held = set(extra.get("heldout_clips") or [])
         keep = list(range(len(clips)))
         if split != "all":

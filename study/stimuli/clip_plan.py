@@ -6,7 +6,7 @@ import random
 from dataclasses import dataclass
 from pathlib import Path
 
-from b2f.motion.captured_face import is_capture_file
+from b2f.mocap.cache import find_motion_files
 from study.stimuli.config import CLIP_SUFFIXES, ClipRef, ExperimentConfig, StudyConfig, StyleRef
 from study.stimuli.systems import pairs_per_clip
 
@@ -35,9 +35,7 @@ def list_clip_dir(directory: Path) -> tuple[ClipRef, ...]:
     a BEAT2 root's recordings are found in its ``smplxflame_30/``."""
     if not directory.is_dir():
         raise FileNotFoundError(f"{directory}: clip folder not found")
-    files = sorted(p for p in directory.rglob("*") if p.suffix.lower() in CLIP_SUFFIXES and p.is_file()
-                   and not is_capture_file(p)
-                   and not any(part.startswith(".") for part in p.relative_to(directory).parts))
+    files = find_motion_files(directory)  # the loaders' own scan: hidden files and side-cars skipped
     if not files:
         raise ValueError(f"{directory}: no clip files ({', '.join(CLIP_SUFFIXES)}) in this folder")
     return tuple(ClipRef(p.stem, p) for p in files)
