@@ -8,7 +8,8 @@ import pytest
 import torch
 
 from b2f.model.network import STD_FLOOR_FRACTION, floored_std
-from b2f.training.dataset import ClipSet, balance_segments, collate, make_segments, segment_sources
+from b2f.training import cli as train_cli
+from b2f.training.dataset import ClipSet, Segments, balance_segments, collate, make_segments, segment_sources
 from b2f.training.train import body_stats
 
 
@@ -51,6 +52,26 @@ def test_balanced_sources_and_equal_weight_statistics():
     # clip k's bodies are offset by k: folder 0 (clips 0-5) averages 2.5, folder 1 (clip 6) 6
     assert float(mean_w.mean()) == pytest.approx((2.5 + 6.0) / 2, abs=0.05)
     assert float(mean_u.mean()) == pytest.approx((18 * 2.5 + 6.0) / 19, abs=0.05)
+
+
+def test_source_weights_set_the_shares():
+    src = torch.tensor([0] * 40 + [1] * 50 + [2] * 20)
+    seg = Segments(torch.arange(110.0)[:, None, None], torch.zeros(110, 1, 1), torch.arange(110), None)
+    equal = torch.bincount(src[balance_segments(seg, src).clip_index.long()]).tolist()
+    assert equal == [40, 50, 40]  # each brought up to about the largest folder's 50
+    shares = torch.bincount(src[balance_segments(seg, src, weights=(2, 1, 1)).clip_index.long()]).tolist()
+    assert shares == [80, 50, 40]  # the first folder twice the second's, nothing dropped
+    with pytest.raises(ValueError, match="3 data folders"):
+        balance_segments(seg, src, weights=(1, 1))
+    with pytest.raises(ValueError, match="positive"):
+        balance_segments(seg, src, weights=(1, 0, 1))
+
+
+def test_source_weights_flag_needs_balance(tmp_path, capsys):
+    with pytest.raises(SystemExit) as exc:
+        train_cli.main(["--data", str(tmp_path), "--data", str(tmp_path), "--out", str(tmp_path / "r"),
+                        "--source-weights", "2,1"])
+    assert exc.value.code == 2 and "--balance-sources" in capsys.readouterr().err
 
 
 def test_std_floor_per_kind_of_feature():

@@ -32,6 +32,17 @@ def parse_overrides(items: list[str]) -> dict:
     return out
 
 
+def _weights(text: str) -> tuple[float, ...]:
+    """``"2,1,1"`` -> ``(2.0, 1.0, 1.0)``: positive finite numbers."""
+    try:
+        out = tuple(float(x) for x in text.split(","))
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"{text!r}: expected comma-separated numbers") from None
+    if not out or any(not (w > 0 and w < float("inf")) for w in out):
+        raise argparse.ArgumentTypeError(f"{text!r}: weights must be positive")
+    return out
+
+
 def main(argv: list[str] | None = None) -> int:
     p = argparse.ArgumentParser(prog="b2f train", description="Train a B2F model (DDP under torchrun).")
     p.add_argument("--data", type=Path, required=True, action="append",
@@ -61,6 +72,9 @@ def main(argv: list[str] | None = None) -> int:
                    help="with --init-from: recompute the body statistics from this run's data")
     p.add_argument("--balance-sources", action="store_true",
                    help="several --data folders: equal shares of segments and body statistics")
+    p.add_argument("--source-weights", type=_weights, metavar="W1,W2,...",
+                   help="with --balance-sources: the folders' shares of the segments in this proportion, "
+                   "one weight per --data in order (e.g. 2,1,1: half from the first)")
     p.add_argument("--set", action="append", default=[], metavar="FIELD=VALUE",
                    help="override a model/recipe field of B2FConfig, e.g. --set lr=2e-3 (repeatable)")
     a = p.parse_args(argv)
@@ -70,11 +84,14 @@ def main(argv: list[str] | None = None) -> int:
     if a.batch_size:
         overrides["batch_size"] = a.batch_size
     data = a.data[0] if len(a.data) == 1 else a.data
+    if a.source_weights is not None and (not a.balance_sources or len(a.source_weights) != len(a.data)):
+        p.error(f"--source-weights needs --balance-sources and one weight per --data ({len(a.data)})")
     final = train(TrainConfig(data, a.out, a.preset, a.variant, a.ablation, a.steps, a.epochs, a.resume,
                               a.seed, a.holdout, a.ckpt_every, a.device, overrides,
                               time_limit_s=a.time_limit, init_from=a.init_from,
                               refit_body_stats=a.refit_body_stats, balance_sources=a.balance_sources,
-                              holdout_by=a.holdout_by, ckpt_minutes=a.ckpt_minutes))
+                              holdout_by=a.holdout_by, ckpt_minutes=a.ckpt_minutes,
+                              source_weights=a.source_weights))
     logging.getLogger(__name__).info("final checkpoint %s", final)
     print(final)
     return 0

@@ -12,6 +12,7 @@ from __future__ import annotations
 
 import logging
 from dataclasses import dataclass, field
+from collections.abc import Sequence
 from pathlib import Path
 
 import numpy as np
@@ -152,17 +153,26 @@ def segment_sources(seg: Segments, clips: ClipSet) -> torch.Tensor:
     return src[seg.clip_index.long()]
 
 
-def balance_segments(seg: Segments, sources: torch.Tensor, max_repeat: int = MAX_REPEAT) -> Segments:
+def balance_segments(seg: Segments, sources: torch.Tensor, max_repeat: int = MAX_REPEAT,
+                     weights: Sequence[float] | None = None) -> Segments:
     """Repeat the segments of smaller data folders so each folder has about as many as the largest
     (each at most ``max_repeat`` times), so a small real-body world is not drowned by a large
-    synthetic one."""
+    synthetic one. ``weights`` (one per folder, default all 1) ask for shares in that proportion:
+    folder k is brought to about ``weights[k] * max_j(count_j / weights[j])`` segments (so none is
+    dropped below its own count; none repeated more than ``max_repeat`` times)."""
     counts = torch.bincount(sources)
+    if weights is not None and len(weights) != len(counts):
+        raise ValueError(f"{len(weights)} source weights for {len(counts)} data folders")
+    if weights is not None and (min(weights) <= 0 or not all(np.isfinite(weights))):
+        raise ValueError(f"source weights must be positive: {list(weights)}")
+    w = [1.0] * len(counts) if weights is None else [float(x) for x in weights]
+    scale = max(n / wk for n, wk in zip(counts.tolist(), w))
     rows = []
     for k, n in enumerate(counts.tolist()):
         if n == 0:
             continue
         idx = torch.nonzero(sources == k).flatten()
-        rows.append(idx.repeat(max(1, min(max_repeat, int(round(int(counts.max()) / n))))))
+        rows.append(idx.repeat(max(1, min(max_repeat, int(round(scale * w[k] / n))))))
     keep = torch.cat(rows)
     return Segments(seg.body[keep], seg.face[keep], seg.clip_index[keep],
                     None if seg.valid is None else seg.valid[keep])

@@ -83,6 +83,9 @@ class TrainConfig:
     #: several data folders: each gets about the same share of the segments (a smaller folder's
     #: repeated, at most ``b2f.training.dataset.MAX_REPEAT`` times) and of the body statistics
     balance_sources: bool = False
+    #: with ``balance_sources``: each folder's share of the segments in this proportion (one weight
+    #: per ``data`` folder, in order), e.g. ``(2, 1, 1)`` for half procedural; default equal shares
+    source_weights: tuple[float, ...] | None = None
     #: what ``holdout`` holds out whole (``b2f.training.split``): ``source`` (a captured take with
     #: all its augmented copies), ``cell`` (a content x style cell), ``actor``, or ``clip``
     holdout_by: str = "source"
@@ -186,7 +189,7 @@ def setup_run(tc: TrainConfig) -> TrainRun:
     if tc.balance_sources and int(sources.max()) > 0:
         counts = torch.bincount(sources).float()
         stats_weight = 1.0 / counts[sources]  # each folder's segments weigh the same in total
-        seg = balance_segments(seg, sources)
+        seg = balance_segments(seg, sources, weights=tc.source_weights)
         log.info("balanced %d data folders: %s segments -> %d", len(counts), counts.long().tolist(), len(seg))
     sampler = PairSampler(seg, cfg.batch_size, tc.seed, rank, world, cfg.t_min, cfg.t_max)
     total = tc.steps if tc.steps is not None else max(1, int(round((tc.epochs or 1.0) * sampler.steps_per_epoch)))
