@@ -9,7 +9,14 @@ import torch
 
 from b2f.model.network import STD_FLOOR_FRACTION, floored_std
 from b2f.training import cli as train_cli
-from b2f.training.dataset import ClipSet, Segments, balance_segments, collate, make_segments, segment_sources
+from b2f.training.dataset import (
+    ClipSet,
+    Segments,
+    balance_segments,
+    collate,
+    make_segments,
+    segment_sources,
+)
 from b2f.training.train import body_stats
 
 

@@ -11,8 +11,8 @@ Everything stays in CPU tensors; a rank of a distributed run takes its own share
 from __future__ import annotations
 
 import logging
-from dataclasses import dataclass, field
 from collections.abc import Sequence
+from dataclasses import dataclass, field
 from pathlib import Path
 
 import numpy as np
@@ -166,7 +166,7 @@ def balance_segments(seg: Segments, sources: torch.Tensor, max_repeat: int = MAX
     if weights is not None and (min(weights) <= 0 or not all(np.isfinite(weights))):
         raise ValueError(f"source weights must be positive: {list(weights)}")
     w = [1.0] * len(counts) if weights is None else [float(x) for x in weights]
-    scale = max(n / wk for n, wk in zip(counts.tolist(), w))
+    scale = max(n / wk for n, wk in zip(counts.tolist(), w, strict=True))
     rows = []
     for k, n in enumerate(counts.tolist()):
         if n == 0:
