@@ -21,11 +21,16 @@ by frames (or at dask-2's CPU seconds per video: one worker process per idle cor
 handles one result at a time (its measured seconds per video, scaled the same way), the client's
 link moves the bytes at ``--link-mbit``: a build takes ``7000 * max(r / N, c, bytes / link)``.
 
+``--pin`` runs an engine of ``w`` workers on ``w`` cores only (the process's CPU affinity, which the
+workers and their ffmpeg inherit): one core per worker, as on a cluster of one-core workers. Without
+it a single worker spreads over every core (its ffmpeg and, with a core to spare, llvmpipe's
+threads), which bounds the 2 vs 1 worker speed-up on 2 cores (printed).
+
 Pause other jobs first, and run it from a clean checkout when others edit ``render/`` (every pool
 or worker process imports the code as it is on disk when it starts). The spawn start method
 re-runs this file's top level: it is guarded.
 
-    .venv/bin/python bench/cluster_build.py [--main 2] [--clip-s 2] [--json out.json]
+    .venv/bin/python bench/cluster_build.py [--main 2] [--clip-s 2] [--pin] [--json out.json]
 """
 
 from __future__ import annotations
@@ -152,13 +157,13 @@ def _means(rows: list[dict[str, Any]], key: str) -> dict[str, float]:
     return {k: statistics.mean(v) for k, v in values.items()}
 
 
-def _print(rows: list[dict[str, Any]], proj: list[dict[str, Any]]) -> None:
-    print("| engine | videos | render stage (start) | videos/min (all) | videos/min (steady) | worker s/video "
+def _print(rows: list[dict[str, Any]], proj: list[dict[str, Any]], cpus: int) -> None:
+    print("| engine | cores | videos | render stage (start) | videos/min (all) | videos/min (steady) | worker s/video "
           "| worker CPU s/video (job / process) | client s/video (share of a render) | bytes out / back per job |")
-    print("|---|---|---|---|---|---|---|---|---|")
+    print("|---|---|---|---|---|---|---|---|---|---|")
     for r in rows:
         steady = "-" if r["steady_videos_per_min"] is None else f"{r['steady_videos_per_min']:.1f}"
-        print(f"| {r['engine']} | {r['videos']} | {r['render_stage_s']:.1f} s ({r['start_s']:.1f} s) | "
+        print(f"| {r['engine']} | {r.get('cores', '-')} | {r['videos']} | {r['render_stage_s']:.1f} s ({r['start_s']:.1f} s) | "
               f"{r['videos_per_min']:.1f} | {steady} | {r['worker_s_per_video']:.2f} | "
               f"{r['worker_cpu_s_per_video']:.2f} / {r['process_cpu_s_per_video']:.1f} | "
               f"{r['client_s_per_video'] * 1e3:.0f} ms "
@@ -169,6 +174,13 @@ def _print(rows: list[dict[str, Any]], proj: list[dict[str, Any]]) -> None:
         if a in steady and b in steady:
             print(f"{a} / {b}: {steady[a] / steady[b]:.2f}x steady, {whole[a] / whole[b]:.2f}x whole stage"
                   " (means over repeats)")
+    for name in ("dask-1", "pool-1"):
+        one = [r for r in rows if r["engine"] == name]
+        if one:
+            used = statistics.mean(r["worker_cpu_s_per_video"] / r["worker_s_per_video"] for r in one)
+            print(f"{name}: one job keeps {used:.2f} cores busy (its CPU / wall seconds: the renderer and its "
+                  f"ffmpeg overlap), so {cpus} cores allow at most "
+                  f"{min(cpus, 2) / max(used, 1.0):.2f}x with 2 workers")
     print(f"\n{VIDEOS} videos of {FULL_S:.0f} s:")
     print("| worker processes | at this run's load | one worker per idle core |")
     print("|---|---|---|")
@@ -187,8 +199,12 @@ def main(argv: list[str] | None = None) -> int:
     p.add_argument("--engines", default="pool-1,pool-2,dask-1,dask-2",
                    help="in this order (a name again: measured again; ratios from the means)")
     p.add_argument("--link-mbit", type=float, default=1000.0, help="the client's link in the projection")
+    p.add_argument("--pin", action="store_true",
+                   help="run an engine of N workers (its workers, their ffmpeg and the client) on N cores only "
+                   "(the process's CPU affinity): one core per worker, as on a cluster of one-core workers")
     p.add_argument("--json", type=Path, default=None)
     args = p.parse_args(argv)
+    all_cpus = sorted(os.sched_getaffinity(0))
 
     from render.gl import configure
 
@@ -214,6 +230,10 @@ def main(argv: list[str] | None = None) -> int:
             out = tmp / f"{i}-{name}"
             if faces_from is not None:
                 shutil.copytree(faces_from / "faces", out / "faces")
+            cores = all_cpus[:int(n)] if args.pin else all_cpus
+            if len(cores) < int(n) and args.pin:
+                p.error(f"--pin: {name} needs {n} cores, this process may use {len(all_cpus)}")
+            os.sched_setaffinity(0, cores)  # inherited by the workers and their ffmpeg
             cluster, cpu0 = None, _children_cpu_s()
             if kind == "pool":
                 engine = Recording(LocalPool(int(n)))
@@ -229,11 +249,12 @@ def main(argv: list[str] | None = None) -> int:
             finally:
                 if cluster is not None:
                     cluster.close()
+                os.sched_setaffinity(0, all_cpus)
             faces_from = faces_from or out
-            rows.append(_row(name, int(n), result, engine.jobs, _children_cpu_s() - cpu0))
+            rows.append({**_row(name, int(n), result, engine.jobs, _children_cpu_s() - cpu0), "cores": len(cores)})
         dask2 = [r for r in rows if r["engine"] == "dask-2" and r["steady_videos_per_min"]]
         proj = _projection(dask2[-1], args.link_mbit) if dask2 else []
-        _print(rows, proj)
+        _print(rows, proj, len(all_cpus))
         print(f"load average at the end: {os.getloadavg()}")
         if args.json is not None:
             args.json.write_text(json.dumps({"rows": rows, "projection": proj}, indent=2))

@@ -57,3 +57,12 @@ def require_configured() -> None:
             "PYOPENGL_PLATFORM is not set to osmesa or egl: call render.gl.configure() in your entry "
             "point before rendering (and before importing pyrender)"
         )
+
+
+def usable_cpus() -> int:
+    """CPUs this process may run on (its affinity mask: ``taskset``, a container's cpuset), else
+    the machine's count."""
+    try:
+        return max(1, len(os.sched_getaffinity(0)))
+    except (AttributeError, OSError):
+        return max(1, os.cpu_count() or 1)

@@ -35,7 +35,7 @@ from render.character.rig import load_rig, rig_key
 from render.closeup import inset_poses
 from render.compose import Compositor, Stage, fit_camera, fit_points, head_box, main_camera_pose
 from render.config import RenderConfig
-from render.gl import configure, require_configured
+from render.gl import configure, require_configured, usable_cpus
 from render.motion import BodyMotion, SideSpec
 from render.smplx_mesh import SmplxModel, SmplxMotion
 from render.video import VideoWriter, write_png
@@ -310,10 +310,10 @@ _WORKER_CACHE: _Cache | None = None
 
 def gl_threads_for(workers: int) -> int | None:
     """llvmpipe rasteriser threads for each of ``workers`` render processes: 0 (rasterise in the
-    rendering thread) when the workers alone fill the CPUs (its worker threads then only add
-    hand-offs: about 20 % more CPU per frame, measured in ``bench/render_speed.py``), else
+    rendering thread) when the workers alone fill the usable CPUs (its worker threads then only
+    add hand-offs: about 20 % more CPU per frame, measured in ``bench/render_speed.py``), else
     ``None`` (Mesa's default, one per CPU)."""
-    return 0 if workers >= (os.cpu_count() or 1) else None
+    return 0 if workers >= usable_cpus() else None
 
 
 def init_worker(gl_threads: int | None = None) -> None:

@@ -20,6 +20,16 @@ def test_platform_choice():
     assert configure(env) == env["PYOPENGL_PLATFORM"]
 
 
+def test_llvmpipe_threads_follow_the_cpus_this_process_may_use():
+    # a process pinned to one core (taskset, a container's cpuset) counts one CPU, so a single
+    # render worker there rasterises in its own thread instead of spawning threads per core
+    code = ("import os; from render.gl import usable_cpus; from render.stimulus import gl_threads_for; "
+            "os.sched_setaffinity(0, {min(os.sched_getaffinity(0))}); "
+            "print(usable_cpus(), gl_threads_for(1))")
+    out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, check=True).stdout.split()
+    assert out == ["1", "0"]
+
+
 def test_rendering_refuses_an_unconfigured_process(monkeypatch):
     monkeypatch.delenv("PYOPENGL_PLATFORM", raising=False)
     with pytest.raises(RuntimeError, match="configure"):

@@ -159,6 +159,21 @@ def test_cluster_build_equals_the_local_build(built):
     assert check_package(built.out).ok
 
 
+def _lp_threads() -> str | None:
+    return os.environ.get("LP_NUM_THREADS")
+
+
+def test_workers_rasterise_in_their_own_thread_when_they_fill_the_cpus(built):
+    # 2 one-thread workers on this host: llvmpipe's own threads off where they fill the CPUs, as
+    # in the local pool (the replaced worker too: the scheduler set it up with the same plugin)
+    from render.stimulus import gl_threads_for
+
+    inherited = _lp_threads()
+    want = inherited if inherited is not None else gl_threads_for(2)
+    got = built.client.run(_lp_threads)
+    assert len(got) == 2 and set(got.values()) == {None if want is None else str(want)}
+
+
 def test_a_killed_worker_loses_nothing(built):
     assert built.killed in built.pids_before
     built.client.wait_for_workers(2, timeout=60)  # the nanny started a new worker process

@@ -4,11 +4,10 @@ study package (docs/cluster.md for a build on a Dask cluster)."""
 from __future__ import annotations
 
 import argparse
-import os
 from collections.abc import Sequence
 from pathlib import Path
 
-from render.gl import configure
+from render.gl import configure, usable_cpus
 
 
 def build_main(argv: Sequence[str] | None = None) -> int:
@@ -20,8 +19,8 @@ def build_main(argv: Sequence[str] | None = None) -> int:
     )
     parser.add_argument("study", type=Path, help="the study file (see docs/study_toml.md)")
     parser.add_argument("--out", type=Path, required=True, help="the package folder to write")
-    parser.add_argument("--workers", type=int, default=max(1, (os.cpu_count() or 2)),
-                        help="local render processes (default: one per CPU core; unused with a scheduler)")
+    parser.add_argument("--workers", type=int, default=usable_cpus(),
+                        help="local render processes (default: one per usable CPU core; unused with a scheduler)")
     parser.add_argument("--scheduler", default=None, metavar="ADDR",
                         help="render on the Dask cluster of this scheduler (tcp://HOST:8786); default "
                              "$B2F_DASK_SCHEDULER, else [build] scheduler, else a local pool")

@@ -35,14 +35,28 @@ DASHBOARD_TIMEOUT_S = 2.0
 
 
 class RenderWorkerPlugin(WorkerPlugin):
-    """Makes a Dask worker a render worker: headless GL chosen and the model cache started."""
+    """Makes a Dask worker a render worker: headless GL chosen and the model cache started, with
+    llvmpipe rasterising in the rendering thread when the render slots (worker threads) on the
+    worker's host fill its CPUs (``render.stimulus.gl_threads_for``, as the local pool does)."""
 
     name = "b2f-render"
 
-    def setup(self, worker: Any) -> None:
-        from render.stimulus import init_worker
+    async def setup(self, worker: Any) -> None:
+        from render.stimulus import gl_threads_for, init_worker
 
-        init_worker()
+        init_worker(gl_threads_for(await slots_on_host(worker)))
+
+
+async def slots_on_host(worker: Any) -> int:
+    """Worker threads of every worker the scheduler knows on ``worker``'s host (this worker's own
+    when the scheduler cannot say)."""
+    own = int(getattr(worker.state, "nthreads", 1) or 1)
+    try:
+        ident = await worker.scheduler.identity()
+    except (OSError, TimeoutError):
+        return own
+    slots = sum(int(w.get("nthreads", 1)) for w in ident.get("workers", {}).values() if w.get("host") == worker.ip)
+    return max(own, slots)
 
 
 class _QuietReconnect(logging.Filter):
