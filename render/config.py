@@ -75,7 +75,9 @@ class RenderConfig:
     # encoding (libx264)
     crf: int = 17  # keeps the face close-up sharp (bench/render_h264_quality.py: 20 blurred the eyes)
     preset: str = "veryfast"
-    encode_threads: int = 2
+    # one x264 thread: ffmpeg already runs beside the renderer, and a second thread cost 0.5-2 ms
+    # more CPU per frame (1024x512, veryfast) when the render workers fill the cores
+    encode_threads: int = 1
     ffmpeg: str | None = None  # ffmpeg binary; None: system ffmpeg, else imageio-ffmpeg's
 
     # real SMPL-X mesh instead of the procedural avatar (a user's model file, .npz)
