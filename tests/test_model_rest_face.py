@@ -90,3 +90,25 @@ def test_perturbation_keeps_the_resting_face():
     assert new.shape == code.shape and len(changed) == 3
     np.testing.assert_array_equal(new[m.cfg.style_dim:], code[m.cfg.style_dim:])
     assert (new[: m.cfg.style_dim] != code[: m.cfg.style_dim]).sum() == 6
+
+
+def test_a_checkpoint_without_the_path_is_grafted_unchanged():
+    from b2f.training.graft import can_graft_rest_face, graft_rest_face
+
+    torch.manual_seed(1)
+    plain = B2F(make_config("tiny", "fixed", causal_window=12))
+    plain.set_face_stats(torch.linspace(-0.2, 0.3, 53), torch.linspace(0.05, 0.4, 53))
+    with torch.no_grad():
+        plain.generator.head.weight.add_(torch.randn_like(plain.generator.head.weight) * 0.05)
+    ck = {"model": plain.state_dict(), "model_config": plain.cfg.to_dict()}
+    grafted = _model()
+    assert can_graft_rest_face(ck, grafted) and not can_graft_rest_face(ck, plain)
+    graft_rest_face(grafted, ck, "plain.pt")
+    body, ref = torch.randn(2, 30, 144), torch.randn(2, 25, 53) * 0.3 + 0.1
+    with torch.no_grad():
+        want, got = plain.eval()(body, ref).face, grafted.eval()(body, ref).face
+    torch.testing.assert_close(got, want, atol=1e-6, rtol=1e-6)  # same faces at step 0
+    assert not grafted.generator.rest_map.weight.detach().any()
+    other = B2F(make_config("tiny", "fixed", causal_window=12, style_rest_face=True, decoder_ff=64))
+    with pytest.raises(ValueError, match="plain.pt"):
+        graft_rest_face(other, ck, "plain.pt")

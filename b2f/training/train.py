@@ -42,6 +42,7 @@ from b2f.training.dataset import (
     make_segments,
     segment_sources,
 )
+from b2f.training.graft import can_graft_rest_face, graft_rest_face
 from b2f.training.losses import LossTerms
 from b2f.training.objective import Objective, lr_factor
 from b2f.training.split import clip_groups, dataset_split, split_groups
@@ -197,7 +198,10 @@ def setup_run(tc: TrainConfig) -> TrainRun:
     model = build_model(cfg, tc.seed)
     faces = seg.face.reshape(-1, seg.face.shape[-1])
     if init is not None:  # fine-tuning keeps the checkpoint's weights and statistics
-        load_weights(model, init, tc.init_from)
+        if can_graft_rest_face(init, model):
+            graft_rest_face(model, init, tc.init_from)
+        else:
+            load_weights(model, init, tc.init_from)
         log.info("fine-tuning from %s (step %s)", tc.init_from, init.get("step"))
     if cfg.normalize_body and (init is None or tc.refit_body_stats):
         model.set_body_stats(*body_stats(stats_seg, stats_weight))
