@@ -22,10 +22,10 @@ from matplotlib.figure import Figure
 
 from analysis import multisystem, plots
 from analysis.designs import Designs, infer_designs, read_designs
-from analysis.provenance import PROVENANCE_COLUMNS, provenance_table, read_provenance
 from analysis.distributions import clip_table, preference_table
 from analysis.exclude import DEFAULT_RULES, Exclusions, apply_exclusions, describe_rule
 from analysis.load import Source, load_responses
+from analysis.provenance import PROVENANCE_COLUMNS, provenance_table, read_provenance
 from analysis.remap import remap_responses
 from analysis.stats import participant_scores, preference_stats, side_bias
 from contracts.files import atomic_write_bytes

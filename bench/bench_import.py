@@ -38,7 +38,6 @@ def main(argv: list[str] | None = None) -> int:
     from b2f.mocap import import_motion, write_motion_clip
     from b2f.mocap.bvh_reader import read_bvh
     from b2f.mocap.synthetic_bvh import make_bvh
-
     from b2f.motion.motionx import load_clip
 
     with tempfile.TemporaryDirectory() as tmp:

@@ -45,7 +45,6 @@ def main(argv: list[str] | None = None) -> int:
     from b2f.mocap.bvh_reader import read_bvh
     from b2f.mocap.source import from_bvh
     from b2f.mocap.synthetic_bvh import make_bvh
-
     from render.config import RenderConfig
     from render.motion import BodyMotion, SideSpec
     from render.stimulus import render_pair_frames

@@ -14,7 +14,6 @@ error and the oracle's ℓ2 as horizontal lines. ``--log`` adds the training rec
 from __future__ import annotations
 
 import argparse
-import re
 from pathlib import Path
 
 import matplotlib

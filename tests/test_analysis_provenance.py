@@ -8,7 +8,12 @@ from pathlib import Path
 
 import pytest
 
-from analysis.provenance import PROVENANCE_COLUMNS, format_provenance, provenance_table, read_provenance
+from analysis.provenance import (
+    PROVENANCE_COLUMNS,
+    format_provenance,
+    provenance_table,
+    read_provenance,
+)
 
 CKPT, CONV, WORLD = "a" * 64, "c" * 64, "e" * 64
 RECORDS = {

@@ -13,10 +13,10 @@ import logging
 
 import numpy as np
 import pytest
-from b2f.mocap.synthetic_bvh import COMPARE_JOINTS, CUSTOM_MAP_TOML, make_bvh
 from scipy.spatial.transform import Rotation
 
 from b2f.mocap import import_motion, import_motion_info
+from b2f.mocap.synthetic_bvh import COMPARE_JOINTS, CUSTOM_MAP_TOML, make_bvh
 from b2f.motion.fk import clip_joints
 from b2f.motion.motionx import load_clip
 from b2f.motion.skeleton import default_skeleton

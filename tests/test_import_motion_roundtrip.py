@@ -4,10 +4,10 @@ from __future__ import annotations
 
 import numpy as np
 import pytest
-from b2f.mocap.synthetic_bvh import make_bvh
 from scipy.spatial.transform import Rotation
 
 from b2f.mocap.cli import main as import_main
+from b2f.mocap.synthetic_bvh import make_bvh
 from b2f.motion.motionx import MotionXClip, load_clip, save_clip
 
 ROUND_TRIP_TOL = 1e-4  # rad, the bound

@@ -8,14 +8,14 @@ import logging
 import os
 from pathlib import Path
 
-import b2f.mocap.synthetic_bvh as synthetic
 import numpy as np
 import pytest
-from b2f.mocap.synthetic_bvh import make_bvh
 
+import b2f.mocap.synthetic_bvh as synthetic
 from b2f.mocap import import_motion_info
 from b2f.mocap.axes import UNITS
 from b2f.mocap.checks import head_yaw_deg, median_head_yaw_deg
+from b2f.mocap.synthetic_bvh import make_bvh
 from b2f.motion.fk import clip_joints
 
 DATA = Path(__file__).parent / "data" / "bandai"

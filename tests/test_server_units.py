@@ -11,9 +11,9 @@ from datetime import datetime, timedelta, timezone
 
 import pytest
 
+from study.manifest.plan import make_plan, participant_seed
 from study.server.assignment import counts_toward_fill, slot_experiment
 from study.server.lifecycle import Status, advance, is_finished
-from study.manifest.plan import make_plan, participant_seed
 from study.server.served_study import Package, load_package
 
 NOW = datetime(2026, 1, 1, 12, tzinfo=timezone.utc)

@@ -16,7 +16,11 @@ from b2f.arkit.names import ARKIT_NAMES
 from b2f.inference.cli import style_main
 from b2f.inference.face_generator import FaceGenerator
 from b2f.inference.style_codes import load_embedding
-from b2f.inference.style_references import STYLE_REFERENCES, resolve_style_source, style_reference_path
+from b2f.inference.style_references import (
+    STYLE_REFERENCES,
+    resolve_style_source,
+    style_reference_path,
+)
 from b2f.mocap import import_motion
 from b2f.mocap.cache import load_face_clip
 from b2f.mocap.synthetic_bvh import make_bvh

@@ -20,7 +20,7 @@ from pathlib import Path
 from contracts.files import sha256_file
 from contracts.ood import OOD_Z, out_of_range
 from study.manifest.media import probe_video
-from study.manifest.model import Manifest, derangement_problem, consent_refusal
+from study.manifest.model import Manifest, consent_refusal, derangement_problem
 from study.manifest.reader import load_manifest
 
 DURATION_TOLERANCE_S = 0.05
