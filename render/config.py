@@ -71,6 +71,7 @@ class RenderConfig:
     fill_light: float = 0.30
     rim_light: float = 0.45
     ambient: float = 0.38
+    normal_maps: bool = True  # glTF normalTexture: those parts lit per pixel with the mapped normal
 
     # encoding (libx264)
     crf: int = 17  # keeps the face close-up sharp (bench/render_h264_quality.py: 20 blurred the eyes)

@@ -39,6 +39,15 @@ class Lighting:
         rim = c.rim_light * np.maximum(n @ self.rim.astype(np.float32), 0.0) ** 2
         return amb[:, None] + key[:, None] * self.KEY_TINT + fill[:, None] * self.FILL_TINT + rim[:, None]
 
+    def uniforms(self) -> dict[str, np.ndarray | float]:
+        """The same rig as shader uniforms, for parts lit per pixel (normal-mapped: ``flat.frag``)."""
+        c = self.config
+        f32 = np.float32
+        return {"light_key_dir": self.key.astype(f32), "light_fill_dir": self.fill.astype(f32),
+                "light_rim_dir": self.rim.astype(f32), "light_key": (c.key_light * self.KEY_TINT).astype(f32),
+                "light_fill": (c.fill_light * self.FILL_TINT).astype(f32), "light_rim": float(c.rim_light),
+                "light_ambient": float(c.ambient)}
+
     def shade(self, albedo: np.ndarray, normals: np.ndarray) -> np.ndarray:
         """``(N, 4)`` lit linear colours from linear ``albedo (N, 4)`` and unit ``normals (N, 3)``."""
         out = albedo.copy()

@@ -98,6 +98,11 @@ class OffscreenContext:
             blend = ours and self.srgb and primitive.material.alphaMode == "BLEND"
             if ours:
                 program.set_uniform("display_blend", int(blend))
+                lights = getattr(primitive.material, "b2f_lights", None)
+                if lights is not None:  # a normal-mapped part: lit per pixel by the scene's rig
+                    for name, value in lights().items():
+                        program.set_uniform(name, value)
+                    program.set_uniform("normal_scale", float(primitive.material.b2f_normal_scale))
             if blend:
                 GL.glDisable(GL.GL_FRAMEBUFFER_SRGB)
             try:

@@ -20,6 +20,8 @@ class MeshPart:
     alpha_mode : glTF ``OPAQUE`` / ``MASK`` / ``BLEND``; ``alpha_cutoff`` for MASK.
     double_sided : no back-face culling.
     name : the material's name.
+    normal_image : ``(H, W, 3|4)`` uint8 tangent-space normal map (glTF ``normalTexture``, linear
+        data, read through ``uv``), or ``None``; ``normal_scale`` its ``scale``.
     """
 
     vertices: slice
@@ -30,6 +32,8 @@ class MeshPart:
     alpha_cutoff: float = 0.5
     double_sided: bool = False
     name: str = ""
+    normal_image: np.ndarray | None = None
+    normal_scale: float = 1.0
 
 
 def single_part(n_vertices: int, faces: np.ndarray, double_sided: bool = False) -> list[MeshPart]:
@@ -53,5 +57,5 @@ def subset_parts(parts: list[MeshPart], keep: np.ndarray) -> tuple[list[MeshPart
         sl = slice(int(new_of[own[0]]), int(new_of[own[-1]]) + 1)
         uv = None if p.uv is None else p.uv[own - p.vertices.start]
         out.append(MeshPart(sl, new_of[tri].astype(np.int32), uv, p.image, p.alpha_mode, p.alpha_cutoff,
-                            p.double_sided, p.name))
+                            p.double_sided, p.name, p.normal_image, p.normal_scale))
     return out, index

@@ -54,6 +54,7 @@ class _Side:
     shadow_points: np.ndarray | None = None  # (3, 3) pelvis, left foot, right foot (world)
     vertices: np.ndarray | None = None  # (V, 3) world, the frame set last
     normals: np.ndarray | None = None
+    tangents: np.ndarray | None = None  # (V, 4) of its normal-mapped vertices (render.tangents)
     body_faces: np.ndarray | None = None  # (F, 3) the whole mesh's triangles
     head_faces: np.ndarray | None = None  # (F', 3) the head copy's triangles (its own vertex indices)
 
@@ -73,6 +74,7 @@ class StageScene:
         self.floor = Floor(c.floor, c.contact_shadow)
         self.floor_node = self.scene.add(self.floor.mesh)
         self.lighting = Lighting(c, np.array([0.0, 1.0]))
+        self._uniforms = self.lighting.uniforms()
         self.sides: list[_Side] = []
         self._floor_y = 0.0
         self._floor_xz = np.zeros(2)
@@ -105,14 +107,15 @@ class StageScene:
         albedo = np.asarray(colors, np.float32).copy()
         albedo[:, :3] = srgb_to_linear(albedo[:, :3])
         parts = parts if parts is not None else single_part(len(vertices), faces, double_sided)
-        body = DynamicMesh(faces, albedo, vertices, normals, parts=parts, textures=self.textures)
+        lights = self.light_uniforms if c.normal_maps else None
+        body = DynamicMesh(faces, albedo, vertices, normals, parts=parts, textures=self.textures, lights=lights)
         body_node = self.scene.add(body.mesh)
         head = head_node = head_index = None
         if head_mask is not None and c.inset_head_only:
             hparts, head_index = subset_parts(parts, np.asarray(head_mask, bool))
             if hparts:
                 head = DynamicMesh(faces, albedo[head_index], vertices[head_index], normals[head_index], parts=hparts,
-                                   textures=self.textures)
+                                   textures=self.textures, lights=lights)
                 head_node = self.scene.add(head.mesh)
             else:
                 head_index = None
@@ -128,7 +131,12 @@ class StageScene:
     def set_stage(self, heading: np.ndarray, floor_y: float) -> None:
         """Orient the lights for a camera looking along ``-heading`` (unit xz vector)."""
         self.lighting = Lighting(self.config, heading)
+        self._uniforms = self.lighting.uniforms()
         self._floor_y = floor_y
+
+    def light_uniforms(self) -> dict:
+        """The current light rig as the shader's uniforms (normal-mapped parts, lit per pixel)."""
+        return self._uniforms
 
     def set_frame(self, gl: OffscreenContext, side: int, vertices: np.ndarray, normals: np.ndarray,
                   main_pose: np.ndarray, inset_pose: np.ndarray, shadow_points: np.ndarray | None = None) -> None:
@@ -138,14 +146,30 @@ class StageScene:
         blobs go (``None``: no contact shadow)."""
         s = self.sides[side]
         lit = self.lighting.shade(s.body.albedo, normals)
-        s.body.update(gl, vertices, normals, lit)
+        tangents = self._tangents(side, vertices, normals)
+        s.body.update(gl, vertices, normals, lit, tangents)
         s.vertices, s.normals = np.array(vertices), np.array(normals)  # copies: a source may reuse its buffers
+        s.tangents = tangents
         if s.head is not None:
             h = s.head_vertices
-            s.head.update(gl, vertices[h], normals[h], lit[h])
+            s.head.update(gl, vertices[h], normals[h], lit[h], None if tangents is None else tangents[h])
         self.scene.set_pose(s.main_camera, main_pose)
         self.scene.set_pose(s.inset_camera, inset_pose)
         s.shadow_points = shadow_points
+
+    def _tangents(self, side: int, vertices: np.ndarray, normals: np.ndarray) -> np.ndarray | None:
+        """The normal-mapped vertices' tangents of ``side``'s frame: side 0's, already computed
+        this frame, when its normal-mapped vertices and normals are the same (one body, two faces)."""
+        s = self.sides[side]
+        mapped = s.body.per_pixel
+        if not mapped.any():
+            return None
+        first = self.sides[0]
+        if (side and first.tangents is not None and first.body.per_pixel.shape == mapped.shape
+                and np.array_equal(first.vertices[mapped], vertices[mapped])
+                and np.array_equal(first.normals[mapped], normals[mapped])):
+            return first.tangents
+        return s.body.tangents(vertices, normals)
 
     def _show(self, side: int | None, view: str) -> None:
         for k, s in enumerate(self.sides):

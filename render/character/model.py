@@ -255,10 +255,12 @@ class _MeshBuilder:
         self.colors.append(col)
         self.base_colors.append(base)
         self.faces.append(tri[keep] + self.offset)
+        normal_image, normal_scale = self._normal_map(mat) if image is not None else (None, 1.0)
         self.parts.append(MeshPart(slice(self.offset, self.offset + n_v), (tri[keep] + self.offset).astype(np.int32),
                                    uv=uv, image=image, alpha_mode=mode if image is not None else "OPAQUE",
                                    alpha_cutoff=cutoff, double_sided=bool(mat is not None and mat.doubleSided),
-                                   name=(mat.name or "") if mat is not None else ""))
+                                   name=(mat.name or "") if mat is not None else "",
+                                   normal_image=normal_image, normal_scale=normal_scale))
         rows = np.repeat(np.arange(n_v) + self.offset, gj.shape[1])
         self.w_rows.append(rows)
         self.w_cols.append(gj.ravel())
@@ -340,6 +342,19 @@ class _MeshBuilder:
         base = col.astype(np.float32)
         baked = (col * texel if texel is not None else col).astype(np.float32)
         return baked, base, None if uv is None else uv.astype(np.float32), image_u8
+
+    def _normal_map(self, mat) -> tuple[np.ndarray | None, float]:
+        """The material's tangent-space normal map (uint8, read through the base colour's UVs) and
+        its scale; ``(None, 1.0)`` without one, or when it uses other texture coordinates."""
+        ref = getattr(mat, "normalTexture", None)
+        pbr = mat.pbrMetallicRoughness
+        base = pbr.baseColorTexture if pbr is not None else None
+        if ref is None or ref.index is None or base is None or (ref.texCoord or 0) != (base.texCoord or 0):
+            return None, 1.0
+        if self._texture(ref.index) is None:
+            return None, 1.0
+        scale = 1.0 if getattr(ref, "scale", None) is None else float(ref.scale)
+        return self._images_u8[self.gf.doc.textures[ref.index].source], scale
 
     def _texture(self, index: int) -> np.ndarray | None:
         doc = self.gf.doc
