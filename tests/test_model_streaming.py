@@ -33,7 +33,10 @@ def _code(cfg: B2FConfig, seed: int = 0) -> torch.Tensor:
     rng = np.random.default_rng(seed)
     code = np.zeros((cfg.style_groups, cfg.style_classes), np.float32)
     code[np.arange(cfg.style_groups), rng.integers(0, cfg.style_classes, cfg.style_groups)] = 1
-    return torch.from_numpy(code.reshape(1, -1))
+    code = code.reshape(1, -1)
+    if cfg.style_rest_face:  # F20: the reference's resting face (standard units) rides along
+        code = np.concatenate([code, rng.normal(0.0, 0.3, (1, cfg.face_dim)).astype(np.float32)], axis=1)
+    return torch.from_numpy(code)
 
 
 def _full(m: B2F, body: torch.Tensor, e: torch.Tensor) -> torch.Tensor:
