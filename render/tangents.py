@@ -41,7 +41,11 @@ class TangentFrames:
         n = np.asarray(normals, np.float32)
         t -= n * np.sum(n * t, axis=1, keepdims=True)  # Gram-Schmidt against the normal
         length = np.linalg.norm(t, axis=1, keepdims=True)
-        fallback = np.cross(n, np.where(np.abs(n[:, :1]) < 0.9, [[1.0, 0.0, 0.0]], [[0.0, 1.0, 0.0]]))
-        t = np.where(length > 1e-9, t / np.maximum(length, 1e-12), fallback / np.linalg.norm(fallback, axis=1, keepdims=True))
+        bad = length[:, 0] <= 1e-9  # no UV gradient here: any unit vector orthogonal to the normal
+        t = t / np.maximum(length, 1e-12)
+        if bad.any():
+            nb = n[bad]
+            fallback = np.cross(nb, np.where(np.abs(nb[:, :1]) < 0.9, [[1.0, 0.0, 0.0]], [[0.0, 1.0, 0.0]]))
+            t[bad] = fallback / np.linalg.norm(fallback, axis=1, keepdims=True)
         w = np.where(np.sum(np.cross(n, t) * b, axis=1) < 0.0, -1.0, 1.0)
         return np.concatenate([t, w[:, None]], axis=1).astype(np.float32)
