@@ -55,6 +55,7 @@ class _Side:
     vertices: np.ndarray | None = None  # (V, 3) world, the frame set last
     normals: np.ndarray | None = None
     tangents: np.ndarray | None = None  # (V, 4) of its normal-mapped vertices (render.tangents)
+    uploaded: bool = False  # the frame set last is lit and in the vertex buffers
     body_faces: np.ndarray | None = None  # (F, 3) the whole mesh's triangles
     head_faces: np.ndarray | None = None  # (F', 3) the head copy's triangles (its own vertex indices)
 
@@ -140,35 +141,47 @@ class StageScene:
 
     def set_frame(self, gl: OffscreenContext, side: int, vertices: np.ndarray, normals: np.ndarray,
                   main_pose: np.ndarray, inset_pose: np.ndarray, shadow_points: np.ndarray | None = None) -> None:
-        """Upload one frame of ``side``'s avatar (lit on the CPU) and place its cameras.
+        """Set one frame of ``side``'s avatar and place its cameras.
 
         ``shadow_points``: ``(3, 3)`` world pelvis, left and right foot, where the contact shadow
-        blobs go (``None``: no contact shadow)."""
+        blobs go (``None``: no contact shadow). The mesh is lit on the CPU and uploaded when the
+        side is first drawn in this frame (:meth:`_upload`): side B of a one-body pair whose face
+        equals side A's is never drawn, so it costs no lighting, tangents or upload."""
         s = self.sides[side]
-        lit = self.lighting.shade(s.body.albedo, normals)
-        tangents = self._tangents(side, vertices, normals)
-        s.body.update(gl, vertices, normals, lit, tangents)
         s.vertices, s.normals = np.array(vertices), np.array(normals)  # copies: a source may reuse its buffers
-        s.tangents = tangents
-        if s.head is not None:
-            h = s.head_vertices
-            s.head.update(gl, vertices[h], normals[h], lit[h], None if tangents is None else tangents[h])
+        s.tangents, s.uploaded = None, False
         self.scene.set_pose(s.main_camera, main_pose)
         self.scene.set_pose(s.inset_camera, inset_pose)
         s.shadow_points = shadow_points
 
+    def _upload(self, gl: OffscreenContext, side: int) -> None:
+        """Light ``side``'s frame on the CPU and upload it (body and head copy), once per frame."""
+        s = self.sides[side]
+        if s.uploaded or s.vertices is None:
+            return
+        vertices, normals = s.vertices, s.normals
+        lit = self.lighting.shade(s.body.albedo, normals)
+        tangents = self._tangents(side, vertices, normals)
+        s.body.update(gl, vertices, normals, lit, tangents)
+        s.tangents = tangents
+        if s.head is not None:
+            h = s.head_vertices
+            s.head.update(gl, vertices[h], normals[h], lit[h], None if tangents is None else tangents[h])
+        s.uploaded = True
+
     def _tangents(self, side: int, vertices: np.ndarray, normals: np.ndarray) -> np.ndarray | None:
-        """The normal-mapped vertices' tangents of ``side``'s frame: side 0's, already computed
-        this frame, when its normal-mapped vertices and normals are the same (one body, two faces)."""
+        """The normal-mapped vertices' tangents of ``side``'s frame: another side's, computed this
+        frame, when its normal-mapped vertices and normals are the same (one body, two faces)."""
         s = self.sides[side]
         mapped = s.body.per_pixel
         if not mapped.any():
             return None
-        first = self.sides[0]
-        if (side and first.tangents is not None and first.body.per_pixel.shape == mapped.shape
-                and np.array_equal(first.vertices[mapped], vertices[mapped])
-                and np.array_equal(first.normals[mapped], normals[mapped])):
-            return first.tangents
+        for k, other in enumerate(self.sides):
+            if (k != side and other.uploaded and other.tangents is not None
+                    and other.body.per_pixel.shape == mapped.shape
+                    and np.array_equal(other.vertices[mapped], vertices[mapped])
+                    and np.array_equal(other.normals[mapped], normals[mapped])):
+                return other.tangents
         return s.body.tangents(vertices, normals)
 
     def _show(self, side: int | None, view: str) -> None:
@@ -232,6 +245,7 @@ class StageScene:
         box = self._changed_box(side, pose)
         if box is None:
             return full
+        self._upload(gl, side)
         return self._render_window(gl, camera, box, (c.width, c.height), full)
 
     def render_main_like(self, gl: OffscreenContext, side: int, like: int, like_image: np.ndarray,
@@ -260,6 +274,7 @@ class StageScene:
         box = self._pixel_box(np.concatenate([s.vertices[touched], o.vertices[touched]]), self.scene.get_pose(camera))
         if box is None:
             return full
+        self._upload(gl, side)
         self._shade_floor(gl, side)
         self._show(side, "main")
         self.scene.main_camera_node = camera
@@ -364,6 +379,7 @@ class StageScene:
                               (self.config.inset_yfov_deg, size, size, 0.05))
         if box is None:
             return full
+        self._upload(gl, side)
         self._show(side, "inset")
         self.scene.main_camera_node = camera
         self.scene.bg_color = np.array((*self.config.inset_background, 1.0))
@@ -372,6 +388,7 @@ class StageScene:
     def render_inset(self, gl: OffscreenContext, side: int, size: int) -> np.ndarray:
         """``(size, size, 4)`` RGBA face close-up of ``side`` (the head alone) on the inset
         background colour, rendered at its own pixel size."""
+        self._upload(gl, side)
         self._show(side, "inset")
         self.scene.main_camera_node = self.sides[side].inset_camera
         self.scene.bg_color = np.array((*self.config.inset_background, 1.0))
