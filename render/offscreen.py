@@ -9,7 +9,8 @@ Two pyrender 0.1.45 quirks are handled here (both pinned by the install):
 * under OSMesa, PyOpenGL returns a new context handle object on every call, so pyrender's
   shader cache (keyed by that handle) missed on every draw and recompiled the shaders (~0.5 s a
   frame); :class:`_StableProgramCache` keys programs by shader names and defines only (one
-  context per renderer), and swaps in our ``flat.frag`` (alpha modes, see ``render/shaders``).
+  context per renderer), swaps in our ``flat.frag`` (alpha modes, see ``render/shaders``) and
+  gives each program a uniform-location cache (``render.uniforms``).
 * pyrender binds either the window or its own (re-created whenever the size changes)
   framebuffer; :class:`OffscreenContext` binds its per-size framebuffers instead and reads colour
   only.
@@ -28,6 +29,7 @@ from pyrender.shader_program import ShaderProgramCache
 
 from render.srgb import srgb_to_linear
 from render.textures import TextureCache
+from render.uniforms import cache_uniform_locations
 
 logger = logging.getLogger(__name__)
 
@@ -49,6 +51,7 @@ class _StableProgramCache(ShaderProgramCache):
             if fragment_shader == "flat.frag":
                 fragment_shader = str(_SHADERS / "flat.frag")  # os.path.join keeps an absolute path
             program = super().get_program(vertex_shader, fragment_shader, geometry_shader, defines)
+            cache_uniform_locations(program)
             self._stable[key] = program
         return program
 
