@@ -24,6 +24,26 @@ QUEUED_JS = ("() => Object.keys(localStorage).filter(k => k.startsWith('b2f-queu
              ".map(k => JSON.parse(localStorage[k])).flat()")
 
 
+def whole_bodies(app: Any) -> Any:
+    """``app`` with each response body read (and its file closed) before the server writes it.
+
+    werkzeug's development server leaves a ``send_file`` response's file open when the browser
+    drops the connection mid-response (a page or context closed while the favicon or a video
+    loads): a ``ResourceWarning`` at garbage collection, which the suite turns into a failure of
+    whichever test runs then. The bodies here are small (pages, scripts, test videos)."""
+
+    def wsgi(environ: dict, start_response: Any) -> list[bytes]:
+        body = app(environ, start_response)
+        try:
+            return [b"".join(body)]
+        finally:
+            close = getattr(body, "close", None)
+            if close is not None:
+                close()
+
+    return wsgi
+
+
 @contextmanager
 def serving(package_dir: Path, tmp_path: Path, **config: Any) -> Iterator[tuple[Any, str, Any]]:
     """``(app, base_url, browser)``: the app on a real threaded server, and a headless Chromium."""
@@ -33,7 +53,7 @@ def serving(package_dir: Path, tmp_path: Path, **config: Any) -> Iterator[tuple[
     except ImportError:
         require(False, "playwright for Python is not installed")
     app = create_app(make_config(package_dir, f"sqlite:///{tmp_path / 'study.sqlite3'}", tmp_path, **config))
-    web = make_server("127.0.0.1", 0, app, threaded=True)
+    web = make_server("127.0.0.1", 0, whole_bodies(app), threaded=True)
     thread = threading.Thread(target=web.serve_forever, daemon=True)
     thread.start()
     try:

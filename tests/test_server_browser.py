@@ -16,6 +16,7 @@ from pathlib import Path
 from urllib.parse import parse_qs, urlencode
 
 import pytest
+from browser_support import whole_bodies
 from conftest import require
 from server_support import make_config
 from sqlalchemy.orm import Session
@@ -65,7 +66,7 @@ def test_chromium_completes_a_hit(package_dir, tmp_path):
     submit_host = f"http://127.0.0.1:{submit.server_port}"
     app = create_app(make_config(package_dir, f"sqlite:///{tmp_path / 'study.sqlite3'}", tmp_path,
                                  TURK_SUBMIT_HOSTS=[submit_host]))
-    web = make_server("127.0.0.1", 0, app, threaded=True)
+    web = make_server("127.0.0.1", 0, whole_bodies(app), threaded=True)
     threads = [_thread(submit), _thread(web)]
     base = f"http://127.0.0.1:{web.server_port}/?"
     ids = {"hitId": "HITB", "assignmentId": "ASGB", "workerId": "WORKERB", "turkSubmitTo": submit_host}
