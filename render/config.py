@@ -72,6 +72,10 @@ class RenderConfig:
     rim_light: float = 0.45
     ambient: float = 0.38
     normal_maps: bool = True  # glTF normalTexture: those parts lit per pixel with the mapped normal
+    # share of a character's triangles the full-body view draws up to 512-px sides, more above
+    # (at most all; 1: all): llvmpipe pays per triangle, and a 15k-triangle figure 400 px tall
+    # has 2 px per triangle (render.lod); the face close-up draws them all
+    body_triangles: float = 0.5
 
     # encoding (libx264)
     crf: int = 17  # keeps the face close-up sharp (bench/render_h264_quality.py: 20 blurred the eyes)
@@ -101,6 +105,8 @@ class RenderConfig:
             self.divider = max(2, 2 * round(4 * k / 2))
         if self.antialias not in ("msaa", "ssaa", "none"):
             raise ValueError(f"RenderConfig.antialias must be 'msaa', 'ssaa' or 'none', got {self.antialias!r}")
+        if not 0.0 < self.body_triangles <= 1.0:
+            raise ValueError(f"RenderConfig.body_triangles must be in (0, 1], got {self.body_triangles}")
         if self.aa_samples < 1:
             raise ValueError(f"RenderConfig.aa_samples must be >= 1, got {self.aa_samples}")
         if self.camera_fit not in ("motion", "fixed"):
@@ -122,6 +128,14 @@ class RenderConfig:
     def for_size(cls, width: int, height: int, **overrides) -> RenderConfig:
         """A ``width x height`` config (the inset, margins and label scale by the class's one rule)."""
         return cls(width=width, height=height, **overrides)
+
+    @property
+    def body_view_keep(self) -> float:
+        """Share of a character's triangles the body view draws at this size: ``body_triangles``
+        up to 512-px sides, more in proportion to the smaller side above (at most 1). Never less
+        at smaller sizes: below about 0.4, skin under the hair and the clothes starts to show
+        through at rpm_visemes.glb's cuffs and hairline."""
+        return min(1.0, self.body_triangles * max(1.0, min(self.width, self.height) / 512))
 
     @property
     def label_band(self) -> int:

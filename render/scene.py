@@ -56,6 +56,7 @@ class _Side:
     normals: np.ndarray | None = None
     tangents: np.ndarray | None = None  # (V, 4) of its normal-mapped vertices (render.tangents)
     uploaded: bool = False  # the frame set last is lit and in the vertex buffers
+    reduced: bool = False  # the body mesh has fewer triangles than the head copy (render.lod)
     body_faces: np.ndarray | None = None  # (F, 3) the whole mesh's triangles
     head_faces: np.ndarray | None = None  # (F', 3) the head copy's triangles (its own vertex indices)
 
@@ -97,34 +98,40 @@ class StageScene:
 
     def add_side(self, faces: np.ndarray, colors: np.ndarray, vertices: np.ndarray, normals: np.ndarray,
                  double_sided: bool = False, parts: list[MeshPart] | None = None,
-                 head_mask: np.ndarray | None = None) -> int:
+                 head_mask: np.ndarray | None = None, body_parts: list[MeshPart] | None = None) -> int:
         """Add one side's avatar mesh and cameras; returns the side index.
 
         ``colors`` are display (sRGB) albedo; ``parts`` the materials (default: one opaque part,
         ``double_sided``: no back-face culling); ``head_mask (V,)`` bool marks the head's vertices,
-        which the close-up camera sees alone (``None``: it sees the whole mesh).
+        which the close-up camera sees alone (``None``: it sees the whole mesh). ``body_parts``:
+        the same parts with fewer triangles (``render.lod``) for the full-body view, used when
+        the close-up has its head copy of ``parts`` (so it keeps every triangle).
         """
         c = self.config
         albedo = np.asarray(colors, np.float32).copy()
         albedo[:, :3] = srgb_to_linear(albedo[:, :3])
         parts = parts if parts is not None else single_part(len(vertices), faces, double_sided)
         lights = self.light_uniforms if c.normal_maps else None
-        body = DynamicMesh(faces, albedo, vertices, normals, parts=parts, textures=self.textures, lights=lights)
-        body_node = self.scene.add(body.mesh)
         head = head_node = head_index = None
         if head_mask is not None and c.inset_head_only:
             hparts, head_index = subset_parts(parts, np.asarray(head_mask, bool))
             if hparts:
                 head = DynamicMesh(faces, albedo[head_index], vertices[head_index], normals[head_index], parts=hparts,
                                    textures=self.textures, lights=lights)
-                head_node = self.scene.add(head.mesh)
             else:
                 head_index = None
+        reduced = head is not None and body_parts is not None and body_parts is not parts
+        if reduced:
+            parts = body_parts
+        body = DynamicMesh(faces, albedo, vertices, normals, parts=parts, textures=self.textures, lights=lights)
+        body_node = self.scene.add(body.mesh)
+        if head is not None:
+            head_node = self.scene.add(head.mesh)
         main = self.scene.add(SubwindowCamera(
             yfov=np.radians(c.camera_yfov_deg), aspectRatio=c.width / c.height, znear=0.3, zfar=40.0))
         inset = self.scene.add(SubwindowCamera(
             yfov=np.radians(c.inset_yfov_deg), aspectRatio=1.0, znear=0.05, zfar=10.0))
-        self.sides.append(_Side(body, body_node, head, head_node, head_index, main, inset,
+        self.sides.append(_Side(body, body_node, head, head_node, head_index, main, inset, reduced=reduced,
                                 body_faces=np.concatenate([p.faces for p in parts]),
                                 head_faces=None if head is None else np.concatenate([p.faces for p in head.parts])))
         return len(self.sides) - 1
@@ -166,7 +173,9 @@ class StageScene:
         s.tangents = tangents
         if s.head is not None:
             h = s.head_vertices
-            s.head.update(gl, vertices[h], normals[h], lit[h], None if tangents is None else tangents[h])
+            # the head copy's own tangents when the body's come from fewer triangles
+            shared = None if tangents is None or s.reduced else tangents[h]
+            s.head.update(gl, vertices[h], normals[h], lit[h], shared)
         s.uploaded = True
 
     def _tangents(self, side: int, vertices: np.ndarray, normals: np.ndarray) -> np.ndarray | None:

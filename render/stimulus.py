@@ -126,7 +126,8 @@ def side_motion(spec: SideSpec, config: RenderConfig, cache: _Cache | None = Non
     if config.character is not None:
         if spec.arkit is None:
             raise ValueError(f"{config.character}: a character needs ARKit weights (T, 51) for each side")
-        return CharacterMotion(character_rig(config, cache), spec.body, spec.arkit, skeleton=spec.skeleton)
+        return CharacterMotion(character_rig(config, cache), spec.body, spec.arkit, skeleton=spec.skeleton,
+                               body_keep=config.body_view_keep)
     if config.smplx_model is not None:
         if spec.flame is None:
             raise ValueError("the SMPL-X mesh needs the FLAME face (T, 53) of each side, not ARKit weights")
@@ -207,7 +208,8 @@ class PairRenderer:
         for m in self.motions:
             v, n = m.frame(0)
             stage.add_side(m.faces, m.colors, v, n, getattr(m, "double_sided", False),
-                           parts=getattr(m, "parts", None), head_mask=getattr(m, "head_mask", None))
+                           parts=getattr(m, "parts", None), head_mask=getattr(m, "head_mask", None),
+                           body_parts=getattr(m, "body_parts", None))
         stage.set_stage(self.stage.heading, self.stage.floor_y)
         insets = [self.inset_poses(k) for k in range(len(self.motions))]
         for i in range(self.n_frames):

@@ -32,9 +32,11 @@ def _without_hair(head_mask: np.ndarray | None, parts) -> np.ndarray | None:
 
 
 class CharacterMotion:
-    """``body`` with ARKit weights ``arkit (T, 51)`` on ``rig``."""
+    """``body`` with ARKit weights ``arkit (T, 51)`` on ``rig``; the full-body view draws about
+    ``body_keep`` of the character's triangles (``body_parts``, ``render.lod``)."""
 
-    def __init__(self, rig: CharacterRig, body: BodyMotion, arkit: np.ndarray, skeleton=None) -> None:
+    def __init__(self, rig: CharacterRig, body: BodyMotion, arkit: np.ndarray, skeleton=None,
+                 body_keep: float = 1.0) -> None:
         arkit = np.asarray(arkit, np.float32)
         if arkit.shape != (body.n_frames, rig.face.matrix.shape[0]):
             raise ValueError(f"character side: arkit must be ({body.n_frames}, {rig.face.matrix.shape[0]}), got {arkit.shape}")
@@ -49,6 +51,7 @@ class CharacterMotion:
         # textured parts: the texture is drawn per pixel, the vertex colour is the rest
         self.colors = ch.base_colors if ch.base_colors is not None and ch.parts else ch.colors
         self.parts = ch.parts or None
+        self.body_parts = rig.body_view_parts(body_keep) if body_keep < 1.0 else self.parts
         self.double_sided = ch.double_sided
         self.head_mask = rig.head_mask
         # the close-up is sized on the head without its hair parts (long hair would otherwise

@@ -3,7 +3,7 @@ the head geometry the face close-up needs. Built once per process (:func:`load_r
 
 from __future__ import annotations
 
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 from pathlib import Path
 
 import numpy as np
@@ -21,6 +21,7 @@ from render.character.mapping import (
 )
 from render.character.model import Character, load_character
 from render.character.skinning import Skinner
+from render.lod import reduced_parts
 
 #: head height (metres, hair included) the default inset distance is made for
 REFERENCE_HEAD_HEIGHT = 0.245
@@ -48,10 +49,21 @@ class CharacterRig:
     head_height: float
     skinner: Skinner
     head_mask: np.ndarray | None = None  # (V,) vertices weighted over half to the head and its children
+    _body_parts: dict = field(default_factory=dict, repr=False, compare=False)
 
     @property
     def head_joint(self) -> int:
         return self.skeleton.joints[BODY_JOINT_NAMES.index("head")]
+
+    def body_view_parts(self, keep: float) -> list | None:
+        """The material parts with about ``keep`` of their triangles for the full-body view
+        (``render.lod``, reduced on the rest pose once per share), or ``None`` without parts."""
+        parts = self.character.parts
+        if not parts:
+            return None
+        if keep not in self._body_parts:
+            self._body_parts[keep] = reduced_parts(parts, self.character.vertices, keep)
+        return self._body_parts[keep]
 
 
 def rig_key(path: str | Path, mapping: str | Path | None = None) -> str:
