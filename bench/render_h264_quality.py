@@ -39,6 +39,7 @@ def main(argv: list[str] | None = None) -> int:
     p.add_argument("--size", type=int, default=512)
     p.add_argument("--seconds", type=float, default=2.0)
     p.add_argument("--crf", type=int, nargs="+", default=[23, 20, 18, 16])
+    p.add_argument("--preset", nargs="+", default=None, help="x264 presets to compare (default: the config's)")
     p.add_argument("--png", type=Path, default=None,
                    help="also write side A's inset of the middle frame, as rendered and per CRF, at 3x")
     args = p.parse_args(argv)
@@ -68,13 +69,13 @@ def main(argv: list[str] | None = None) -> int:
     ffmpeg = ffmpeg_executable(cfg)
     print(f"{t} frames of {width}x{height}, inset {cfg.inset_size} px, preset {cfg.preset}, "
           f"character {args.character.name if args.character else 'mannequin'}")
-    print("crf  inset PSNR dB  frame PSNR dB  inset p99 |error|  kbit/s  encode ms CPU/frame")
+    print("preset     crf  inset PSNR dB  frame PSNR dB  inset p99 |error|  kbit/s  encode ms CPU/frame")
     mid = t // 2
     tiles = [frames[mid][insets[0][1:]]]
     with tempfile.TemporaryDirectory() as tmp:
-        for crf in args.crf:
-            c = dataclasses.replace(cfg, crf=crf)
-            out = Path(tmp) / f"crf{crf}.mp4"
+        for preset, crf in [(p_, c_) for p_ in (args.preset or [cfg.preset]) for c_ in args.crf]:
+            c = dataclasses.replace(cfg, crf=crf, preset=preset)
+            out = Path(tmp) / f"{preset}-crf{crf}.mp4"
             r0, c0 = resource.getrusage(resource.RUSAGE_CHILDREN), time.process_time()
             with VideoWriter(out, width, height, c) as w:
                 for f in frames:
@@ -88,7 +89,7 @@ def main(argv: list[str] | None = None) -> int:
             p99 = float(np.percentile(np.abs(ins_src.astype(int) - ins_dec.astype(int)), 99))
             kbps = out.stat().st_size * 8 / 1000 / (n / cfg.fps)
             tiles.append(dec[mid][insets[0][1:]])
-            print(f"{crf:3d}  {_psnr(ins_src, ins_dec):13.2f}  {_psnr(frames[:n], dec[:n]):13.2f}  "
+            print(f"{preset:9s}  {crf:3d}  {_psnr(ins_src, ins_dec):13.2f}  {_psnr(frames[:n], dec[:n]):13.2f}  "
                   f"{p99:16.0f}  {kbps:6.0f}  {1e3 * cpu / n:19.1f}")
     if args.png:
         from PIL import Image
