@@ -7,9 +7,10 @@ name in the working folder wins over the name.
 
 **Adding one** (e.g. a captured BEAT2 face): put a file that
 :func:`b2f.mocap.cache.load_face_clip` reads -- a Motion-X clip with its face, or a paired body +
-face capture ``.npz`` -- under ``b2f/data/`` and add a :class:`StyleReference` line to :data:`STYLE_REFERENCES` (name, file
-relative to ``b2f/data``, one line on what the face does, where it comes from). ``b2f style list``
-then shows it and ``tests/test_style_references.py`` checks that it loads and embeds.
+face capture ``.npz`` -- under ``b2f/data/`` and add a :class:`StyleReference` line to
+:data:`STYLE_REFERENCES` (name, file relative to ``b2f/data``, one line on what the face does,
+where it comes from). ``b2f style list`` then shows it and ``tests/test_style_references.py``
+checks that it loads and embeds.
 """
 
 from __future__ import annotations
