@@ -64,7 +64,7 @@ def run_demo(cfg: DemoConfig) -> DemoResult:
     captured = captured_windows(cfg, cache)
     toml = write_study_toml(cfg, study_world, ckpt, converter, captured)
     package = _timed(t, "4 study build", lambda: build_package(cfg, toml))
-    audit, prediction = _timed(t, "4b audit and prediction", lambda: audit_and_predict(cfg, package))
+    audit, prediction = _timed(t, "4b audit and prediction", lambda: audit_and_predict(cfg, package, cache))
     responses, sim = _timed(t, "5 simulated participants", lambda: simulate_participants(cfg, package))
     report_dir = _timed(t, "6 analysis", lambda: analyze(cfg, responses, package))
     res = DemoResult(cfg.out, world, study_world, ckpt, converter, evaluation, package, responses,

@@ -228,18 +228,28 @@ def build_package(cfg: DemoConfig, study_toml: Path) -> Path:
     return package
 
 
-def audit_and_predict(cfg: DemoConfig, package: Path) -> tuple[Path, Path]:
+def audit_and_predict(cfg: DemoConfig, package: Path, cache: StepCache | None = None) -> tuple[Path, Path]:
     """The stimulus audit of the package and the model observer's predicted result (with N for
     80 % power), written to ``PKG/audit/`` and ``DIR/prediction/prediction.csv``; the predicted
-    ranking of the captured-face tournament in ``DIR/prediction/ranking.csv``."""
+    ranking of the captured-face tournament in ``DIR/prediction/ranking.csv``. Skipped (with
+    ``cache``) when the package's manifest, the study file and the settings are those of the last
+    run and its files are there."""
     from contracts.files import atomic_write_text
     from study.audit import write_audit
     from toolkit.predict import format_prediction, predict
     from toolkit.predict_systems import format_systems, predict_systems
 
+    out = cfg.out / "prediction" / "prediction.csv"
+    audit_csv = package / "audit" / "audit.csv"
+    manifest = json.loads((package / "manifest.json").read_text())
+    manifest.pop("built_at", None)  # a rebuild that renders nothing writes the same package but this
+    stamp = StepCache.stamp("audit", manifest, sha256_file(cfg.out / "study.toml"), cfg.participants_per_experiment,
+                            cfg.seed)
+    if cache is not None and cache.fresh("audit", stamp, audit_csv, out, out.with_name("ranking.csv")):
+        print(f"\nAudit and predicted result up to date: {audit_csv.parent}, {out}")
+        return audit_csv.parent, out
     paths = write_audit(package)
     table = predict(package, participants=cfg.participants_per_experiment * 4, seed=cfg.seed)
-    out = cfg.out / "prediction" / "prediction.csv"
     atomic_write_text(out, table.to_csv(index=False, lineterminator="\n", float_format="%.4g"))
     print("\nPredicted by the model observer (not people), from the stimulus audit:")
     print(format_prediction(table))
@@ -249,6 +259,8 @@ def audit_and_predict(cfg: DemoConfig, package: Path) -> tuple[Path, Path]:
     atomic_write_text(out.with_name("ranking.csv"),
                       multi.ranking.to_csv(index=False, lineterminator="\n", float_format="%.4g"))
     print(format_systems(multi, 256))
+    if cache is not None:
+        cache.done("audit", stamp)
     return paths["csv"].parent, out
 
 
