@@ -35,13 +35,8 @@ def reduce_faces(vertices: np.ndarray, faces: np.ndarray, keep: float) -> np.nda
         np.asarray(vertices, np.float64)[used], local, target_count=max(1, int(round(keep * len(faces)))),
         return_collapses=True, preserve_border=True)
     survivor = np.arange(len(used))
-    for kept, gone in collapses:  # in order: a kept vertex may itself be collapsed later
-        survivor[gone] = kept
-    while True:  # follow the chains to their last survivor
-        nxt = survivor[survivor]
-        if np.array_equal(nxt, survivor):
-            break
-        survivor = nxt
+    for kept, gone in collapses[::-1]:  # last first: a kept vertex's own later collapse is known
+        survivor[gone] = survivor[kept]
     merged = survivor[local]
     proper = (merged[:, 0] != merged[:, 1]) & (merged[:, 1] != merged[:, 2]) & (merged[:, 0] != merged[:, 2])
     merged = merged[proper]
